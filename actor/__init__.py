@@ -1,0 +1,1 @@
+"""actor service: gRPC/Redis/metrics wiring around the amprl core (see its issue)."""

@@ -1,0 +1,230 @@
+"""A character = an MJCF file plus the facts the rest of amprl needs about it.
+
+Nothing outside this module hard-codes a body or DoF index: the env, the features, the motion
+library and the retargeting all read them from a :class:`Character`.
+
+DoF layout of the humanoid (``qpos[7:]`` and ``qvel[6:]``, 28 DoF, in MJCF joint order):
+``abdomen_xyz, neck_xyz, right_shoulder_xyz, right_elbow, left_shoulder_xyz, left_elbow,
+right_hip_xyz, right_knee, right_ankle_xyz, left_hip_xyz, left_knee, left_ankle_xyz``.
+A spherical joint is three hinges (x, y, z body axes; intrinsic x-y-z Euler angles); knees and
+elbows are one hinge about +y. ``qpos[0:3]`` is the root (pelvis) position in world, ``qpos[3:7]``
+its orientation (w, x, y, z); ``qvel[0:3]`` the root linear velocity in world and ``qvel[3:6]`` its
+angular velocity in the root's own frame (MuJoCo's free-joint convention).
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+from importlib import resources
+from pathlib import Path
+
+import mujoco
+import numpy as np
+
+from amprl import rotations as rot
+from amprl.errors import CharacterError
+
+
+@dataclass(frozen=True)
+class JointGroup:
+    """One anatomical joint: a 3-hinge spherical joint or a single hinge."""
+
+    name: str  # e.g. "right_hip" or "right_knee"
+    body: str  # the child body it moves
+    dofs: tuple[int, ...]  # indices into the DoF vector (qpos[7:], qvel[6:])
+
+    @property
+    def spherical(self) -> bool:
+        return len(self.dofs) == 3
+
+
+@dataclass(frozen=True)
+class CharacterSpec:
+    """What differs between characters; everything else is read off the MJCF."""
+
+    name: str
+    xml: str  # file name inside amprl/character or an absolute path
+    key_bodies: tuple[str, ...]  # bodies whose positions enter Φ (end effectors)
+    contact_bodies: tuple[str, ...]  # bodies allowed to touch the ground
+    foot_bodies: tuple[str, ...]  # bodies whose geoms define "the feet" (lowest point, sliding)
+
+
+HUMANOID = CharacterSpec(
+    name="humanoid",
+    xml="humanoid.xml",
+    key_bodies=("right_hand", "left_hand", "right_foot", "left_foot"),
+    contact_bodies=("right_foot", "left_foot"),
+    foot_bodies=("right_foot", "left_foot"),
+)
+
+SPECS = {HUMANOID.name: HUMANOID}
+
+
+class Character:
+    """Read-only description of a character's model (DoF layout, bodies, gains, limits, FK)."""
+
+    def __init__(self, spec: CharacterSpec):
+        self.spec = spec
+        path = Path(spec.xml)
+        if not path.is_absolute():
+            path = Path(str(resources.files("amprl.character").joinpath(spec.xml)))
+        self.xml_path = path
+        self.model = mujoco.MjModel.from_xml_path(str(path))
+        m = self.model
+        if m.njnt < 1 or m.jnt_type[0] != mujoco.mjtJoint.mjJNT_FREE:
+            raise CharacterError(f"{path}: the first joint must be the root free joint")
+        hinge_ids = list(range(1, m.njnt))
+        for j in hinge_ids:
+            if m.jnt_type[j] != mujoco.mjtJoint.mjJNT_HINGE:
+                raise CharacterError(f"{path}: joint '{m.joint(j).name}' is not a hinge")
+            if np.any(m.jnt_pos[j] != 0):
+                raise CharacterError(f"{path}: joint '{m.joint(j).name}' must sit at its body origin")
+        self.num_dof = m.nv - 6
+        self.dof_names = tuple(m.joint(j).name for j in hinge_ids)
+        self.dof_body = np.array([m.jnt_bodyid[j] for j in hinge_ids])
+        self.dof_axis = np.array([m.jnt_axis[j] for j in hinge_ids], dtype=np.float64)
+        self.dof_low = np.array([m.jnt_range[j, 0] for j in hinge_ids])
+        self.dof_high = np.array([m.jnt_range[j, 1] for j in hinge_ids])
+        self.body_names = tuple(m.body(b).name for b in range(1, m.nbody))  # without world
+
+        groups: list[JointGroup] = []
+        for b in range(1, m.nbody):
+            dofs = tuple(int(i) for i in np.flatnonzero(self.dof_body == b))
+            if not dofs:
+                continue
+            names = [self.dof_names[i] for i in dofs]
+            if len(dofs) == 3:
+                axes = self.dof_axis[list(dofs)]
+                if not np.allclose(axes, np.eye(3)):
+                    raise CharacterError(f"{path}: body '{m.body(b).name}' hinges must be x, y, z in order")
+                name = names[0][:-2]
+            elif len(dofs) == 1:
+                name = names[0]
+            else:
+                raise CharacterError(f"{path}: body '{m.body(b).name}' has {len(dofs)} hinges (need 1 or 3)")
+            groups.append(JointGroup(name=name, body=m.body(b).name, dofs=dofs))
+        self.joints = tuple(groups)
+        self.spherical_dofs = np.array([g.dofs for g in groups if g.spherical], dtype=np.int64)  # [S, 3]
+        self.hinge_dofs = np.array([g.dofs[0] for g in groups if not g.spherical], dtype=np.int64)  # [H]
+
+        # Actuators: map each to its DoF (do not assume the actuator order).
+        act_dof = np.full(m.nu, -1)
+        for a in range(m.nu):
+            j = m.actuator_trnid[a, 0]
+            act_dof[a] = j - 1
+        if sorted(act_dof.tolist()) != list(range(self.num_dof)):
+            raise CharacterError(f"{path}: need exactly one actuator per hinge DoF")
+        self.actuator_dof = act_dof
+        self.kp = np.zeros(self.num_dof)
+        self.kd = np.zeros(self.num_dof)
+        self.torque_limit = np.zeros(self.num_dof)
+        self.kp[act_dof] = m.actuator_gainprm[:, 0]
+        self.kd[act_dof] = -m.actuator_biasprm[:, 2]
+        self.torque_limit[act_dof] = m.actuator_forcerange[:, 1]
+
+        self.key_body_ids = self._body_ids(spec.key_bodies)
+        self.contact_body_ids = self._body_ids(spec.contact_bodies)
+        self.foot_body_ids = self._body_ids(spec.foot_bodies)
+
+        # Forward kinematics tables (bodies 1..nbody-1, parents before children).
+        self._parent = m.body_parentid.copy()
+        self._body_pos = m.body_pos.copy()
+        self._body_quat = m.body_quat.copy()
+
+    def _body_ids(self, names) -> np.ndarray:
+        ids = []
+        for n in names:
+            b = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_BODY, n)
+            if b < 0:
+                raise CharacterError(f"{self.xml_path}: no body named '{n}' (bodies: {', '.join(self.body_names)})")
+            ids.append(b)
+        return np.array(ids, dtype=np.int64)
+
+    @property
+    def nq(self) -> int:
+        return self.model.nq
+
+    @property
+    def nv(self) -> int:
+        return self.model.nv
+
+    def body_id(self, name: str) -> int:
+        return int(self._body_ids([name])[0])
+
+    def forward_kinematics(self, root_pos, root_quat, dof_pos):
+        """World position and orientation of every body (world body included at index 0).
+
+        root_pos ``[..., 3]``, root_quat ``[..., 4]`` (w, x, y, z), dof_pos ``[..., num_dof]`` →
+        ``(xpos [..., nbody, 3], xquat [..., nbody, 4])``, equal to MuJoCo's ``mj_kinematics``.
+        """
+        batch = np.shape(root_pos)[:-1]
+        nb = self.model.nbody
+        xpos = np.zeros(batch + (nb, 3))
+        xquat = np.zeros(batch + (nb, 4))
+        xquat[..., 0, 0] = 1.0
+        xpos[..., 1, :] = root_pos
+        xquat[..., 1, :] = rot.normalize(np.asarray(root_quat, dtype=np.float64))
+        dof_quat = rot.from_axis_angle(self.dof_axis, np.asarray(dof_pos, dtype=np.float64))  # [..., D, 4]
+        for b in range(2, nb):
+            p = self._parent[b]
+            xpos[..., b, :] = xpos[..., p, :] + rot.rotate(xquat[..., p, :], self._body_pos[b])
+            q = rot.mul(xquat[..., p, :], np.broadcast_to(self._body_quat[b], batch + (4,)))
+            for d in np.flatnonzero(self.dof_body == b):
+                q = rot.mul(q, dof_quat[..., d, :])
+            xquat[..., b, :] = q
+        return xpos, xquat
+
+    def neutral_qpos(self) -> np.ndarray:
+        """Standing pose: all DoFs at 0 (clamped into range), feet on the floor."""
+        qpos = np.zeros(self.nq)
+        qpos[3] = 1.0
+        qpos[7:] = np.clip(0.0, self.dof_low, self.dof_high)
+        qpos[2] = -self.lowest_point(qpos[None])[0]
+        return qpos
+
+    def lowest_point(self, qpos: np.ndarray, bodies=None) -> np.ndarray:
+        """Lowest z over the geoms of ``bodies`` (default: the feet) for each pose ``[T, nq]`` → ``[T]``.
+
+        Uses MuJoCo geometry (boxes by their corners, spheres and capsules by radius)."""
+        bodies = self.foot_body_ids if bodies is None else bodies
+        return self.geom_lowest_z(qpos, bodies).min(axis=-1)
+
+    def geom_lowest_z(self, qpos: np.ndarray, bodies) -> np.ndarray:
+        """Per body in ``bodies``: the lowest z of its geoms, for each pose → ``[T, len(bodies)]``."""
+        m = self.model
+        d = mujoco.MjData(m)
+        qpos = np.atleast_2d(qpos)
+        out = np.full((len(qpos), len(bodies)), np.inf)
+        geoms = [np.flatnonzero(m.geom_bodyid == b) for b in bodies]
+        for t, q in enumerate(qpos):
+            d.qpos[:] = q
+            mujoco.mj_kinematics(m, d)
+            for i, gs in enumerate(geoms):
+                for g in gs:
+                    out[t, i] = min(out[t, i], _geom_lowest_z(m, d, g))
+        return out
+
+
+def _geom_lowest_z(m, d, g) -> float:
+    size = m.geom_size[g]
+    pos = d.geom_xpos[g]
+    mat = d.geom_xmat[g].reshape(3, 3)
+    gtype = m.geom_type[g]
+    if gtype == mujoco.mjtGeom.mjGEOM_SPHERE:
+        return float(pos[2] - size[0])
+    if gtype == mujoco.mjtGeom.mjGEOM_CAPSULE:
+        half = abs(mat[2, 2]) * size[1]
+        return float(pos[2] - half - size[0])
+    if gtype == mujoco.mjtGeom.mjGEOM_BOX:
+        return float(pos[2] - np.abs(mat[2, :]) @ size[:3])
+    return float(pos[2])
+
+
+@functools.lru_cache(maxsize=None)
+def load_character(name: str = "humanoid") -> Character:
+    """The named character (cached; treat it as read-only)."""
+    try:
+        return Character(SPECS[name])
+    except KeyError:
+        raise CharacterError(f"unknown character '{name}' (known: {', '.join(SPECS)})") from None

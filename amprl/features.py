@@ -1,0 +1,60 @@
+"""The AMP feature map Φ (paper §5.3): one function for motion data and simulated states.
+
+Everything is expressed in the character's *heading frame*: origin at the root (pelvis), x along
+the root's +x axis projected on the ground, z up. For the humanoid (28 DoF, 8 spherical joints,
+4 hinges, 4 key bodies) ``Φ`` has 105 numbers, in this order:
+
+=====  =========================================================  ====  ======
+slot   content                                                    dim   units
+=====  =========================================================  ====  ======
+0      root height above the ground (world z)                     1     m
+1-6    root rotation with heading removed, 6-D tangent-normal     6     –
+       (the rotated x axis then the rotated z axis)
+7-9    root linear velocity in the heading frame                  3     m/s
+10-12  root angular velocity in the heading frame                 3     rad/s
+13-60  spherical joint rotations, 6-D tangent-normal each (8×6)   48    –
+61-64  hinge joint angles (knees, elbows)                         4     rad
+65-92  joint velocities, one per DoF (hinge rates, MJCF order)    28    rad/s
+93-104 key body positions (right hand, left hand, right foot,     12    m
+       left foot) relative to the root, in the heading frame
+=====  =========================================================  ====  ======
+
+Φ does not depend on the character's heading or horizontal position, by construction.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from amprl import rotations as rot
+from amprl.character import Character
+from amprl.state import KinematicState
+
+
+def amp_feature_dim(character: Character) -> int:
+    s, h, d, k = len(character.spherical_dofs), len(character.hinge_dofs), character.num_dof, len(character.key_body_ids)
+    return 1 + 6 + 3 + 3 + 6 * s + h + d + 3 * k
+
+
+def heading_quat_inv(root_quat: np.ndarray) -> np.ndarray:
+    """Inverse of the rotation about z by the root's heading, ``[..., 4]``."""
+    return rot.about_z(-rot.heading_angle(root_quat))
+
+
+def amp_features(character: Character, state: KinematicState) -> np.ndarray:
+    """Φ(s) for a batch of states: ``[..., amp_feature_dim]`` float32."""
+    inv_h = heading_quat_inv(state.root_quat)
+    local_root = rot.mul(inv_h, state.root_quat)
+    root_rot = rot.quat_tan_norm(local_root)
+    vel = rot.rotate(inv_h, state.root_vel)
+    ang_vel = rot.rotate(inv_h, state.root_ang_vel)
+    sph = rot.matrix_tan_norm(rot.euler_xyz_to_matrix(state.dof_pos[..., character.spherical_dofs]))
+    sph = sph.reshape(sph.shape[:-2] + (-1,))
+    hinge = state.dof_pos[..., character.hinge_dofs]
+    rel = state.key_pos - state.root_pos[..., None, :]
+    key = rot.rotate(inv_h[..., None, :], rel).reshape(rel.shape[:-2] + (-1,))
+    out = np.concatenate(
+        [state.root_pos[..., 2:3], root_rot, vel, ang_vel, sph, hinge, state.dof_vel, key],
+        axis=-1,
+    )
+    return out.astype(np.float32)
