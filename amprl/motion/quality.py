@@ -1,0 +1,75 @@
+"""Measurements of a clip on our character: joint-limit violations, foot height, foot sliding,
+and the kinematic-replay parity of Φ (the numbers ``amprl motions inspect`` reports)."""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from amprl.character import Character
+from amprl.features import amp_features
+from amprl.motion.motion import Motion
+from amprl.state import state_from_mjdata
+
+
+def joint_limit_violations_deg(character: Character, motion: Motion) -> dict[str, float]:
+    """Per DoF, the largest excursion outside its range over the clip, degrees (only DoFs that break)."""
+    q = motion.qpos[:, 7:]
+    over = np.maximum(character.dof_low - q, 0) + np.maximum(q - character.dof_high, 0)
+    worst = np.degrees(over.max(axis=0))
+    return {n: round(float(v), 3) for n, v in zip(character.dof_names, worst) if v > 1e-9}
+
+
+def min_foot_height(character: Character, motion: Motion) -> float:
+    """Lowest point of any foot geom over the clip, metres (negative = below the floor)."""
+    return float(character.lowest_point(motion.qpos).min())
+
+
+def foot_sliding(character: Character, motion: Motion, *, contact_height: float = 0.01, cycles: int = 3) -> np.ndarray:
+    """Horizontal travel (m) of each foot during each of its ground contacts ``[num_contacts]``.
+
+    A foot is in contact while its lowest point is below ``contact_height``. ``wrap`` clips are
+    played for ``cycles`` cycles so a contact across the clip boundary is measured whole; contacts
+    cut by the start or end of the played span are left out.
+    """
+    reps = cycles if motion.loop == "wrap" else 1
+    times = np.concatenate([motion.times[:-1] + k * motion.length for k in range(reps)] + [[reps * motion.length]])
+    qpos, _ = motion.qpos_qvel_at(np.minimum(times, reps * motion.length - 1e-9))
+    low = character.geom_lowest_z(qpos, character.foot_body_ids)  # [T, F]
+    m, d = character.model, mujoco.MjData(character.model)
+    pos = np.empty((len(qpos), len(character.foot_body_ids), 2))
+    for t, q in enumerate(qpos):
+        d.qpos[:] = q
+        mujoco.mj_kinematics(m, d)
+        pos[t] = d.xpos[character.foot_body_ids, :2]
+    travel = []
+    for f in range(low.shape[1]):
+        contact = low[:, f] < contact_height
+        edges = np.flatnonzero(np.diff(contact.astype(int)))
+        starts = [e + 1 for e in edges if not contact[e]]
+        for s in starts:
+            e = s
+            while e + 1 < len(contact) and contact[e + 1]:
+                e += 1
+            if e + 1 >= len(contact):
+                break  # cut by the end
+            seg = pos[s : e + 1, f]
+            travel.append(float(np.linalg.norm(seg - seg[0], axis=-1).max()))
+    return np.array(travel)
+
+
+def replay_feature_error(character: Character, motion: Motion) -> float:
+    """max |Φ_sim − Φ_library| over every frame: pose and velocity put into MjData, ``mj_forward``,
+    Φ from the simulator's bodies, against Φ of the same frame from the motion library."""
+    qpos, qvel = motion.qpos_qvel_at(motion.times)
+    phi_lib = amp_features(character, motion.state_at(character, motion.times))
+    m = character.model
+    datas = []
+    for q, v in zip(qpos, qvel):
+        d = mujoco.MjData(m)
+        d.qpos[:] = q
+        d.qvel[:] = v
+        mujoco.mj_forward(m, d)
+        datas.append(d)
+    phi_sim = amp_features(character, state_from_mjdata(character, datas))
+    return float(np.abs(phi_sim.astype(np.float64) - phi_lib).max())
