@@ -28,6 +28,7 @@
   </visual>
 
   <asset>
+    <texture name="sky" type="skybox" builtin="gradient" rgb1="0.55 0.7 0.85" rgb2="0.1 0.12 0.16" width="256" height="1536"/>
     <texture name="grid" type="2d" builtin="checker" rgb1="0.32 0.34 0.38" rgb2="0.22 0.24 0.28"
              width="512" height="512"/>
     <material name="grid" texture="grid" texrepeat="1 1" texuniform="true" reflectance="0.1"/>

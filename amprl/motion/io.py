@@ -108,7 +108,8 @@ def load_npz(path: Path, character: Character) -> Motion:
     if (norms < 1e-6).any():
         raise MotionFormatError(path, "root quaternion has zero length", frame=int(np.argmin(norms)), field="qpos")
     qpos = qpos.copy()
-    qpos[:, 3:7] /= norms[:, None]
+    off = np.abs(norms - 1.0) > 1e-12  # leave unit quaternions bit-exact
+    qpos[off, 3:7] /= norms[off, None]
     return Motion(name=name, times=times, qpos=qpos, qvel=qvel, loop=loop, source=source, character=character.spec.name)
 
 

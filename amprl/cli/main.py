@@ -1,0 +1,32 @@
+"""The ``amprl`` command: thin wiring from flags to the library. Errors print one line, no traceback."""
+
+from __future__ import annotations
+
+import os
+import sys
+
+os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering by default; must precede `import mujoco`
+
+import typer  # noqa: E402
+
+from amprl.cli import motions  # noqa: E402
+from amprl.errors import AmprlError  # noqa: E402
+
+app = typer.Typer(
+    help="amprl: train MuJoCo characters with Adversarial Motion Priors (Peng et al. 2021).",
+    no_args_is_help=True,
+    pretty_exceptions_enable=False,
+)
+app.add_typer(motions.app, name="motions")
+
+
+def main() -> None:
+    try:
+        app()
+    except AmprlError as e:
+        print(f"error: {e}", file=sys.stderr)
+        sys.exit(2)
+
+
+if __name__ == "__main__":
+    main()

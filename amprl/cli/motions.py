@@ -1,0 +1,131 @@
+"""``amprl motions ...``: look at, convert, fetch and render motion clips."""
+
+from __future__ import annotations
+
+import json
+import sys
+from pathlib import Path
+
+import typer
+from rich.console import Console
+from rich.table import Table
+
+from amprl.errors import AmprlError
+
+app = typer.Typer(help="Inspect, convert, download and render motion clips.", no_args_is_help=True)
+
+
+def inspect_report(spec: str) -> dict:
+    """The numbers ``inspect`` prints for one clip (the keys of ``--json``)."""
+    from amprl.character import load_character
+    from amprl.motion import quality
+    from amprl.motion.sources import load_spec
+
+    c = load_character()
+    m = load_spec(spec, c)
+    return {
+        "frames": m.num_frames,
+        "fps": round(m.fps, 4),
+        "duration_s": round(m.length, 6),
+        "loop": m.loop,
+        "joint_limit_violations_deg": quality.joint_limit_violations_deg(c, m),
+        "min_foot_height_m": round(quality.min_foot_height(c, m), 6),
+        "max_replay_feature_error": quality.replay_feature_error(c, m),
+    }
+
+
+@app.command()
+def inspect(
+    files: list[str] = typer.Argument(..., help="Motion files, folders, or names (builtin:walk, deepmimic:walk)."),
+    as_json: bool = typer.Option(False, "--json", help="One JSON object per file, one per line, in argument order."),
+):
+    """Frames, fps, duration, loop mode, joint-limit violations, lowest foot and Φ replay parity."""
+    from amprl.motion.sources import expand_specs
+
+    failed = 0
+    rows = []
+    for spec in expand_specs(files):
+        try:
+            rep = inspect_report(spec)
+        except AmprlError as e:
+            failed += 1
+            print(f"error: {e}", file=sys.stderr, flush=True)
+            continue
+        if as_json:
+            print(json.dumps(rep), flush=True)
+        else:
+            rows.append((spec, rep))
+    if rows:
+        t = Table(title="motion clips")
+        for col in ("file", "frames", "fps", "duration (s)", "loop", "worst limit violation", "min foot (m)", "replay Φ error"):
+            t.add_column(col)
+        for spec, r in rows:
+            v = r["joint_limit_violations_deg"]
+            worst = max(v.items(), key=lambda kv: kv[1]) if v else None
+            t.add_row(
+                Path(spec).name if Path(spec).exists() else spec, str(r["frames"]), f"{r['fps']:.2f}", f"{r['duration_s']:.3f}",
+                r["loop"], f"{worst[0]} {worst[1]:.1f}°" if worst else "none", f"{r['min_foot_height_m']:+.4f}",
+                f"{r['max_replay_feature_error']:.2e}",
+            )
+        Console().print(t)
+    if failed:
+        raise typer.Exit(1)
+
+
+@app.command()
+def convert(
+    src: str = typer.Argument(..., help="Input clip: any supported format (.txt/.json DeepMimic, .npy poselib, .npz) or a name."),
+    dst: Path = typer.Argument(..., help="Output .npz path (amprl motion format v1)."),
+    fps: float = typer.Option(0.0, help="Resample to this uniform frame rate first (0 = keep the source frames)."),
+):
+    """Convert a clip to our .npz format (plain arrays, no pickle)."""
+    from amprl.character import load_character
+    from amprl.motion.io import save_npz
+    from amprl.motion.sources import load_spec
+
+    c = load_character()
+    m = load_spec(src, c)
+    if fps < 0:
+        raise AmprlError(f"--fps must be >= 0, got {fps}")
+    if fps > 0:
+        m = m.resampled(fps)
+    out = save_npz(m, dst, c)
+    print(f"wrote {out} ({m.num_frames} frames, {m.length:.3f} s, loop={m.loop})")
+
+
+@app.command()
+def download(
+    source: str = typer.Argument(..., help="Where from: 'deepmimic' (xbpeng/DeepMimic at a pinned commit)."),
+    clips: str = typer.Option("", help="Comma-separated clip names (default: all: walk,run,jog,spinkick,backflip,roll)."),
+):
+    """Fetch clips, verify their pinned sha256, keep them in $AMPRL_CACHE (default ~/.cache/amprl).
+
+    $AMPRL_MIRROR overrides the upstream base URL (the folder holding motions/)."""
+    from amprl.motion.download import SOURCES, download_deepmimic
+
+    if source not in SOURCES:
+        raise AmprlError(f"unknown source '{source}'; known: {', '.join(SOURCES)}")
+    names = [c.strip() for c in clips.split(",") if c.strip()] or None
+    paths = download_deepmimic(names)
+    print(f"{len(paths)} clip(s) in {paths[0].parent}")
+
+
+@app.command()
+def render(
+    file: str = typer.Argument(..., help="Clip to play (file or name)."),
+    out: Path = typer.Option(..., "-o", "--out", help="Output video (.mp4)."),
+    fps: float = typer.Option(30.0, help="Video frame rate."),
+    width: int = typer.Option(640, help="Video width in pixels."),
+    height: int = typer.Option(360, help="Video height in pixels."),
+    cycles: int = typer.Option(2, help="How many times to play a looping clip."),
+    still: Path = typer.Option(None, help="Also save the middle frame as a PNG here."),
+):
+    """Kinematic playback video with MuJoCo's offscreen renderer (MUJOCO_GL=egl by default)."""
+    from amprl.character import load_character
+    from amprl.motion.sources import load_spec
+    from amprl.render import render_motion
+
+    c = load_character()
+    m = load_spec(file, c)
+    path = render_motion(c, m, out, fps=fps, width=width, height=height, cycles=max(1, cycles), still=still)
+    print(f"wrote {path}" + (f" and {still}" if still else ""), file=sys.stdout)
