@@ -36,25 +36,19 @@ def amp_feature_dim(character: Character) -> int:
     return 1 + 6 + 3 + 3 + 6 * s + h + d + 3 * k
 
 
-def heading_quat_inv(root_quat: np.ndarray) -> np.ndarray:
-    """Inverse of the rotation about z by the root's heading, ``[..., 4]``."""
-    return rot.about_z(-rot.heading_angle(root_quat))
-
-
 def amp_features(character: Character, state: KinematicState) -> np.ndarray:
     """Φ(s) for a batch of states: ``[..., amp_feature_dim]`` float32."""
-    inv_h = heading_quat_inv(state.root_quat)
-    local_root = rot.mul(inv_h, state.root_quat)
-    root_rot = rot.quat_tan_norm(local_root)
-    vel = rot.rotate(inv_h, state.root_vel)
-    ang_vel = rot.rotate(inv_h, state.root_ang_vel)
+    c, s = rot.heading_cos_sin(state.root_quat)
+    c1, s1 = c[..., None], s[..., None]
     sph = rot.matrix_tan_norm(rot.euler_xyz_to_matrix(state.dof_pos[..., character.spherical_dofs]))
-    sph = sph.reshape(sph.shape[:-2] + (-1,))
-    hinge = state.dof_pos[..., character.hinge_dofs]
-    rel = state.key_pos - state.root_pos[..., None, :]
-    key = rot.rotate(inv_h[..., None, :], rel).reshape(rel.shape[:-2] + (-1,))
-    out = np.concatenate(
-        [state.root_pos[..., 2:3], root_rot, vel, ang_vel, sph, hinge, state.dof_vel, key],
-        axis=-1,
+    parts = (
+        state.root_pos[..., 2:3],
+        rot.quat_tan_norm_unyaw(state.root_quat, c, s),  # root rotation with heading removed
+        rot.unyaw(c, s, state.root_vel),
+        rot.unyaw(c, s, state.root_ang_vel),
+        sph.reshape(sph.shape[:-2] + (-1,)),
+        state.dof_pos[..., character.hinge_dofs],
+        state.dof_vel,
+        rot.unyaw(c1, s1, state.key_pos - state.root_pos[..., None, :]).reshape(state.key_pos.shape[:-2] + (-1,)),
     )
-    return out.astype(np.float32)
+    return np.concatenate(parts, axis=-1).astype(np.float32)

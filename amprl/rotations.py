@@ -19,27 +19,35 @@ def conj(q: np.ndarray) -> np.ndarray:
     return q * np.array([1.0, -1.0, -1.0, -1.0], dtype=q.dtype)
 
 
+def cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """a × b over the last axis (np.cross has ~10× the per-call overhead for small batches)."""
+    a0, a1, a2 = a[..., 0], a[..., 1], a[..., 2]
+    b0, b1, b2 = b[..., 0], b[..., 1], b[..., 2]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape), dtype=np.result_type(a, b))
+    out[..., 0] = a1 * b2 - a2 * b1
+    out[..., 1] = a2 * b0 - a0 * b2
+    out[..., 2] = a0 * b1 - a1 * b0
+    return out
+
+
 def mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Hamilton product a ⊗ b (apply b first, then a)."""
-    aw, ax, ay, az = np.moveaxis(a, -1, 0)
-    bw, bx, by, bz = np.moveaxis(b, -1, 0)
-    return np.stack(
-        [
-            aw * bw - ax * bx - ay * by - az * bz,
-            aw * bx + ax * bw + ay * bz - az * by,
-            aw * by - ax * bz + ay * bw + az * bx,
-            aw * bz + ax * by - ay * bx + az * bw,
-        ],
-        axis=-1,
-    )
+    aw, ax, ay, az = a[..., 0], a[..., 1], a[..., 2], a[..., 3]
+    bw, bx, by, bz = b[..., 0], b[..., 1], b[..., 2], b[..., 3]
+    out = np.empty(np.broadcast_shapes(a.shape, b.shape), dtype=np.result_type(a, b))
+    out[..., 0] = aw * bw - ax * bx - ay * by - az * bz
+    out[..., 1] = aw * bx + ax * bw + ay * bz - az * by
+    out[..., 2] = aw * by - ax * bz + ay * bw + az * bx
+    out[..., 3] = aw * bz + ax * by - ay * bx + az * bw
+    return out
 
 
 def rotate(q: np.ndarray, v: np.ndarray) -> np.ndarray:
     """Rotate vectors v by unit quaternions q."""
     w = q[..., :1]
     u = q[..., 1:]
-    t = 2.0 * np.cross(u, v)
-    return v + w * t + np.cross(u, t)
+    t = 2.0 * cross(u, v)
+    return v + w * t + cross(u, t)
 
 
 def rotate_inv(q: np.ndarray, v: np.ndarray) -> np.ndarray:
@@ -48,16 +56,18 @@ def rotate_inv(q: np.ndarray, v: np.ndarray) -> np.ndarray:
 
 
 def to_matrix(q: np.ndarray) -> np.ndarray:
-    w, x, y, z = np.moveaxis(q, -1, 0)
-    m = np.stack(
-        [
-            1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-            2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-            2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y),
-        ],
-        axis=-1,
-    )
-    return m.reshape(q.shape[:-1] + (3, 3))
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    m = np.empty(q.shape[:-1] + (3, 3), dtype=q.dtype)
+    m[..., 0, 0] = 1 - 2 * (y * y + z * z)
+    m[..., 0, 1] = 2 * (x * y - w * z)
+    m[..., 0, 2] = 2 * (x * z + w * y)
+    m[..., 1, 0] = 2 * (x * y + w * z)
+    m[..., 1, 1] = 1 - 2 * (x * x + z * z)
+    m[..., 1, 2] = 2 * (y * z - w * x)
+    m[..., 2, 0] = 2 * (x * z - w * y)
+    m[..., 2, 1] = 2 * (y * z + w * x)
+    m[..., 2, 2] = 1 - 2 * (x * x + y * y)
+    return m
 
 
 def from_axis_angle(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
@@ -74,7 +84,7 @@ def about_z(angle: np.ndarray) -> np.ndarray:
 
 def heading_angle(q: np.ndarray) -> np.ndarray:
     """Yaw of the body's +x axis projected on the ground plane (z up), radians."""
-    w, x, y, z = np.moveaxis(q, -1, 0)
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
     fx = 1 - 2 * (y * y + z * z)
     fy = 2 * (x * y + w * z)
     return np.arctan2(fy, fx)
@@ -107,17 +117,39 @@ def slerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 def euler_xyz_to_matrix(angles: np.ndarray) -> np.ndarray:
     """R = Rx(a)·Ry(b)·Rz(c) for intrinsic x-y-z angles ``[..., 3]`` (MuJoCo's three hinges)."""
-    a, b, c = np.moveaxis(angles, -1, 0)
-    ca, sa, cb, sb, cc, sc = np.cos(a), np.sin(a), np.cos(b), np.sin(b), np.cos(c), np.sin(c)
-    m = np.stack(
-        [
-            cb * cc, -cb * sc, sb,
-            ca * sc + sa * sb * cc, ca * cc - sa * sb * sc, -sa * cb,
-            sa * sc - ca * sb * cc, sa * cc + ca * sb * sc, ca * cb,
-        ],
-        axis=-1,
-    )
-    return m.reshape(angles.shape[:-1] + (3, 3))
+    c_, s_ = np.cos(angles), np.sin(angles)
+    ca, cb, cc = c_[..., 0], c_[..., 1], c_[..., 2]
+    sa, sb, sc = s_[..., 0], s_[..., 1], s_[..., 2]
+    m = np.empty(angles.shape[:-1] + (3, 3), dtype=angles.dtype)
+    m[..., 0, 0] = cb * cc
+    m[..., 0, 1] = -cb * sc
+    m[..., 0, 2] = sb
+    m[..., 1, 0] = ca * sc + sa * sb * cc
+    m[..., 1, 1] = ca * cc - sa * sb * sc
+    m[..., 1, 2] = -sa * cb
+    m[..., 2, 0] = sa * sc - ca * sb * cc
+    m[..., 2, 1] = sa * cc + ca * sb * sc
+    m[..., 2, 2] = ca * cb
+    return m
+
+
+def axis_angle_to_matrix(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    """Rodrigues: unit axes ``[..., 3]`` (broadcast) and angles ``[...]`` → ``[..., 3, 3]``."""
+    axis = np.broadcast_to(axis, np.shape(angle) + (3,))
+    x, y, z = axis[..., 0], axis[..., 1], axis[..., 2]
+    c, s = np.cos(angle), np.sin(angle)
+    t = 1 - c
+    m = np.empty(np.shape(angle) + (3, 3))
+    m[..., 0, 0] = c + x * x * t
+    m[..., 0, 1] = x * y * t - z * s
+    m[..., 0, 2] = x * z * t + y * s
+    m[..., 1, 0] = y * x * t + z * s
+    m[..., 1, 1] = c + y * y * t
+    m[..., 1, 2] = y * z * t - x * s
+    m[..., 2, 0] = z * x * t - y * s
+    m[..., 2, 1] = z * y * t + x * s
+    m[..., 2, 2] = c + z * z * t
+    return m
 
 
 def matrix_tan_norm(m: np.ndarray) -> np.ndarray:
@@ -127,3 +159,41 @@ def matrix_tan_norm(m: np.ndarray) -> np.ndarray:
 
 def quat_tan_norm(q: np.ndarray) -> np.ndarray:
     return matrix_tan_norm(to_matrix(q))
+
+
+def heading_cos_sin(q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """cos and sin of the heading (yaw of the projected +x axis) of ``[..., 4]`` quaternions.
+
+    A body pointing straight up or down has no heading; it is taken as 0 there."""
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    fx = 1 - 2 * (y * y + z * z)
+    fy = 2 * (x * y + w * z)
+    norm = np.sqrt(fx * fx + fy * fy)
+    flat = norm < 1e-9
+    norm = np.where(flat, 1.0, norm)
+    return np.where(flat, 1.0, fx / norm), np.where(flat, 0.0, fy / norm)
+
+
+def unyaw(c: np.ndarray, s: np.ndarray, v: np.ndarray) -> np.ndarray:
+    """Rotate vectors ``[..., 3]`` by minus the heading whose cos/sin are ``c, s`` (broadcast ``[...]``):
+    world → heading frame. A 2-D rotation, far cheaper than a quaternion rotate."""
+    out = np.empty(np.broadcast_shapes(v.shape, np.shape(c) + (1,)), dtype=np.result_type(v, c))
+    out[..., 0] = c * v[..., 0] + s * v[..., 1]
+    out[..., 1] = -s * v[..., 0] + c * v[..., 1]
+    out[..., 2] = v[..., 2]
+    return out
+
+
+def quat_tan_norm_unyaw(q: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """6-D tangent-normal of rotations ``q`` seen from the heading frame (c, s): ``[..., 6]``."""
+    w, x, y, z = q[..., 0], q[..., 1], q[..., 2], q[..., 3]
+    tx, ty, tz = 1 - 2 * (y * y + z * z), 2 * (x * y + w * z), 2 * (x * z - w * y)
+    nx, ny, nz = 2 * (x * z + w * y), 2 * (y * z - w * x), 1 - 2 * (x * x + y * y)
+    out = np.empty(q.shape[:-1] + (6,), dtype=q.dtype)
+    out[..., 0] = c * tx + s * ty
+    out[..., 1] = -s * tx + c * ty
+    out[..., 2] = tz
+    out[..., 3] = c * nx + s * ny
+    out[..., 4] = -s * nx + c * ny
+    out[..., 5] = nz
+    return out

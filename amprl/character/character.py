@@ -130,7 +130,15 @@ class Character:
         # Forward kinematics tables (bodies 1..nbody-1, parents before children).
         self._parent = m.body_parentid.copy()
         self._body_pos = m.body_pos.copy()
-        self._body_quat = m.body_quat.copy()
+        self._body_rot = rot.to_matrix(m.body_quat.copy())  # [nbody, 3, 3]
+        self._sph_body = self.dof_body[self.spherical_dofs[:, 0]]
+        self._hinge_body = self.dof_body[self.hinge_dofs]
+        geoms = np.flatnonzero(m.geom_bodyid > 0)
+        self._geom_body = m.geom_bodyid[geoms]
+        self._geom_pos = m.geom_pos[geoms].copy()
+        self._geom_mat = rot.to_matrix(m.geom_quat[geoms].copy())
+        self._geom_size = m.geom_size[geoms].copy()
+        self._geom_type = m.geom_type[geoms].copy()
 
     def _body_ids(self, names) -> np.ndarray:
         ids = []
@@ -156,24 +164,28 @@ class Character:
         """World position and orientation of every body (world body included at index 0).
 
         root_pos ``[..., 3]``, root_quat ``[..., 4]`` (w, x, y, z), dof_pos ``[..., num_dof]`` →
-        ``(xpos [..., nbody, 3], xquat [..., nbody, 4])``, equal to MuJoCo's ``mj_kinematics``.
-        """
+        ``(xpos [..., nbody, 3], xmat [..., nbody, 3, 3])``, equal to MuJoCo's ``mj_kinematics``.
+        Vectorised: one closed-form rotation per joint for the whole batch, then one matrix
+        product per body down the tree."""
         batch = np.shape(root_pos)[:-1]
         nb = self.model.nbody
+        dof_pos = np.asarray(dof_pos, dtype=np.float64)
+        local = np.empty(batch + (nb, 3, 3))
+        local[..., :, :, :] = self._body_rot  # fixed body frames (identity for the humanoid)
+        sph = rot.euler_xyz_to_matrix(dof_pos[..., self.spherical_dofs])  # [..., S, 3, 3]
+        hin = rot.axis_angle_to_matrix(self.dof_axis[self.hinge_dofs], dof_pos[..., self.hinge_dofs])
+        local[..., self._sph_body, :, :] = self._body_rot[self._sph_body] @ sph
+        local[..., self._hinge_body, :, :] = self._body_rot[self._hinge_body] @ hin
         xpos = np.zeros(batch + (nb, 3))
-        xquat = np.zeros(batch + (nb, 4))
-        xquat[..., 0, 0] = 1.0
+        xmat = np.empty(batch + (nb, 3, 3))
+        xmat[..., 0, :, :] = np.eye(3)
         xpos[..., 1, :] = root_pos
-        xquat[..., 1, :] = rot.normalize(np.asarray(root_quat, dtype=np.float64))
-        dof_quat = rot.from_axis_angle(self.dof_axis, np.asarray(dof_pos, dtype=np.float64))  # [..., D, 4]
+        xmat[..., 1, :, :] = rot.to_matrix(rot.normalize(np.asarray(root_quat, dtype=np.float64)))
         for b in range(2, nb):
             p = self._parent[b]
-            xpos[..., b, :] = xpos[..., p, :] + rot.rotate(xquat[..., p, :], self._body_pos[b])
-            q = rot.mul(xquat[..., p, :], np.broadcast_to(self._body_quat[b], batch + (4,)))
-            for d in np.flatnonzero(self.dof_body == b):
-                q = rot.mul(q, dof_quat[..., d, :])
-            xquat[..., b, :] = q
-        return xpos, xquat
+            xpos[..., b, :] = xpos[..., p, :] + xmat[..., p, :, :] @ self._body_pos[b]
+            xmat[..., b, :, :] = xmat[..., p, :, :] @ local[..., b, :, :]
+        return xpos, xmat
 
     def neutral_qpos(self) -> np.ndarray:
         """Standing pose: all DoFs at 0 (clamped into range), feet on the floor."""
@@ -191,34 +203,25 @@ class Character:
         return self.geom_lowest_z(qpos, bodies).min(axis=-1)
 
     def geom_lowest_z(self, qpos: np.ndarray, bodies) -> np.ndarray:
-        """Per body in ``bodies``: the lowest z of its geoms, for each pose → ``[T, len(bodies)]``."""
-        m = self.model
-        d = mujoco.MjData(m)
-        qpos = np.atleast_2d(qpos)
-        out = np.full((len(qpos), len(bodies)), np.inf)
-        geoms = [np.flatnonzero(m.geom_bodyid == b) for b in bodies]
-        for t, q in enumerate(qpos):
-            d.qpos[:] = q
-            mujoco.mj_kinematics(m, d)
-            for i, gs in enumerate(geoms):
-                for g in gs:
-                    out[t, i] = min(out[t, i], _geom_lowest_z(m, d, g))
-        return out
+        """Per body in ``bodies``: the lowest z of its geoms, for each pose ``[T, nq]`` → ``[T, len(bodies)]``."""
+        low = self.geoms_lowest_z(np.atleast_2d(qpos))  # [T, G]
+        return np.stack([low[:, self._geom_body == b].min(axis=1) for b in bodies], axis=1)
 
-
-def _geom_lowest_z(m, d, g) -> float:
-    size = m.geom_size[g]
-    pos = d.geom_xpos[g]
-    mat = d.geom_xmat[g].reshape(3, 3)
-    gtype = m.geom_type[g]
-    if gtype == mujoco.mjtGeom.mjGEOM_SPHERE:
-        return float(pos[2] - size[0])
-    if gtype == mujoco.mjtGeom.mjGEOM_CAPSULE:
-        half = abs(mat[2, 2]) * size[1]
-        return float(pos[2] - half - size[0])
-    if gtype == mujoco.mjtGeom.mjGEOM_BOX:
-        return float(pos[2] - np.abs(mat[2, :]) @ size[:3])
-    return float(pos[2])
+    def geoms_lowest_z(self, qpos: np.ndarray) -> np.ndarray:
+        """Lowest world z of every character geom for poses ``[..., nq]`` → ``[..., G]`` (vectorised FK;
+        boxes by their corners, spheres and capsules by radius, other shapes by their centre)."""
+        xpos, xmat = self.forward_kinematics(qpos[..., 0:3], qpos[..., 3:7], qpos[..., 7 : 7 + self.num_dof])
+        b = self._geom_body
+        gz = xpos[..., b, 2] + np.einsum("...gj,gj->...g", xmat[..., b, 2, :], self._geom_pos)
+        zrow = np.einsum("...gj,gjk->...gk", xmat[..., b, 2, :], self._geom_mat)  # world-z row of each geom frame
+        size = self._geom_size
+        t = self._geom_type
+        low = gz.copy()
+        sphere, capsule, box = t == mujoco.mjtGeom.mjGEOM_SPHERE, t == mujoco.mjtGeom.mjGEOM_CAPSULE, t == mujoco.mjtGeom.mjGEOM_BOX
+        low[..., sphere] -= size[sphere, 0]
+        low[..., capsule] -= np.abs(zrow[..., capsule, 2]) * size[capsule, 1] + size[capsule, 0]
+        low[..., box] -= np.einsum("...gi,gi->...g", np.abs(zrow[..., box, :]), size[box])
+        return low
 
 
 @functools.lru_cache(maxsize=None)

@@ -9,12 +9,13 @@
   joint's rotation is R = Rx(a) Ry(b) Rz(c) (intrinsic x-y-z Euler angles). Knees and elbows are one
   hinge about +y. Every joint has a `position` actuator: its ctrl is the PD target angle (rad), kp/kv
   are DeepMimic's Kp/Kd, and the torque is clipped to DeepMimic's TorqueLim by forcerange.
-  The integrator is implicitfast, which treats the actuator damping implicitly (stable at 120 Hz).
+  The timestep is 1/240 s with the implicitfast integrator (actuator damping implicit). At 1/120 s the
+  stiff PD gains made random-action rollouts blow up (mjWARN_BADQACC) a few times per 10k steps.
   Character geoms collide with the world (conaffinity 1) but not with each other.
 -->
 <mujoco model="amprl_humanoid">
   <compiler angle="degree" autolimits="true"/>
-  <option timestep="0.008333333333333333" integrator="implicitfast"/>
+  <option timestep="0.004166666666666667" integrator="implicitfast"/>
 
   <default>
     <joint type="hinge" damping="0" stiffness="0" limited="true" armature="0.02"/>

@@ -65,12 +65,12 @@ def test_forward_kinematics_equals_mujoco(character):
     qpos[:, :3] = rng.normal(size=(20, 3))
     qpos[:, 3:7] = rot.normalize(rng.normal(size=(20, 4)))
     qpos[:, 7:] = rng.uniform(-3, 3, size=(20, character.num_dof))
-    xpos, xquat = character.forward_kinematics(qpos[:, :3], qpos[:, 3:7], qpos[:, 7:])
+    xpos, xmat = character.forward_kinematics(qpos[:, :3], qpos[:, 3:7], qpos[:, 7:])
     for t in range(20):
         d.qpos[:] = qpos[t]
         mujoco.mj_kinematics(m, d)
         np.testing.assert_allclose(xpos[t], d.xpos, atol=1e-12)
-        np.testing.assert_allclose(np.abs(np.sum(xquat[t] * d.xquat, -1)), 1.0, atol=1e-12)
+        np.testing.assert_allclose(xmat[t].reshape(-1, 9), d.xmat, atol=1e-12)
 
 
 def test_stands_still_for_2s_held_by_pd_targets(character):

@@ -1,0 +1,1 @@
+"""The batched MuJoCo character environment and its Gymnasium wrappers."""

@@ -1,0 +1,310 @@
+"""CharacterEnv: N characters in one process (one MjModel, one MjData each), stepped together.
+
+Per control step (30 Hz) each env runs ``sim_substeps`` physics steps of the model's timestep
+(1/240 s: 8 substeps), as ``mj_step2`` then ``mj_step1``, so that after the last substep the
+kinematics, contacts and body velocities in MjData belong to the *current* state (a plain
+``mj_step`` leaves them one substep stale) at the cost of no extra physics work. The per-env
+Python work is only: set ``ctrl``, step, copy a few arrays. Observations, Φ, rewards and
+termination are numpy over all envs.
+
+Actions are PD targets, one per DoF, normalised: ``a ∈ [-1, 1]`` maps linearly onto the joint's
+range, ``target = mid + a · half_range`` (``a = 0`` is the middle of the range). Values outside
+[-1, 1] are clipped; NaN actions raise (or become 0 with ``action_nan: zero``).
+
+Episodes end by **termination** (a non-foot body touched the ground after the grace period, or
+the simulator became unstable) or by **truncation** (time limit); the flags are separate, and
+``info["final_obs"]`` holds the last observation of every env that ended, for bootstrapping.
+Ended envs are reset at once (reference state initialisation) and their new observation returned.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from amprl import rotations as rot
+from amprl.character import Character, load_character
+from amprl.config import EnvConfig, TaskConfig
+from amprl.env.observations import body_linear_velocity, body_obs_dim, policy_body_obs
+from amprl.errors import AmprlError, ConfigError
+from amprl.features import amp_feature_dim, amp_features
+from amprl.motion.library import MotionLibrary
+from amprl.state import KinematicState
+from amprl.tasks import make_task
+
+RESET_MAX_PENETRATION = 0.01  # m: a reference pose deeper in the floor than this is lifted out
+
+
+class CharacterEnv:
+    def __init__(self, cfg: EnvConfig, task_cfg: TaskConfig, motion_lib: MotionLibrary, seed: int = 0,
+                 character: Character | None = None):
+        self.cfg = cfg
+        self.character = character or load_character()
+        if motion_lib.character.spec.name != self.character.spec.name:
+            raise AmprlError(f"motion library is for '{motion_lib.character.spec.name}', env for '{self.character.spec.name}'")
+        self.motion_lib = motion_lib
+        self.task = make_task(task_cfg)
+        self.rng = np.random.default_rng(seed)
+        self.num_envs = cfg.num_envs
+        c = self.character
+
+        spec = mujoco.MjSpec.from_file(str(c.xml_path))
+        self.task.build(spec)
+        self.model = spec.compile()
+        m = self.model
+        self.num_bodies = c.model.nbody - 1
+        for b in range(1, c.model.nbody):
+            if m.body(b).name != c.model.body(b).name:
+                raise AmprlError("task objects must be added after the character's bodies")
+        self.dt = m.opt.timestep * cfg.sim_substeps
+        if abs(self.dt * cfg.control_hz - 1.0) > 1e-6:
+            raise ConfigError(
+                f"sim_substeps × timestep = {self.dt:.6f} s does not match control_hz {cfg.control_hz} "
+                f"(timestep {m.opt.timestep:.6f} s); pick sim_substeps = {1 / (cfg.control_hz * m.opt.timestep):.3f}"
+            )
+        self.datas = [mujoco.MjData(m) for _ in range(self.num_envs)]
+
+        # Action mapping (per DoF), and DoF → actuator order for ctrl.
+        self.action_dim = c.num_dof
+        self.action_mid = 0.5 * (c.dof_low + c.dof_high)
+        self.action_half = 0.5 * (c.dof_high - c.dof_low)
+        self._ctrl_order = c.actuator_dof  # ctrl[a] = target[actuator_dof[a]]
+
+        # Early termination: character geoms of the fall bodies touching a ground geom.
+        fall_names = cfg.fall_contact_bodies
+        if fall_names is None:
+            fall_ids = [b for b in range(1, c.model.nbody) if b not in set(c.contact_body_ids.tolist())]
+        else:
+            fall_ids = c._body_ids(fall_names).tolist()
+        fall_geom = np.isin(m.geom_bodyid, fall_ids)
+        ground_geom = np.zeros(m.ngeom, dtype=bool)
+        ground_geom[self.task.ground_geoms(m)] = True
+        # fall_pair[g1, g2]: a contact between these two geoms is a fall (either order)
+        self.fall_pair = (fall_geom[:, None] & ground_geom[None, :]) | (ground_geom[:, None] & fall_geom[None, :])
+        self.char_geoms = np.flatnonzero((m.geom_bodyid >= 1) & (m.geom_bodyid < c.model.nbody))
+        self._body_mass = m.body_mass[1 : c.model.nbody].copy()
+        self._body_ipos = m.body_ipos[1 : c.model.nbody].copy()
+        self._pool: tuple | None = None
+        self._pool_next = 0
+        self._neutral = c.neutral_qpos()
+
+        # State buffers, refreshed from MjData after every step / reset.
+        n, nb = self.num_envs, self.num_bodies
+        self.qpos = np.zeros((n, m.nq))
+        self.qvel = np.zeros((n, m.nv))
+        self.xpos = np.zeros((n, nb, 3))
+        self.xquat = np.zeros((n, nb, 4))
+        self.cvel = np.zeros((n, nb, 6))
+        self.fallen = np.zeros(n, dtype=bool)
+        self.unstable = np.zeros(n, dtype=bool)
+        self.sim_time = np.zeros(n)
+        self.episode_step = np.zeros(n, dtype=np.int64)
+        self.episode_task_return = np.zeros(n)
+        self.amp_dim = amp_feature_dim(c)
+        self.amp_hist = np.zeros((n, cfg.num_amp_obs_steps, self.amp_dim), dtype=np.float32)
+        self.task.bind(self)
+        self.obs_dim = body_obs_dim(nb) + self.task.goal_dim
+        self._all_ids = np.arange(self.num_envs)
+        self.amp_obs_dim = cfg.num_amp_obs_steps * self.amp_dim
+
+    # ------------------------------------------------------------------------------- state I/O
+    def _read(self, ids) -> None:
+        """Copy the state of envs ``ids`` out of MjData and update their fall / stability flags."""
+        nb1 = self.num_bodies + 1
+        contacts, counts = [], np.zeros(len(ids), dtype=np.int64)
+        for k, i in enumerate(ids):
+            d = self.datas[i]
+            self.qpos[i] = d.qpos
+            self.qvel[i] = d.qvel
+            self.xpos[i] = d.xpos[1:nb1]
+            self.xquat[i] = d.xquat[1:nb1]
+            self.cvel[i] = d.cvel[1:nb1]
+            if d.ncon:
+                contacts.append(d.contact.geom)
+                counts[k] = d.ncon
+            # MuJoCo resets an MjData whose accelerations blow up (mjWARN_BADQACC), time included.
+            if d.time < self.sim_time[i]:
+                self.unstable[i] = True
+            self.sim_time[i] = d.time
+        ids = np.asarray(ids)
+        self.fallen[ids] = False
+        if contacts:
+            g = np.concatenate(contacts)
+            hit = self.fall_pair[g[:, 0], g[:, 1]]
+            self.fallen[np.repeat(ids, counts)[hit]] = True
+
+    @property
+    def xipos(self) -> np.ndarray:
+        """Body centres of mass ``[N, B, 3]`` (from body frames: no extra copy out of MjData)."""
+        return self.xpos + rot.rotate(self.xquat, self._body_ipos)
+
+    def _mass_mean(self, x: np.ndarray) -> np.ndarray:
+        return np.einsum("nbi,b->ni", x, self._body_mass) / self._body_mass.sum()
+
+    @property
+    def com(self) -> np.ndarray:
+        """Character centre of mass ``[N, 3]`` (= MuJoCo's subtree_com of the root, the point cvel refers to)."""
+        return self._mass_mean(self.xipos)
+
+    @property
+    def com_vel(self) -> np.ndarray:
+        """Centre-of-mass velocity of each character ``[N, 3]`` (instantaneous, m/s)."""
+        xipos = self.xipos
+        return self._mass_mean(body_linear_velocity(xipos, self.cvel, self._mass_mean(xipos)))
+
+    def kinematic_state(self, idx=slice(None)) -> KinematicState:
+        c = self.character
+        q, v = self.qpos[idx], self.qvel[idx]
+        root_quat = q[:, 3:7]
+        return KinematicState(
+            root_pos=q[:, 0:3], root_quat=root_quat, root_vel=v[:, 0:3],
+            root_ang_vel=rot.rotate(root_quat, v[:, 3:6]),
+            dof_pos=q[:, 7 : 7 + c.num_dof], dof_vel=v[:, 6 : 6 + c.num_dof],
+            key_pos=self.xpos[idx][:, c.key_body_ids - 1],
+        )
+
+    def amp_features(self, idx=slice(None)) -> np.ndarray:
+        return amp_features(self.character, self.kinematic_state(idx))
+
+    def observe(self, idx=slice(None)) -> np.ndarray:
+        xpos, xquat = self.xpos[idx], self.xquat[idx]
+        com = np.einsum("nbi,b->ni", xpos + rot.rotate(xquat, self._body_ipos), self._body_mass) / self._body_mass.sum()
+        body = policy_body_obs(xpos, xquat, self.cvel[idx], com)
+        goal = self.task.goal_obs(self)[idx]
+        return np.concatenate([body, goal.astype(np.float32)], axis=1)
+
+    # ------------------------------------------------------------------------------- reset
+    def reset(self, seed: int | None = None) -> tuple[np.ndarray, dict]:
+        if seed is not None:
+            self.rng = np.random.default_rng(seed)
+            self._pool = None
+        self._reset_envs(np.arange(self.num_envs))
+        return self.observe(), {"amp_obs": self.amp_hist.reshape(self.num_envs, -1).copy()}
+
+    def _refill_pool(self) -> None:
+        """Draw a batch of reference states (clip by weight, uniform time) for the coming resets.
+
+        Vectorised over the batch: state, Φ history from the motion library, and a lift of the
+        root when the reference pose is deeper than ``RESET_MAX_PENETRATION`` in the floor (a lift
+        changes only Φ's root-height slot, which is corrected, so the history stays exact)."""
+        lib, H, dt = self.motion_lib, self.cfg.num_amp_obs_steps, self.dt
+        k = max(1024, 4 * self.num_envs)
+        mids = lib.sample_motions(k, self.rng)
+        times = lib.sample_times(mids, self.rng, tail=(H - 1) * dt) + (H - 1) * dt
+        qpos, qvel = lib.qpos_qvel(mids, times)
+        hist = lib.amp_obs(mids, times - (H - 1) * dt, H, dt).reshape(k, H, self.amp_dim)
+        low = self.character.geoms_lowest_z(qpos).min(axis=1)
+        lift = np.where(low < -RESET_MAX_PENETRATION, -low, 0.0)
+        qpos[:, 2] += lift
+        hist[:, :, 0] += lift[:, None].astype(np.float32)
+        self._pool = (qpos, qvel, hist)
+        self._pool_next = 0
+
+    def _take_reset_states(self, n: int):
+        parts = []
+        while n > 0:
+            if self._pool is None or self._pool_next >= len(self._pool[0]):
+                self._refill_pool()
+            j = self._pool_next
+            take = min(n, len(self._pool[0]) - j)
+            parts.append([a[j : j + take] for a in self._pool])
+            self._pool_next += take
+            n -= take
+        return [np.concatenate(x) for x in zip(*parts)]
+
+    def _reset_envs(self, ids: np.ndarray) -> None:
+        c, cfg = self.character, self.cfg
+        n = len(ids)
+        qpos, qvel, hist = self._take_reset_states(n)
+        default = self.rng.random(n) < cfg.default_pose_prob
+        if default.any():
+            qpos[default] = self._neutral
+            qvel[default] = 0.0
+        for k, i in enumerate(ids):
+            d = self.datas[i]
+            mujoco.mj_resetData(self.model, d)
+            d.qpos[: c.nq] = qpos[k]
+            d.qvel[: c.nv] = qvel[k]
+            self.sim_time[i] = 0.0
+        self.qpos[ids, : c.nq] = qpos
+        self.qvel[ids, : c.nv] = qvel
+        self.task.reset(self, ids)
+        for i in ids:
+            mujoco.mj_forward(self.model, self.datas[i])
+        self._read(ids)
+        self.unstable[ids] = False
+        self.episode_step[ids] = 0
+        self.episode_task_return[ids] = 0.0
+        if default.any():
+            hist[default] = self.amp_features(ids[default])[:, None, :]
+        self.amp_hist[ids] = hist
+
+    def set_state(self, env_id: int, qpos: np.ndarray, qvel: np.ndarray) -> None:
+        """Put env ``env_id`` in a given character state (for tests and tools) and refresh buffers."""
+        d = self.datas[env_id]
+        d.qpos[: len(qpos)] = qpos
+        d.qvel[: len(qvel)] = qvel
+        mujoco.mj_forward(self.model, d)
+        self._read([env_id])
+        self.amp_hist[env_id] = self.amp_features([env_id])[0]
+
+    # ------------------------------------------------------------------------------- step
+    def _check_actions(self, actions) -> np.ndarray:
+        a = np.asarray(actions, dtype=np.float64)
+        if a.shape != (self.num_envs, self.action_dim):
+            raise AmprlError(f"actions must have shape [{self.num_envs}, {self.action_dim}] (num_envs, DoF), got {list(a.shape)}")
+        bad = ~np.isfinite(a)
+        if bad.any():
+            if self.cfg.action_nan == "reject":
+                envs = np.flatnonzero(bad.any(axis=1)).tolist()
+                raise AmprlError(f"actions contain NaN/inf for env(s) {envs[:10]}; the step was not taken "
+                                 "(set env.action_nan=zero to replace them by 0)")
+            a = np.where(bad, 0.0, a)
+        return np.clip(a, -1.0, 1.0)
+
+    def step(self, actions):
+        """→ ``obs [N, obs_dim], task_reward [N], terminated [N], truncated [N], info``.
+
+        ``info["amp_obs"]`` ``[N, num_amp_obs_steps·Φ]``: the transition just taken (oldest state
+        first), from before any reset; ``info["final_obs"]``: last observation of ended envs
+        (rows of the others are zeros); ``info["episodes"]``: stats of the episodes that ended."""
+        a = self._check_actions(actions)
+        targets = self.action_mid + a * self.action_half
+        ctrl = targets[:, self._ctrl_order]
+        m, sub = self.model, self.cfg.sim_substeps
+        step1, step2 = mujoco.mj_step1, mujoco.mj_step2
+        for i, d in enumerate(self.datas):
+            d.ctrl[:] = ctrl[i]
+            for _ in range(sub):
+                step2(m, d)
+                step1(m, d)
+        self._read(self._all_ids)
+        self.episode_step += 1
+        self.amp_hist[:, :-1] = self.amp_hist[:, 1:]
+        self.amp_hist[:, -1] = self.amp_features()
+        self.task.post_step(self)
+        reward = self.task.reward(self)
+        self.episode_task_return += reward
+        cfg = self.cfg
+        terminated = self.unstable.copy()
+        if cfg.early_termination:
+            terminated |= self.fallen & (self.episode_step > cfg.termination_grace_steps)
+        truncated = (self.episode_step >= cfg.episode_steps) & ~terminated
+        obs = self.observe()
+        info = {"amp_obs": self.amp_hist.reshape(self.num_envs, -1).copy()}
+        done = np.flatnonzero(terminated | truncated)
+        if len(done):
+            final = np.zeros_like(obs)
+            final[done] = obs[done]
+            info["final_obs"] = final
+            info["episodes"] = {
+                "env_ids": done,
+                "length": self.episode_step[done].copy(),
+                "task_return": self.episode_task_return[done].copy(),
+                "normalized_task_return": self.episode_task_return[done] / cfg.episode_steps,
+                "terminated": terminated[done].copy(),
+                "unstable": self.unstable[done].copy(),
+            }
+            self._reset_envs(done)
+            obs[done] = self.observe(done)
+        return obs, reward, terminated, truncated, info

@@ -1,0 +1,75 @@
+"""The task plugin interface. A task adds its objects to the scene, samples goals, observes them in
+the character's heading frame, and scores the step. All per-step methods are vectorised over envs.
+
+Normalised task return (paper Table 1: "0 is the minimum possible return per episode, 1 the
+maximum"): every task reward is in [0, 1] per step, so an episode's normalised return is
+``Σ_t r_G,t / episode_steps`` — the time limit, not the actual length, so falling early costs.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import mujoco
+import numpy as np
+
+from amprl import rotations as rot
+from amprl.config import TaskConfig
+
+if TYPE_CHECKING:  # pragma: no cover
+    from amprl.env.env import CharacterEnv
+
+
+class Task:
+    name = "base"
+    goal_dim = 0
+    task_reward_weight = 0.5  # w_G [paper Table 4]; the env reports r_G, the learner mixes
+
+    def __init__(self, cfg: TaskConfig):
+        self.cfg = cfg
+
+    # --- scene ---------------------------------------------------------------------------------
+    def build(self, spec: mujoco.MjSpec) -> None:
+        """Add this task's bodies to the scene (after the character, so its indices stay put)."""
+
+    def bind(self, env: "CharacterEnv") -> None:
+        """Look up ids in the compiled model and allocate per-env goal arrays."""
+
+    def ground_geoms(self, model: mujoco.MjModel) -> list[int]:
+        """Geoms that count as ground for early termination (the floor; terrain adds its own)."""
+        return [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")]
+
+    # --- episode -------------------------------------------------------------------------------
+    def reset(self, env: "CharacterEnv", env_ids: np.ndarray) -> None:
+        """Sample goals (and place objects in ``env.datas[i]``) for the envs being reset."""
+
+    def post_step(self, env: "CharacterEnv") -> None:
+        """After physics and state read-out: goal timers, hit detection, …"""
+
+    def goal_obs(self, env: "CharacterEnv") -> np.ndarray:
+        return np.zeros((env.num_envs, 0), dtype=np.float32)
+
+    def reward(self, env: "CharacterEnv") -> np.ndarray:
+        return np.zeros(env.num_envs)
+
+
+def heading_frame(env: "CharacterEnv") -> tuple[np.ndarray, np.ndarray]:
+    """(inverse heading quaternion [N, 4], root position [N, 3]) of the current state."""
+    q = env.qpos[:, 3:7]
+    return rot.about_z(-rot.heading_angle(q)), env.qpos[:, 0:3]
+
+
+def to_local_xy(env: "CharacterEnv", world_xy: np.ndarray) -> np.ndarray:
+    """World points ``[N, 2]`` (on the ground plane) → heading-frame xy relative to the root."""
+    inv_h, root = heading_frame(env)
+    rel = np.concatenate([world_xy - root[:, :2], np.zeros((len(root), 1))], axis=1)
+    return rot.rotate(inv_h, rel)[:, :2]
+
+
+def resample_timer(rng: np.random.Generator, lo: int, hi: int, n: int) -> np.ndarray:
+    return rng.integers(lo, hi + 1, size=n)
+
+
+def com_velocity(env: "CharacterEnv") -> np.ndarray:
+    """Centre-of-mass velocity of the character ``[N, 3]`` (m/s)."""
+    return env.com_vel

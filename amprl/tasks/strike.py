@@ -1,0 +1,91 @@
+"""Strike (paper Eq. 18): hit a target on a stand with an end effector (default: right hand).
+
+Goal (4): the target's position relative to the root in the heading frame (3) and h_t (1 once hit).
+The target is a kinematic (mocap) body 1–``target_distance_max`` m away, 0.9–1.3 m high; it does not
+collide, the hit is geometric: the effector within ``hit_radius`` (0.2 m) of the target moving at
+≥ ``hit_speed`` (1.5 m/s) towards it. Reward:
+
+* 1 for every step from the hit on;
+* ``0.3 r_near + 0.3`` while the root is within ``near_distance`` (1.375 m, horizontal), with
+  ``r_near = 0.2 exp(−2 ‖x* − x_eff‖²) + 0.8 clip(⅔ d*·ẋ_eff, 0, 1)``, d* the horizontal unit
+  vector root→target;
+* ``0.3 r_far`` otherwise. The paper only says r_far is "similar to Eq. 12"; ours is Eq. 12 with the
+  distance measured to the near boundary, so the reward is continuous there:
+  ``r_far = 0.7 exp(−0.5 max(0, ‖x* − x_root‖ − near)²) + 0.3 exp(−max(0, 1 − d*·ẋ_com)²)``.
+"""
+
+from __future__ import annotations
+
+import mujoco
+import numpy as np
+
+from amprl import rotations as rot
+from amprl.env.observations import body_linear_velocity
+from amprl.tasks.base import Task, heading_frame
+from amprl.tasks.location import sample_in_disc
+
+
+def strike_reward(hit, root_xy, com_vel, target, eff_pos, eff_vel, near_distance, approach_speed=1.0):
+    delta = target[:, :2] - root_xy
+    dist = np.linalg.norm(delta, axis=1)
+    d_star = delta / np.maximum(dist, 1e-9)[:, None]
+    r_near = 0.2 * np.exp(-2.0 * np.sum((target - eff_pos) ** 2, axis=1)) + 0.8 * np.clip(
+        (2.0 / 3.0) * np.einsum("ni,ni->n", d_star, eff_vel[:, :2]), 0.0, 1.0)
+    along = np.einsum("ni,ni->n", d_star, com_vel[:, :2])
+    r_far = 0.7 * np.exp(-0.5 * np.maximum(0.0, dist - near_distance) ** 2) + 0.3 * np.exp(
+        -np.maximum(0.0, approach_speed - along) ** 2)
+    return np.where(hit, 1.0, np.where(dist < near_distance, 0.3 * r_near + 0.3, 0.3 * r_far))
+
+
+def is_hit(target, eff_pos, eff_vel, radius, speed):
+    delta = target - eff_pos
+    dist = np.linalg.norm(delta, axis=1)
+    toward = np.einsum("ni,ni->n", delta / np.maximum(dist, 1e-9)[:, None], eff_vel)
+    return (dist < radius) & (toward >= speed)
+
+
+class StrikeTask(Task):
+    name = "strike"
+    goal_dim = 4
+
+    def build(self, spec):
+        t = spec.worldbody.add_body(name="strike_target", mocap=True, pos=[3.0, 0.0, 1.1])
+        t.add_geom(type=mujoco.mjtGeom.mjGEOM_SPHERE, size=[0.12, 0, 0], contype=0, conaffinity=0, rgba=[0.9, 0.2, 0.2, 1])
+        t.add_geom(type=mujoco.mjtGeom.mjGEOM_CYLINDER, size=[0.03, 0.55, 0], pos=[0, 0, -0.55], contype=0,
+                   conaffinity=0, rgba=[0.5, 0.5, 0.5, 1])
+
+    def bind(self, env):
+        m = env.model
+        self.eff = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, self.cfg.strike_body) - 1  # index in env.xpos
+        if self.eff < 0:
+            from amprl.errors import ConfigError
+
+            raise ConfigError(f"strike_body '{self.cfg.strike_body}' is not a body of the character")
+        self.mocap = m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "strike_target")]
+        self.target = np.zeros((env.num_envs, 3))
+        self.hit = np.zeros(env.num_envs, dtype=bool)
+
+    def reset(self, env, ids):
+        xy = sample_in_disc(env.rng, env.qpos[ids, :2], self.cfg.target_distance_max, lo=1.0)
+        z = env.rng.uniform(0.9, 1.3, len(ids))
+        self.target[ids] = np.concatenate([xy, z[:, None]], axis=1)
+        self.hit[ids] = False
+        for k, i in enumerate(ids):
+            env.datas[i].mocap_pos[self.mocap] = self.target[i]
+
+    def effector(self, env):
+        pos = env.xpos[:, self.eff]
+        vel = body_linear_velocity(env.xpos[:, self.eff : self.eff + 1], env.cvel[:, self.eff : self.eff + 1], env.com)[:, 0]
+        return pos, vel
+
+    def post_step(self, env):
+        pos, vel = self.effector(env)
+        self.hit |= is_hit(self.target, pos, vel, self.cfg.hit_radius, self.cfg.hit_speed)
+
+    def goal_obs(self, env):
+        inv_h, root = heading_frame(env)
+        return np.concatenate([rot.rotate(inv_h, self.target - root), self.hit[:, None].astype(np.float64)], axis=1)
+
+    def reward(self, env):
+        pos, vel = self.effector(env)
+        return strike_reward(self.hit, env.qpos[:, :2], env.com_vel, self.target, pos, vel, self.cfg.near_distance)
