@@ -27,6 +27,7 @@ class EnvConfig(_Strict):
     sim_substeps: int = Field(8, ge=1, description="physics steps per control step (model timestep 1/240 s)")
     episode_steps: int = Field(300, ge=1, description="time limit in control steps (10 s) → truncation")
     default_pose_prob: float = Field(0.0, ge=0, le=1, description="reset to the standing pose instead of RSI")
+    reset_max_dof_vel: float = Field(20.0, gt=0, description="rad/s; reference hinge rates are clamped to this at reset")
     early_termination: bool = Field(True, description="end an episode when a non-foot body touches the ground")
     termination_grace_steps: int = Field(5, ge=0, description="control steps after reset without early termination")
     fall_contact_bodies: list[str] | None = Field(None, description="bodies whose ground contact ends an episode (None: all but the feet)")

@@ -14,7 +14,8 @@ range, ``target = mid + a · half_range`` (``a = 0`` is the middle of the range)
 Episodes end by **termination** (a non-foot body touched the ground after the grace period, or
 the simulator became unstable) or by **truncation** (time limit); the flags are separate, and
 ``info["final_obs"]`` holds the last observation of every env that ended, for bootstrapping.
-Ended envs are reset at once (reference state initialisation) and their new observation returned.
+Ended envs are reset at once (reference state initialisation) and their new observation returned
+(``auto_reset=False`` leaves that to the caller: ``reset_envs(ids)``).
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from amprl.env.observations import body_linear_velocity, body_obs_dim, policy_bo
 from amprl.errors import AmprlError, ConfigError
 from amprl.features import amp_feature_dim, amp_features
 from amprl.motion.library import MotionLibrary
-from amprl.state import KinematicState
+from amprl.state import KinematicState, state_from_qpos_qvel
 from amprl.tasks import make_task
 
 RESET_MAX_PENETRATION = 0.01  # m: a reference pose deeper in the floor than this is lifted out
@@ -37,8 +38,9 @@ RESET_MAX_PENETRATION = 0.01  # m: a reference pose deeper in the floor than thi
 
 class CharacterEnv:
     def __init__(self, cfg: EnvConfig, task_cfg: TaskConfig, motion_lib: MotionLibrary, seed: int = 0,
-                 character: Character | None = None):
+                 character: Character | None = None, auto_reset: bool = True):
         self.cfg = cfg
+        self.auto_reset = auto_reset
         self.character = character or load_character()
         if motion_lib.character.spec.name != self.character.spec.name:
             raise AmprlError(f"motion library is for '{motion_lib.character.spec.name}', env for '{self.character.spec.name}'")
@@ -184,19 +186,32 @@ class CharacterEnv:
     def _refill_pool(self) -> None:
         """Draw a batch of reference states (clip by weight, uniform time) for the coming resets.
 
-        Vectorised over the batch: state, Φ history from the motion library, and a lift of the
-        root when the reference pose is deeper than ``RESET_MAX_PENETRATION`` in the floor (a lift
-        changes only Φ's root-height slot, which is corrected, so the history stays exact)."""
+        Vectorised over the batch: state, Φ history from the motion library; joint angles outside
+        the character's ranges (acrobatic clips break hip limits by up to 65°) are clamped into
+        them, and hinge rates are clamped to ``reset_max_dof_vel`` (near gimbal lock an Euler-hinge
+        chain has rates of 80+ rad/s that blew up the solver in 1 of ~5k resets); and the root is
+        lifted when the pose is deeper than ``RESET_MAX_PENETRATION`` in the floor (a lift changes
+        only Φ's root-height slot, which is corrected)."""
         lib, H, dt = self.motion_lib, self.cfg.num_amp_obs_steps, self.dt
         k = max(1024, 4 * self.num_envs)
         mids = lib.sample_motions(k, self.rng)
         times = lib.sample_times(mids, self.rng, tail=(H - 1) * dt) + (H - 1) * dt
         qpos, qvel = lib.qpos_qvel(mids, times)
         hist = lib.amp_obs(mids, times - (H - 1) * dt, H, dt).reshape(k, H, self.amp_dim)
-        low = self.character.geoms_lowest_z(qpos).min(axis=1)
+        c = self.character
+        dofs = qpos[:, 7 : 7 + c.num_dof]
+        clamped = np.clip(dofs, c.dof_low, c.dof_high)
+        vel = qvel[:, 6 : 6 + c.num_dof]
+        vmax = self.cfg.reset_max_dof_vel
+        outside = np.any(clamped != dofs, axis=1) | np.any(np.abs(vel) > vmax, axis=1)
+        qpos[:, 7 : 7 + c.num_dof] = clamped
+        qvel[:, 6 : 6 + c.num_dof] = np.clip(vel, -vmax, vmax)
+        low = c.geoms_lowest_z(qpos).min(axis=1)
         lift = np.where(low < -RESET_MAX_PENETRATION, -low, 0.0)
         qpos[:, 2] += lift
         hist[:, :, 0] += lift[:, None].astype(np.float32)
+        if outside.any():  # the current state changed: its Φ comes from the clamped pose
+            hist[outside, -1] = amp_features(c, state_from_qpos_qvel(c, qpos[outside], qvel[outside]))
         self._pool = (qpos, qvel, hist)
         self._pool_next = 0
 
@@ -305,6 +320,13 @@ class CharacterEnv:
                 "terminated": terminated[done].copy(),
                 "unstable": self.unstable[done].copy(),
             }
-            self._reset_envs(done)
-            obs[done] = self.observe(done)
+            if self.auto_reset:
+                self._reset_envs(done)
+                obs[done] = self.observe(done)
         return obs, reward, terminated, truncated, info
+
+    def reset_envs(self, ids) -> np.ndarray:
+        """Reset the given envs (reference state initialisation); returns their observations."""
+        ids = np.asarray(ids, dtype=np.int64)
+        self._reset_envs(ids)
+        return self.observe(ids)

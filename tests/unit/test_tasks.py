@@ -1,0 +1,168 @@
+"""Task rewards against hand-computed values, goal observations in the heading frame, smoke runs."""
+
+import math
+
+import numpy as np
+import pytest
+
+from amprl import rotations as rot
+from amprl.config import EnvConfig, TaskConfig
+from amprl.env.env import CharacterEnv
+from amprl.motion.library import MotionLibrary
+from amprl.motion.synth import synth_walk
+from amprl.tasks import TASK_NAMES
+from amprl.tasks.dribble import dribble_reward
+from amprl.tasks.heading import heading_reward
+from amprl.tasks.location import location_reward
+from amprl.tasks.obstacles import ObstaclesTask, generate_course
+from amprl.tasks.strike import is_hit, strike_reward
+
+
+@pytest.fixture(scope="module")
+def lib(character):
+    return MotionLibrary([synth_walk(character=character)], character=character)
+
+
+def make(lib, task, n=4, **tcfg):
+    return CharacterEnv(EnvConfig(num_envs=n), TaskConfig(name=task, **tcfg), lib, seed=0)
+
+
+def test_heading_reward_eq11():
+    r = heading_reward(np.array([[1.0, 0.0], [0.0, 1.0]]), np.array([2.0, 1.0]), np.array([[1.5, 0.3, 0.0], [0.0, -1.0, 0.0]]))
+    np.testing.assert_allclose(r, [math.exp(-0.25 * 0.5**2), math.exp(-0.25 * 2.0**2)])
+
+
+def test_location_reward_eq12():
+    r = location_reward(np.array([[3.0, 4.0], [0.2, 0.0]]), np.zeros((2, 2)),
+                        np.array([[0.3, 0.4, 0.0], [0.0, 0.0, 0.0]]), 1.0)
+    # 5 m away moving at 0.5 m/s towards it; 0.2 m away standing still (arrived: velocity term 1)
+    np.testing.assert_allclose(r, [0.7 * math.exp(-12.5) + 0.3 * math.exp(-0.25), 0.7 * math.exp(-0.02) + 0.3])
+
+
+def test_dribble_terms_eq13_to_16():
+    root, com = np.array([[0.0, 0.0]]), np.array([[0.1, 0.0]])
+    com_vel = np.array([[0.5, 0.0, 0.0]])
+    ball, ball_vel = np.array([[1.0, 0.0]]), np.array([[0.0, 2.0, 0.0]])
+    target = np.array([[1.0, 3.0]])
+    r, (cv, cp, bv, bp) = dribble_reward(root, com, com_vel, ball, ball_vel, target)
+    assert cv[0] == pytest.approx(math.exp(-1.5 * 0.5**2))  # d_ball = +x, moving 0.5 of 1 m/s
+    assert cp[0] == pytest.approx(math.exp(-0.5 * 0.9**2))
+    assert bv[0] == pytest.approx(1.0)  # ball moves towards the target at 2 ≥ 1 m/s
+    assert bp[0] == pytest.approx(math.exp(-0.5 * 9.0))  # the ball's distance, not the com's
+    assert r[0] == pytest.approx(0.1 * cv[0] + 0.1 * cp[0] + 0.3 * bv[0] + 0.5 * bp[0])
+
+
+def test_strike_hit_criterion_and_reward_eq18():
+    target = np.array([[1.0, 0.0, 1.0]] * 3)
+    eff = np.array([[0.9, 0.0, 1.0], [0.9, 0.0, 1.0], [0.5, 0.0, 1.0]])
+    vel = np.array([[2.0, 0.0, 0.0], [1.0, 0.0, 0.0], [2.0, 0.0, 0.0]])
+    np.testing.assert_array_equal(is_hit(target, eff, vel, 0.2, 1.5), [True, False, False])  # slow; far
+    root = np.array([[0.0, 0.0], [0.0, 0.0], [-3.0, 0.0]])
+    com_vel = np.array([[0.0, 0.0, 0.0], [0.0, 0.0, 0.0], [0.5, 0.0, 0.0]])
+    r = strike_reward(np.array([True, False, False]), root, com_vel, target, eff, vel, 1.375)
+    near = 0.2 * math.exp(-2 * 0.01) + 0.8 * min(1.0, 2 / 3 * 1.0)
+    far = 0.7 * math.exp(-0.5 * (4.0 - 1.375) ** 2) + 0.3 * math.exp(-0.25)
+    np.testing.assert_allclose(r, [1.0, 0.3 * near + 0.3, 0.3 * far])
+
+
+def test_strike_reward_is_one_for_the_rest_of_the_episode_after_a_hit(lib):
+    env = make(lib, "strike", n=2)
+    env.reset(seed=0)
+    task = env.task
+    task.hit[0] = True  # as post_step sets it on a hit
+    task.target[0] += [50.0, 0.0, 0.0]  # the hand is now far from the target: no new hit possible
+    for _ in range(5):
+        _, r, te, tr, _ = env.step(np.zeros((2, env.action_dim)))
+        assert r[0] == 1.0 and task.hit[0] and task.goal_obs(env)[0, 3] == 1.0
+        assert r[1] < 1.0
+
+
+def test_strike_post_step_detects_a_real_hand_hit(lib, character):
+    env = make(lib, "strike", n=1)
+    env.reset(seed=0)
+    hand = character.body_id("right_hand")
+    # swing the whole character forward at 3 m/s: the hand moves at 3 m/s towards a target just ahead
+    qvel = np.zeros(character.nv)
+    qvel[0] = 3.0
+    env.set_state(0, env.qpos[0, : character.nq], qvel)
+    env.task.target[0] = env.xpos[0, hand - 1] + np.array([0.1, 0.0, 0.0])
+    env.task.post_step(env)
+    assert env.task.hit[0]
+
+
+def test_obstacle_course_and_height_map(lib):
+    platforms, bars = generate_course(0)
+    assert platforms == generate_course(0)[0] and platforms != generate_course(1)[0]
+    env = make(lib, "obstacles", n=2)
+    env.reset(seed=0)
+    task: ObstaclesTask = env.task
+    obs = task.goal_obs(env)
+    assert obs.shape == (2, 200)
+    # the first samples lie on the start platform (top at 0): ground relative to the root is −root height
+    np.testing.assert_allclose(obs[:, 0], -env.qpos[:, 2], atol=1e-9)
+    # one sample that falls in a gap sees the pit
+    gaps = [(a1, b0) for (_, a1, _), (b0, _, _) in zip(platforms, platforms[1:]) if b0 > a1 + 1e-9]
+    x_gap = 0.5 * sum(gaps[0])
+    assert task.ground_height(np.array([x_gap]))[0] == -2.0
+    assert env.task.goal_dim == 200 and make(lib, "obstacles", n=1, observe_ceiling=False).task.goal_dim == 100
+
+
+def _rotate_scene(env, yaw, shift):
+    """Rotate every character (and nothing else yet) about z by yaw and shift it horizontally."""
+    q = rot.about_z(np.full(env.num_envs, yaw))
+    c = env.character
+    for i in range(env.num_envs):
+        qpos = env.qpos[i].copy()
+        qvel = env.qvel[i].copy()
+        qpos[0:3] = rot.rotate(q[i], qpos[0:3]) + shift
+        qpos[3:7] = rot.mul(q[i], qpos[3:7])
+        qvel[0:3] = rot.rotate(q[i], qvel[0:3])  # root angular velocity is local: unchanged
+        env.set_state(i, qpos[: c.nq], qvel[: c.nv])
+    return q
+
+
+def _turn_points(q, shift, pts):
+    return rot.rotate(q, np.concatenate([pts, np.zeros((len(pts), 1))], axis=1))[:, :2] + shift[:2]
+
+
+@pytest.mark.parametrize("task_name", ["heading", "location", "dribble", "strike"])
+def test_goal_observation_is_invariant_to_rotating_the_scene(lib, task_name):
+    env = make(lib, task_name, n=3)
+    env.reset(seed=4)
+    before = env.observe().copy()
+    yaw, shift = 1.1, np.array([3.0, -2.0, 0.0])
+    t = env.task
+    if task_name == "dribble":
+        ball = t.ball_pos(env).copy()
+    q = _rotate_scene(env, yaw, shift)
+    if task_name == "heading":
+        t.direction[:] = rot.rotate(q, np.concatenate([t.direction, np.zeros((3, 1))], axis=1))[:, :2]
+    elif task_name in ("location", "dribble"):
+        t.target[:] = _turn_points(q, shift, t.target)
+    elif task_name == "strike":
+        t.target[:] = rot.rotate(q, t.target) + shift
+    if task_name == "dribble":
+        for i, d in enumerate(env.datas):
+            d.qpos[t.qadr : t.qadr + 3] = rot.rotate(q[i], ball[i]) + shift
+            d.qpos[t.qadr + 3 : t.qadr + 7] = rot.mul(q[i], d.qpos[t.qadr + 3 : t.qadr + 7])
+            d.qvel[t.vadr : t.vadr + 3] = rot.rotate(q[i], d.qvel[t.vadr : t.vadr + 3])
+        env._read(env._all_ids)
+    after = env.observe()
+    np.testing.assert_allclose(after, before, atol=2e-5)
+
+
+@pytest.mark.parametrize("task_name", TASK_NAMES)
+def test_each_task_runs_a_thousand_random_steps(lib, task_name):
+    env = make(lib, task_name, n=2)
+    obs, _ = env.reset(seed=0)
+    rng = np.random.default_rng(0)
+    returns = []
+    for _ in range(1000):
+        obs, r, te, tr, info = env.step(rng.uniform(-1, 1, (2, env.action_dim)))
+        assert obs.shape == (2, env.obs_dim) and np.all(np.isfinite(obs))
+        assert np.all((r >= 0) & (r <= 1))
+        if "episodes" in info:
+            returns += info["episodes"]["normalized_task_return"].tolist()
+    assert returns and all(0.0 <= x <= 1.0 for x in returns)
+    if task_name == "style":
+        assert max(returns) == 0.0
