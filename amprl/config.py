@@ -56,6 +56,69 @@ class TaskConfig(_Strict):
     observe_ceiling: bool = Field(True, description="add 100 overhead-clearance samples to the height map")
 
 
+class MotionConfig(_Strict):
+    clips: list[str] = Field(default_factory=lambda: ["builtin:walk"], description="files, folders or names (builtin:walk, deepmimic:walk)")
+    weights: list[float] | None = Field(None, description="sampling weight per clip (default: equal)")
+
+
+class PPOConfig(_Strict):
+    hidden: list[int] = Field(default_factory=lambda: [1024, 512], description="policy and value MLP [paper]")
+    log_std: float = Field(-2.9, description="fixed action log-std (σ ≈ 0.055 of the half range) [anchors]")
+    learn_std: bool = False
+    gamma: float = Field(0.99, gt=0, le=1, description="discount [paper: tasks 0.99, single-clip 0.95]")
+    lam: float = Field(0.95, ge=0, le=1, description="GAE / TD(λ) [paper]")
+    clip: float = Field(0.2, gt=0, description="ratio clip [code; the paper prints 0.02]")
+    epochs: int = Field(2, ge=1, description="passes over each rollout [cpu; code: 1]")
+    minibatch_size: int = Field(512, ge=1, description="[cpu; paper 256]")
+    policy_lr: float = Field(5e-5, gt=0, description="Adam [cpu: the paper's SGD 2e-6–4e-6 needs 1e8 samples]")
+    value_lr: float = Field(5e-4, gt=0, description="Adam")
+    value_loss_weight: float = 1.0
+    bound_loss_weight: float = Field(10.0, ge=0, description="penalty on action means outside [-1, 1] [anchors]")
+    max_grad_norm: float = Field(1.0, gt=0)
+    normalize_advantages: bool = True
+
+
+class AmpConfig(_Strict):
+    loss: Literal["lsgan", "bce"] = Field("lsgan", description="lsgan = the paper's Eq. 8; bce = most anchors")
+    hidden: list[int] = Field(default_factory=lambda: [1024, 512], description="discriminator MLP [paper]")
+    learning_rate: float = Field(1e-4, gt=0, description="D Adam step size — the main lever if D overpowers the policy")
+    updates_per_iteration: int = Field(4, ge=0, description="D minibatch steps per iteration [code: 2 per batch]")
+    batch_size: int = Field(256, ge=1, description="K reference + K policy samples per D step [paper]")
+    grad_penalty: float = Field(10.0, ge=0, description="w_gp [paper]")
+    logit_reg: float = Field(0.05, ge=0, description="on the last layer's weights [code]")
+    weight_decay: float = Field(1e-4, ge=0, description="on all D weights [code: 5e-4 with SGD]")
+    replay_size: int = Field(200_000, ge=1, description="policy-feature replay for D [anchors]")
+    replay_keep_prob: float = Field(0.01, gt=0, le=1, description="once full, chance a new sample replaces an old one")
+    style_reward_scale: float = Field(1.0, gt=0)
+    task_reward_weight: float | None = Field(None, ge=0, le=1, description="w_G (default: the task's; 0.5 tasks, 0 style); w_S = 1 − w_G")
+    overpower_accuracy: float = Field(0.99, gt=0.5, le=1, description="warn when D accuracy stays above this")
+
+
+class TrainConfig(_Strict):
+    seed: int = 0
+    steps_per_iteration: int = Field(64, ge=1, description="control steps per env per iteration (64 envs → 4096 samples [paper])")
+    max_samples: int = Field(2_000_000, ge=1, description="stop after this many env steps (≈ 25 min on 2 CPU cores)")
+    checkpoint_every: int = Field(25, ge=1, description="iterations between checkpoints")
+    torch_threads: int = Field(2, ge=1)
+    device: str = Field("cpu", description="learner device (cpu or cuda)")
+
+
+class Config(_Strict):
+    env: EnvConfig = Field(default_factory=EnvConfig)
+    task: TaskConfig = Field(default_factory=TaskConfig)
+    motion: MotionConfig = Field(default_factory=MotionConfig)
+    ppo: PPOConfig = Field(default_factory=PPOConfig)
+    amp: AmpConfig = Field(default_factory=AmpConfig)
+    train: TrainConfig = Field(default_factory=TrainConfig)
+
+    @classmethod
+    def load(cls, path=None, overrides=None) -> "Config":
+        return load_model(cls, path, overrides)
+
+    def to_yaml(self) -> str:
+        return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False)
+
+
 def apply_overrides(data: dict, overrides: list[str]) -> dict:
     """``["env.num_envs=32", "task.name=heading"]`` applied to a nested dict (values parsed as YAML)."""
     for item in overrides:

@@ -10,6 +10,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering by default; must
 import typer  # noqa: E402
 
 from amprl.cli import motions  # noqa: E402
+from amprl.cli import train as train_cmd  # noqa: E402
 from amprl.errors import AmprlError  # noqa: E402
 
 app = typer.Typer(
@@ -18,6 +19,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 app.add_typer(motions.app, name="motions")
+app.command()(train_cmd.train)
 
 
 def main() -> None:

@@ -330,3 +330,41 @@ class CharacterEnv:
         ids = np.asarray(ids, dtype=np.int64)
         self._reset_envs(ids)
         return self.observe(ids)
+
+    # ------------------------------------------------------------------------------- checkpoint
+    _STATE_SPEC = mujoco.mjtState.mjSTATE_INTEGRATION
+
+    def state_dict(self) -> dict:
+        """Everything needed to continue exactly: simulator states, buffers, RNG, RSI pool, task goals."""
+        size = mujoco.mj_stateSize(self.model, self._STATE_SPEC)
+        sim = np.zeros((self.num_envs, size))
+        for i, d in enumerate(self.datas):
+            mujoco.mj_getState(self.model, d, sim[i], self._STATE_SPEC)
+        out = {
+            "sim": sim, "amp_hist": self.amp_hist, "episode_step": self.episode_step,
+            "episode_task_return": self.episode_task_return, "sim_time": self.sim_time,
+            "rng": self.rng.bit_generator.state, "pool_next": self._pool_next,
+            "task": {k: v for k, v in vars(self.task).items() if isinstance(v, np.ndarray)},
+        }
+        if self._pool is not None:
+            out["pool"] = list(self._pool)
+        return {k: (v.copy() if isinstance(v, np.ndarray) else v) for k, v in out.items()}
+
+    def load_state_dict(self, s: dict) -> None:
+        sim = np.asarray(s["sim"])
+        if sim.shape[0] != self.num_envs:
+            raise AmprlError(f"checkpoint has {sim.shape[0]} envs, this env has {self.num_envs}")
+        for i, d in enumerate(self.datas):
+            mujoco.mj_setState(self.model, d, sim[i], self._STATE_SPEC)
+            mujoco.mj_step1(self.model, d)  # positions/velocities/contacts, as after a step
+        self.amp_hist[:] = s["amp_hist"]
+        self.episode_step[:] = s["episode_step"]
+        self.episode_task_return[:] = s["episode_task_return"]
+        self.rng.bit_generator.state = s["rng"]
+        self._pool = tuple(np.asarray(a) for a in s["pool"]) if "pool" in s else None
+        self._pool_next = int(s["pool_next"])
+        for k, v in s["task"].items():
+            getattr(self.task, k)[...] = v
+        self.sim_time[:] = 0.0
+        self._read(self._all_ids)
+        self.sim_time[:] = s["sim_time"]

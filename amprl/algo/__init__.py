@@ -1,0 +1,1 @@
+"""The algorithm: rollout collection, GAE, PPO, and the AMP discriminator — pure pieces with explicit inputs."""

@@ -1,0 +1,136 @@
+"""The AMP discriminator (paper Eqs. 6–8): loss, style reward, replay of policy features, update.
+
+Loss (LSGAN, the paper's objective), on normalised features z = norm(φ):
+
+    E_M[(D(z) − 1)²] + E_π[(D(z) + 1)²] + (w_gp / 2) · E_M[‖∇_z D(z)‖²]
+    + w_logit · ‖W_last‖² + w_decay · Σ‖W‖²   (logit regularisation and weight decay, [code])
+
+The gradient penalty is taken with respect to the *normalised* reference input z — the input the
+network actually sees. The BCE variant (``loss: bce``) replaces the first two terms by
+``−log σ(D)`` on reference and ``−log(1 − σ(D))`` on policy samples.
+
+Style reward: ``r_S = max(0, 1 − 0.25 (D − 1)²) · scale`` (LSGAN) or ``−log(1 − σ(D))`` clipped (BCE).
+"""
+
+from __future__ import annotations
+
+import logging
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from amprl.nn.models import Discriminator
+
+log = logging.getLogger("amprl")
+
+
+def lsgan_terms(d_ref: torch.Tensor, d_pol: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    return ((d_ref - 1) ** 2).mean(), ((d_pol + 1) ** 2).mean()
+
+
+def bce_terms(d_ref: torch.Tensor, d_pol: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+    return F.binary_cross_entropy_with_logits(d_ref, torch.ones_like(d_ref)), F.binary_cross_entropy_with_logits(
+        d_pol, torch.zeros_like(d_pol))
+
+
+def disc_loss(disc: Discriminator, ref_amp_obs: torch.Tensor, pol_amp_obs: torch.Tensor, cfg) -> tuple[torch.Tensor, dict]:
+    """Total loss and its parts. The normaliser must already include these batches (update first)."""
+    z_ref = disc.amp_norm(ref_amp_obs).detach().requires_grad_(True)
+    z_pol = disc.amp_norm(pol_amp_obs).detach()
+    d_ref = disc.forward_normalized(z_ref)
+    d_pol = disc.forward_normalized(z_pol)
+    ref_term, pol_term = (lsgan_terms if cfg.loss == "lsgan" else bce_terms)(d_ref, d_pol)
+    grad = torch.autograd.grad(d_ref.sum(), z_ref, create_graph=True)[0]
+    gp = (grad**2).sum(-1).mean()
+    logit = (disc.logit_layer.weight**2).sum()
+    decay = sum((m.weight**2).sum() for m in disc.net if isinstance(m, torch.nn.Linear))
+    loss = ref_term + pol_term + 0.5 * cfg.grad_penalty * gp + cfg.logit_reg * logit + cfg.weight_decay * decay
+    threshold = 0.0
+    metrics = {
+        "disc_loss": loss.item(),
+        "disc_grad_penalty": gp.item(),
+        "disc_ref_mean": d_ref.mean().item(),
+        "disc_policy_mean": d_pol.mean().item(),
+        "disc_ref_accuracy": (d_ref > threshold).float().mean().item(),
+        "disc_policy_accuracy": (d_pol < threshold).float().mean().item(),
+    }
+    return loss, metrics
+
+
+@torch.no_grad()
+def style_reward(disc: Discriminator, amp_obs: torch.Tensor, cfg) -> torch.Tensor:
+    d = disc(amp_obs)
+    if cfg.loss == "lsgan":
+        r = torch.clamp(1 - 0.25 * (d - 1) ** 2, min=0.0)
+    else:
+        prob = torch.sigmoid(d)
+        r = -torch.log(torch.clamp(1 - prob, min=1e-4))
+    return r * cfg.style_reward_scale
+
+
+class PolicyFeatureReplay:
+    """A fixed-size buffer of policy AMP features for the discriminator (paper §6.3).
+
+    Guarantees: until full, every inserted sample is kept (FIFO order irrelevant); once full,
+    each new sample replaces a uniformly random old one with probability ``keep_prob`` (so old
+    policies stay represented). Sampling is uniform with replacement over what is stored."""
+
+    def __init__(self, capacity: int, dim: int, keep_prob: float):
+        self.capacity, self.keep_prob = capacity, keep_prob
+        self.data = torch.zeros((capacity, dim), dtype=torch.float32)
+        self.size = 0
+
+    def insert(self, x: torch.Tensor, rng: np.random.Generator) -> None:
+        x = x.reshape(-1, self.data.shape[1])
+        free = self.capacity - self.size
+        head, rest = x[:free], x[free:]
+        self.data[self.size : self.size + len(head)] = head
+        self.size += len(head)
+        if len(rest):
+            keep = rng.random(len(rest)) < self.keep_prob
+            idx = rng.integers(0, self.capacity, size=int(keep.sum()))
+            self.data[torch.from_numpy(idx)] = rest[torch.from_numpy(keep)]
+
+    def sample(self, n: int, rng: np.random.Generator) -> torch.Tensor:
+        if self.size == 0:
+            raise RuntimeError("replay buffer is empty")
+        return self.data[torch.from_numpy(rng.integers(0, self.size, size=n))]
+
+    def state_dict(self) -> dict:
+        return {"data": self.data[: self.size].clone(), "size": self.size}
+
+    def load_state_dict(self, s: dict) -> None:
+        self.size = int(s["size"])
+        self.data[: self.size] = s["data"]
+
+
+class OverpowerMonitor:
+    """Warns when the discriminator's accuracy stays above ``threshold`` (style reward collapsing)."""
+
+    def __init__(self, threshold: float = 0.99, patience: int = 10):
+        self.threshold, self.patience, self.streak = threshold, patience, 0
+
+    def update(self, ref_acc: float, pol_acc: float) -> bool:
+        acc = 0.5 * (ref_acc + pol_acc)
+        self.streak = self.streak + 1 if acc > self.threshold else 0
+        if self.streak == self.patience:
+            log.warning(
+                "discriminator accuracy has been above %.2f for %d updates: it overpowers the policy and the "
+                "style reward is collapsing. Lower amp.learning_rate or amp.updates_per_iteration, or raise "
+                "amp.grad_penalty.", self.threshold, self.patience)
+            return True
+        return False
+
+
+def update_discriminator(disc, optimizer, ref_batches, pol_batches, cfg) -> dict:
+    """One optimiser step per (reference, policy) minibatch pair; returns averaged metrics."""
+    sums: dict[str, float] = {}
+    for ref, pol in zip(ref_batches, pol_batches):
+        loss, m = disc_loss(disc, ref, pol, cfg)
+        optimizer.zero_grad(set_to_none=True)
+        loss.backward()
+        optimizer.step()
+        for k, v in m.items():
+            sums[k] = sums.get(k, 0.0) + v
+    n = max(1, len(ref_batches))
+    return {k: v / n for k, v in sums.items()}

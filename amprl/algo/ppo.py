@@ -1,0 +1,48 @@
+"""PPO update: clipped surrogate, value loss, action-bound loss, minibatch epochs, Adam."""
+
+from __future__ import annotations
+
+import torch
+
+from amprl.nn.models import GaussianPolicy, ValueNet, gaussian_log_prob
+
+
+def ppo_update(policy: GaussianPolicy, value: ValueNet, policy_opt, value_opt, batch: dict, cfg,
+               generator: torch.Generator) -> dict:
+    """``batch``: flat tensors obs, actions, log_probs, advantages, returns (``[B, ...]``)."""
+    B = batch["obs"].shape[0]
+    adv = batch["advantages"]
+    if cfg.normalize_advantages:
+        adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+    sums = {"policy_loss": 0.0, "value_loss": 0.0, "bound_loss": 0.0, "clip_fraction": 0.0, "approx_kl": 0.0}
+    n = 0
+    for _ in range(cfg.epochs):
+        perm = torch.randperm(B, generator=generator)
+        for start in range(0, B, cfg.minibatch_size):
+            idx = perm[start : start + cfg.minibatch_size]
+            obs, act = batch["obs"][idx], batch["actions"][idx]
+            mu = policy.mean(obs)
+            logp = gaussian_log_prob(mu, policy.log_std, act)
+            ratio = torch.exp(logp - batch["log_probs"][idx])
+            a = adv[idx]
+            surrogate = torch.min(ratio * a, torch.clamp(ratio, 1 - cfg.clip, 1 + cfg.clip) * a)
+            policy_loss = -surrogate.mean()
+            bound_loss = (torch.relu(mu - 1.0) ** 2 + torch.relu(-1.0 - mu) ** 2).sum(-1).mean()
+            v = value(obs)
+            value_loss = 0.5 * ((v - batch["returns"][idx]) ** 2).mean()
+            policy_opt.zero_grad(set_to_none=True)
+            (policy_loss + cfg.bound_loss_weight * bound_loss).backward()
+            torch.nn.utils.clip_grad_norm_(policy.parameters(), cfg.max_grad_norm)
+            policy_opt.step()
+            value_opt.zero_grad(set_to_none=True)
+            (cfg.value_loss_weight * value_loss).backward()
+            torch.nn.utils.clip_grad_norm_(value.parameters(), cfg.max_grad_norm)
+            value_opt.step()
+            with torch.no_grad():
+                sums["policy_loss"] += policy_loss.item()
+                sums["value_loss"] += value_loss.item()
+                sums["bound_loss"] += bound_loss.item()
+                sums["clip_fraction"] += ((ratio - 1).abs() > cfg.clip).float().mean().item()
+                sums["approx_kl"] += ((ratio - 1) - torch.log(ratio)).mean().item()
+            n += 1
+    return {k: v / max(n, 1) for k, v in sums.items()}

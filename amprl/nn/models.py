@@ -1,0 +1,81 @@
+"""Policy, value and discriminator networks: MLPs of 1024-512 ReLU (paper §6.2).
+
+Each network owns the normaliser of its input, so a saved or exported model is self-contained:
+``policy(obs_raw)`` normalises inside.
+"""
+
+from __future__ import annotations
+
+import math
+
+import torch
+from torch import nn
+
+from amprl.nn.normalizer import RunningNorm
+
+
+def mlp(inp: int, hidden: tuple[int, ...], out: int) -> nn.Sequential:
+    layers: list[nn.Module] = []
+    d = inp
+    for h in hidden:
+        layers += [nn.Linear(d, h), nn.ReLU()]
+        d = h
+    layers.append(nn.Linear(d, out))
+    return nn.Sequential(*layers)
+
+
+class GaussianPolicy(nn.Module):
+    """a ~ N(μ(s), diag(σ²)); log σ fixed at ``log_std`` unless ``learn_std``."""
+
+    def __init__(self, obs_dim: int, act_dim: int, hidden=(1024, 512), log_std: float = -2.9, learn_std: bool = False,
+                 obs_norm: RunningNorm | None = None):
+        super().__init__()
+        self.obs_norm = obs_norm or RunningNorm(obs_dim)
+        self.mean_net = mlp(obs_dim, hidden, act_dim)
+        nn.init.uniform_(self.mean_net[-1].weight, -0.01, 0.01)  # start near the middle of every joint range
+        nn.init.zeros_(self.mean_net[-1].bias)
+        self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std)), requires_grad=learn_std)
+
+    def mean(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.mean_net(self.obs_norm(obs))
+
+    def dist(self, obs: torch.Tensor) -> torch.distributions.Normal:
+        mu = self.mean(obs)
+        return torch.distributions.Normal(mu, self.log_std.exp().expand_as(mu))
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:  # deterministic action (for export / eval)
+        return self.mean(obs)
+
+
+def gaussian_log_prob(mu: torch.Tensor, log_std: torch.Tensor, act: torch.Tensor) -> torch.Tensor:
+    var = torch.exp(2 * log_std)
+    return (-((act - mu) ** 2) / (2 * var) - log_std - 0.5 * math.log(2 * math.pi)).sum(-1)
+
+
+class ValueNet(nn.Module):
+    def __init__(self, obs_dim: int, hidden=(1024, 512), obs_norm: RunningNorm | None = None):
+        super().__init__()
+        self.obs_norm = obs_norm or RunningNorm(obs_dim)
+        self.net = mlp(obs_dim, hidden, 1)
+
+    def forward(self, obs: torch.Tensor) -> torch.Tensor:
+        return self.net(self.obs_norm(obs)).squeeze(-1)
+
+
+class Discriminator(nn.Module):
+    """D(φ) on the normalised AMP features of ``num_amp_obs_steps`` consecutive states; scalar."""
+
+    def __init__(self, amp_obs_dim: int, hidden=(1024, 512)):
+        super().__init__()
+        self.amp_norm = RunningNorm(amp_obs_dim)
+        self.net = mlp(amp_obs_dim, hidden, 1)
+
+    @property
+    def logit_layer(self) -> nn.Linear:
+        return self.net[-1]
+
+    def forward_normalized(self, z: torch.Tensor) -> torch.Tensor:
+        return self.net(z).squeeze(-1)
+
+    def forward(self, amp_obs: torch.Tensor) -> torch.Tensor:
+        return self.forward_normalized(self.amp_norm(amp_obs))
