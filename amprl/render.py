@@ -81,3 +81,71 @@ def render_motion(
     finally:
         renderer.close()
     return out
+
+
+def _ghost_model(env):
+    """The env's scene plus a translucent, non-colliding copy of the character (prefix ``ghost_``)."""
+    spec = mujoco.MjSpec.from_file(str(env.character.xml_path))
+    env.task.build(spec)
+    ghost = mujoco.MjSpec.from_file(str(env.character.xml_path))
+    for g in ghost.geoms:
+        g.rgba = [0.95, 0.75, 0.3, 0.35]
+        g.contype, g.conaffinity = 0, 0
+    spec.worldbody.add_frame().attach_body(ghost.body("pelvis"), "ghost_", "")
+    model = spec.compile()
+    return model, int(model.joint("ghost_root").qposadr[0])
+
+
+def render_run(run_dir, out, *, steps: int = 300, ghost: bool | None = None, width: int = 640, height: int = 360,
+               seed: int = 0, ghost_offset: float = 1.0) -> Path:
+    """Play the run's policy (deterministic) from a reference start and film it with a tracking camera.
+
+    For style-only runs the reference clip, played from the same start time, walks beside it as a
+    translucent ghost (``ghost_offset`` m to its left); ``ghost`` forces it on or off."""
+    import torch
+
+    from amprl.eval import load_run
+    from amprl.train import build_env, build_models
+
+    cfg, state = load_run(run_dir)
+    env = build_env(cfg, seed=seed, num_envs=1)
+    env.auto_reset = False
+    policy, _, _ = build_models(cfg, env)
+    policy.load_state_dict(state["policy"])
+    obs, _ = env.reset(seed=seed)
+    show_ghost = (cfg.task.name == "style") if ghost is None else ghost
+    mid, t0 = int(env.reset_motion_id[0]), float(env.reset_time[0])
+    show_ghost = show_ghost and mid >= 0
+    if show_ghost:
+        model, gadr = _ghost_model(env)
+    else:
+        model, gadr = env.model, None
+    data = mujoco.MjData(model)
+    renderer = make_renderer(model, width, height)
+    camera = Camera()
+    out = Path(out)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    nq = env.model.nq
+    try:
+        with imageio.get_writer(out, fps=cfg.env.control_hz, codec="libx264", quality=7, macro_block_size=8) as writer:
+            for t in range(steps + 1):
+                data.qpos[:nq] = env.datas[0].qpos
+                data.mocap_pos[: env.model.nmocap] = env.datas[0].mocap_pos
+                if show_ghost:
+                    q, _ = env.motion_lib.motions[mid].qpos_qvel_at([t0 + t * env.dt])
+                    q = q[0]
+                    q[1] += ghost_offset
+                    data.qpos[gadr : gadr + env.character.nq] = q
+                mujoco.mj_forward(model, data)
+                renderer.update_scene(data, camera=camera.follow(env.datas[0].qpos[:3]))
+                writer.append_data(renderer.render())
+                if t == steps:
+                    break
+                with torch.no_grad():
+                    a = policy(torch.from_numpy(obs)).numpy()
+                obs, _, term, trunc, _ = env.step(a)
+                if term[0] or trunc[0]:
+                    obs = env.reset_envs([0])
+    finally:
+        renderer.close()
+    return out

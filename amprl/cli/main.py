@@ -10,6 +10,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering by default; must
 import typer  # noqa: E402
 
 from amprl.cli import motions  # noqa: E402
+from amprl.cli import run_tools  # noqa: E402
 from amprl.cli import train as train_cmd  # noqa: E402
 from amprl.errors import AmprlError  # noqa: E402
 
@@ -20,6 +21,10 @@ app = typer.Typer(
 )
 app.add_typer(motions.app, name="motions")
 app.command()(train_cmd.train)
+app.command("eval")(run_tools.eval_cmd)
+app.command("render")(run_tools.render_cmd)
+app.command("plot")(run_tools.plot_cmd)
+app.command("export")(run_tools.export_cmd)
 
 
 def main() -> None:

@@ -100,6 +100,8 @@ class CharacterEnv:
         self.fallen = np.zeros(n, dtype=bool)
         self.unstable = np.zeros(n, dtype=bool)
         self.sim_time = np.zeros(n)
+        self.reset_motion_id = np.zeros(n, dtype=np.int64)  # clip and time each episode started from
+        self.reset_time = np.zeros(n)
         self.episode_step = np.zeros(n, dtype=np.int64)
         self.episode_task_return = np.zeros(n)
         self.amp_dim = amp_feature_dim(c)
@@ -212,7 +214,7 @@ class CharacterEnv:
         hist[:, :, 0] += lift[:, None].astype(np.float32)
         if outside.any():  # the current state changed: its Φ comes from the clamped pose
             hist[outside, -1] = amp_features(c, state_from_qpos_qvel(c, qpos[outside], qvel[outside]))
-        self._pool = (qpos, qvel, hist)
+        self._pool = (qpos, qvel, hist, mids, times)
         self._pool_next = 0
 
     def _take_reset_states(self, n: int):
@@ -230,8 +232,10 @@ class CharacterEnv:
     def _reset_envs(self, ids: np.ndarray) -> None:
         c, cfg = self.character, self.cfg
         n = len(ids)
-        qpos, qvel, hist = self._take_reset_states(n)
+        qpos, qvel, hist, mids, times = self._take_reset_states(n)
         default = self.rng.random(n) < cfg.default_pose_prob
+        self.reset_motion_id[ids] = np.where(default, -1, mids)  # -1: the default standing pose
+        self.reset_time[ids] = times
         if default.any():
             qpos[default] = self._neutral
             qvel[default] = 0.0
@@ -343,6 +347,7 @@ class CharacterEnv:
         out = {
             "sim": sim, "amp_hist": self.amp_hist, "episode_step": self.episode_step,
             "episode_task_return": self.episode_task_return, "sim_time": self.sim_time,
+            "reset_motion_id": self.reset_motion_id, "reset_time": self.reset_time,
             "rng": self.rng.bit_generator.state, "pool_next": self._pool_next,
             "task": {k: v for k, v in vars(self.task).items() if isinstance(v, np.ndarray)},
         }
@@ -360,6 +365,8 @@ class CharacterEnv:
         self.amp_hist[:] = s["amp_hist"]
         self.episode_step[:] = s["episode_step"]
         self.episode_task_return[:] = s["episode_task_return"]
+        self.reset_motion_id[:] = s["reset_motion_id"]
+        self.reset_time[:] = s["reset_time"]
         self.rng.bit_generator.state = s["rng"]
         self._pool = tuple(np.asarray(a) for a in s["pool"]) if "pool" in s else None
         self._pool_next = int(s["pool_next"])

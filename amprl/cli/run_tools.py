@@ -1,0 +1,67 @@
+"""``amprl eval | render | plot | export``: what to do with a trained run folder."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import typer
+
+from amprl.errors import AmprlError
+
+
+def eval_cmd(
+    run: Path = typer.Argument(..., help="Run folder (holds config.yaml and checkpoint.pt)."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object (episode_length, fall_rate, task_return, style_reward, pose_error_m)."),
+    episodes: int = typer.Option(16, help="Number of evaluation episodes."),
+    steps: int = typer.Option(None, help="Episode time limit in control steps (default: the run's; the paper uses 20 s = 600)."),
+    seed: int = typer.Option(1234, help="Seed for the reference-state starts."),
+):
+    """Deterministic rollouts: episode length, fall rate, task return, style reward, DTW pose error."""
+    from amprl.eval import evaluate
+
+    if episodes < 1:
+        raise AmprlError(f"--episodes must be >= 1, got {episodes}")
+    res = evaluate(run, episodes=episodes, max_steps=steps, seed=seed)
+    if as_json:
+        print(json.dumps(res))
+    else:
+        for k, v in res.items():
+            print(f"{k:16s} {v:.4f}")
+
+
+def render_cmd(
+    run: Path = typer.Argument(..., help="Run folder."),
+    out: Path = typer.Option(..., "-o", "--out", help="Output video (.mp4)."),
+    steps: int = typer.Option(300, help="Control steps to film (30 per second)."),
+    ghost: bool = typer.Option(None, "--ghost/--no-ghost", help="Show the reference clip as a translucent ghost (default: on for style runs)."),
+    width: int = typer.Option(640, help="Video width in pixels."),
+    height: int = typer.Option(360, help="Video height in pixels."),
+    seed: int = typer.Option(0, help="Seed of the reference start."),
+):
+    """Film the trained character with a tracking camera (offscreen, MUJOCO_GL=egl)."""
+    from amprl.render import render_run
+
+    print(f"wrote {render_run(run, out, steps=steps, ghost=ghost, width=width, height=height, seed=seed)}")
+
+
+def plot_cmd(
+    run: Path = typer.Argument(..., help="Run folder."),
+    out: Path = typer.Option(..., "-o", "--out", help="Output image (.png)."),
+):
+    """Learning curves: style reward, task reward, episode length, discriminator accuracy."""
+    from amprl.plot import plot_run
+
+    print(f"wrote {plot_run(run, out)}")
+
+
+def export_cmd(
+    run: Path = typer.Argument(..., help="Run folder."),
+    onnx: Path = typer.Option(..., "--onnx", help="Output ONNX file (policy with its observation normaliser baked in)."),
+):
+    """Export the policy to ONNX and check it against torch with onnxruntime."""
+    from amprl.export import check_onnx, export_onnx
+
+    path, obs_dim = export_onnx(run, onnx)
+    err = check_onnx(run, path)
+    print(f"wrote {path} (input obs [batch, {obs_dim}] float32 → action [batch, 28]); onnxruntime vs torch max error {err:.2e}")

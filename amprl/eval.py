@@ -1,0 +1,137 @@
+"""Evaluation of a trained run: deterministic rollouts and the paper's numbers.
+
+* ``episode_length``: mean control steps per episode (time limit ``episode_steps``).
+* ``fall_rate``: fraction of episodes that ended by termination (a fall), not the time limit.
+* ``task_return``: mean normalised task return (Σ r_G / episode_steps, see :mod:`amprl.tasks.base`).
+* ``style_reward``: mean per-step style reward of the run's discriminator on the policy's transitions.
+* ``pose_error_m``: the paper's pose error (Eq. 10): per frame, the mean over the character's 15
+  body origins ("joints", root included) of ‖(x_j − x_root) − (x̂_j − x̂_root)‖ in metres, averaged
+  along a dynamic-time-warping alignment (Eq. 10 as the DTW cost) of the episode with the reference
+  clip played from the time the episode was initialised from, for as long as the episode lasted.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from amprl.algo.amp import style_reward
+from amprl.checkpoint import load_checkpoint
+from amprl.config import Config
+from amprl.errors import AmprlError
+from amprl.train import CHECKPOINT, build_env, build_models
+
+
+def load_run(run_dir: str | Path):
+    run_dir = Path(run_dir)
+    if not (run_dir / "config.yaml").exists():
+        raise AmprlError(f"{run_dir}: not a run folder (no config.yaml)")
+    cfg = Config.load(run_dir / "config.yaml")
+    state = load_checkpoint(run_dir / CHECKPOINT)
+    return cfg, state
+
+
+def root_relative(xpos: np.ndarray) -> np.ndarray:
+    """``[T, B, 3]`` body positions → positions relative to the root (body 0)."""
+    return xpos - xpos[:, :1, :]
+
+
+def pose_error_matrix(sim_rel: np.ndarray, ref_rel: np.ndarray) -> np.ndarray:
+    """Eq. 10 between every simulated and reference frame: ``[T_sim, T_ref]`` metres."""
+    return np.linalg.norm(sim_rel[:, None] - ref_rel[None, :], axis=-1).mean(-1)
+
+
+def dtw_mean_cost(cost: np.ndarray) -> float:
+    """Mean cost along the minimum-total-cost monotone alignment path (Sakoe & Chiba DTW)."""
+    n, m = cost.shape
+    acc = np.full((n + 1, m + 1), np.inf)
+    acc[0, 0] = 0.0
+    steps = np.zeros((n + 1, m + 1), dtype=np.int64)
+    for i in range(1, n + 1):
+        row = cost[i - 1]
+        for j in range(1, m + 1):
+            a, b, c = acc[i - 1, j - 1], acc[i - 1, j], acc[i, j - 1]
+            if a <= b and a <= c:
+                acc[i, j], steps[i, j] = row[j - 1] + a, steps[i - 1, j - 1] + 1
+            elif b <= c:
+                acc[i, j], steps[i, j] = row[j - 1] + b, steps[i - 1, j] + 1
+            else:
+                acc[i, j], steps[i, j] = row[j - 1] + c, steps[i, j - 1] + 1
+    return float(acc[n, m] / steps[n, m])
+
+
+def reference_body_positions(env, motion_id: int, t0: float, num_frames: int) -> np.ndarray:
+    """World body positions ``[num_frames, B, 3]`` of a clip from ``t0`` at the control step."""
+    c = env.character
+    times = t0 + np.arange(num_frames) * env.dt
+    qpos, _ = env.motion_lib.motions[motion_id].qpos_qvel_at(times)
+    xpos, _ = c.forward_kinematics(qpos[:, :3], qpos[:, 3:7], qpos[:, 7:])
+    return xpos[:, 1:]
+
+
+@torch.no_grad()
+def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = None, seed: int = 1234,
+             policy_override=None) -> dict:
+    """Run ``episodes`` deterministic episodes (RSI starts) of the run's policy; see module docstring.
+
+    ``policy_override``: a function obs → actions used instead of the run's policy (baselines)."""
+    cfg, state = load_run(run_dir)
+    if max_steps is not None:
+        cfg.env.episode_steps = max_steps
+    n = min(episodes, 32)
+    env = build_env(cfg, seed=seed, num_envs=n)
+    env.auto_reset = False
+    policy, _, disc = build_models(cfg, env)
+    policy.load_state_dict(state["policy"])
+    disc.load_state_dict(state["disc"])
+    act = policy_override or (lambda o: policy(torch.from_numpy(o)).numpy())
+    lengths, falls, task_returns, styles, pose_errors = [], [], [], [], []
+    done_total = 0
+    batch = 0
+    while done_total < episodes:
+        obs, _ = env.reset(seed=seed + batch)
+        batch += 1
+        active = np.ones(n, dtype=bool)
+        traj = [env.xpos.copy()]
+        style_sum = np.zeros(n)
+        start = (env.reset_motion_id.copy(), env.reset_time.copy())
+        ended_at = np.full(n, env.cfg.episode_steps)
+        term_flag = np.zeros(n, dtype=bool)
+        ret = np.zeros(n)
+        for t in range(env.cfg.episode_steps):
+            a = act(obs)
+            obs, r, term, trunc, info = env.step(a)
+            rs = style_reward(disc, torch.from_numpy(info["amp_obs"]), cfg.amp).numpy()
+            style_sum += np.where(active, rs, 0.0)
+            ret += np.where(active, r, 0.0)
+            traj.append(env.xpos.copy())
+            newly = active & (term | trunc)
+            ended_at[newly] = t + 1
+            term_flag[newly] = term[newly]
+            active &= ~newly
+            if not active.any():
+                break
+        traj = np.stack(traj, axis=1)  # [N, T+1, B, 3]
+        for i in range(n):
+            if done_total >= episodes:
+                break
+            L = int(ended_at[i])
+            lengths.append(L)
+            falls.append(bool(term_flag[i]))
+            task_returns.append(ret[i] / env.cfg.episode_steps)
+            styles.append(style_sum[i] / L)
+            mid = int(start[0][i])
+            if mid >= 0:
+                sim_rel = root_relative(traj[i, : L + 1])
+                ref_rel = root_relative(reference_body_positions(env, mid, float(start[1][i]), L + 1))
+                pose_errors.append(dtw_mean_cost(pose_error_matrix(sim_rel, ref_rel)))
+            done_total += 1
+    return {
+        "episode_length": float(np.mean(lengths)),
+        "fall_rate": float(np.mean(falls)),
+        "task_return": float(np.mean(task_returns)),
+        "style_reward": float(np.mean(styles)),
+        "pose_error_m": float(np.mean(pose_errors)) if pose_errors else float("nan"),
+    }
