@@ -7,6 +7,16 @@ import torch
 from amprl.nn.models import GaussianPolicy, ValueNet, gaussian_log_prob
 
 
+def clipped_surrogate_loss(ratio: torch.Tensor, adv: torch.Tensor, clip: float) -> torch.Tensor:
+    """−E[min(ρA, clip(ρ, 1−ε, 1+ε)A)]."""
+    return -torch.min(ratio * adv, torch.clamp(ratio, 1 - clip, 1 + clip) * adv).mean()
+
+
+def action_bound_loss(mu: torch.Tensor) -> torch.Tensor:
+    """Σ over DoFs of the squared excess of the action mean outside [-1, 1], batch mean."""
+    return (torch.relu(mu - 1.0) ** 2 + torch.relu(-1.0 - mu) ** 2).sum(-1).mean()
+
+
 def ppo_update(policy: GaussianPolicy, value: ValueNet, policy_opt, value_opt, batch: dict, cfg,
                generator: torch.Generator) -> dict:
     """``batch``: flat tensors obs, actions, log_probs, advantages, returns (``[B, ...]``)."""
@@ -24,10 +34,8 @@ def ppo_update(policy: GaussianPolicy, value: ValueNet, policy_opt, value_opt, b
             mu = policy.mean(obs)
             logp = gaussian_log_prob(mu, policy.log_std, act)
             ratio = torch.exp(logp - batch["log_probs"][idx])
-            a = adv[idx]
-            surrogate = torch.min(ratio * a, torch.clamp(ratio, 1 - cfg.clip, 1 + cfg.clip) * a)
-            policy_loss = -surrogate.mean()
-            bound_loss = (torch.relu(mu - 1.0) ** 2 + torch.relu(-1.0 - mu) ** 2).sum(-1).mean()
+            policy_loss = clipped_surrogate_loss(ratio, adv[idx], cfg.clip)
+            bound_loss = action_bound_loss(mu)
             v = value(obs)
             value_loss = 0.5 * ((v - batch["returns"][idx]) ** 2).mean()
             policy_opt.zero_grad(set_to_none=True)
