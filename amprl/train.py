@@ -40,9 +40,18 @@ def build_env(cfg: Config, seed: int | None = None, num_envs: int | None = None)
     return CharacterEnv(env_cfg, cfg.task, lib, seed=cfg.train.seed if seed is None else seed)
 
 
+def mean_reference_action(env: CharacterEnv) -> np.ndarray:
+    """The normalised action whose PD targets are the mean joint angles over all reference frames."""
+    c = env.character
+    dofs = np.concatenate([m.qpos[:, 7 : 7 + c.num_dof] for m in env.motion_lib.motions])
+    mean = np.clip(dofs.mean(axis=0), c.dof_low, c.dof_high)
+    return np.clip((mean - env.action_mid) / env.action_half, -0.95, 0.95)
+
+
 def build_models(cfg: Config, env: CharacterEnv):
     obs_norm = RunningNorm(env.obs_dim)
-    policy = GaussianPolicy(env.obs_dim, env.action_dim, tuple(cfg.ppo.hidden), cfg.ppo.log_std, cfg.ppo.learn_std, obs_norm)
+    policy = GaussianPolicy(env.obs_dim, env.action_dim, tuple(cfg.ppo.hidden), cfg.ppo.log_std, cfg.ppo.learn_std, obs_norm,
+                            initial_action=mean_reference_action(env))
     value = ValueNet(env.obs_dim, tuple(cfg.ppo.hidden), obs_norm)
     disc = Discriminator(env.amp_obs_dim, tuple(cfg.amp.hidden))
     return policy, value, disc

@@ -28,12 +28,17 @@ class GaussianPolicy(nn.Module):
     """a ~ N(μ(s), diag(σ²)); log σ fixed at ``log_std`` unless ``learn_std``."""
 
     def __init__(self, obs_dim: int, act_dim: int, hidden=(1024, 512), log_std: float = -2.9, learn_std: bool = False,
-                 obs_norm: RunningNorm | None = None):
+                 obs_norm: RunningNorm | None = None, initial_action=None):
         super().__init__()
         self.obs_norm = obs_norm or RunningNorm(obs_dim)
         self.mean_net = mlp(obs_dim, hidden, act_dim)
-        nn.init.uniform_(self.mean_net[-1].weight, -0.01, 0.01)  # start near the middle of every joint range
-        nn.init.zeros_(self.mean_net[-1].bias)
+        # Start (almost) constant at ``initial_action``: the trainer passes the mean reference pose, so
+        # the untrained policy holds a plausible pose instead of the middle of every joint range
+        # (knees bent 80°, hips flexed 40°), which falls at once.
+        nn.init.uniform_(self.mean_net[-1].weight, -0.01, 0.01)
+        with torch.no_grad():
+            self.mean_net[-1].bias.copy_(torch.as_tensor(0.0 if initial_action is None else initial_action,
+                                                         dtype=torch.float32).expand(act_dim))
         self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std)), requires_grad=learn_std)
 
     def mean(self, obs: torch.Tensor) -> torch.Tensor:
