@@ -99,8 +99,7 @@ class TrainConfig(_Strict):
     steps_per_iteration: int = Field(64, ge=1, description="control steps per env per iteration (64 envs → 4096 samples [paper])")
     max_samples: int = Field(2_000_000, ge=1, description="stop after this many env steps (≈ 25 min on 2 CPU cores)")
     checkpoint_every: int = Field(25, ge=1, description="iterations between checkpoints")
-    torch_threads: int = Field(2, ge=1)
-    device: str = Field("cpu", description="learner device (cpu or cuda)")
+    torch_threads: int = Field(2, ge=1, description="CPU threads for the learner's torch ops")
 
 
 class Config(_Strict):

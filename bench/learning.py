@@ -75,11 +75,10 @@ def main():
     p.add_argument("--out", type=Path, default=Path("bench/results/learning"), help="run folder and results")
     p.add_argument("--episodes", type=int, default=16, help="evaluation episodes at start and end")
     p.add_argument("--set", dest="overrides", action="append", default=[], help="config override section.key=value")
-    p.add_argument("--device", default="cpu", help="learner device")
     a = p.parse_args()
     fixtures = Path(os.environ.get("AMPRL_FIXTURES", Path(__file__).resolve().parents[2] / "shared" / "fixtures"))
     clip = fixtures / "deepmimic" / "motions" / "humanoid3d_walk.txt"
-    cfg = Config.load(overrides=[f'motion.clips=["{clip}"]', f"train.device={a.device}", *a.overrides])
+    cfg = Config.load(overrides=[f'motion.clips=["{clip}"]', *a.overrides])
     if a.out.exists():
         import shutil
 

@@ -70,6 +70,25 @@ def resample_timer(rng: np.random.Generator, lo: int, hi: int, n: int) -> np.nda
     return rng.integers(lo, hi + 1, size=n)
 
 
-def com_velocity(env: "CharacterEnv") -> np.ndarray:
-    """Centre-of-mass velocity of the character ``[N, 3]`` (m/s)."""
-    return env.com_vel
+class ResampledGoalTask(Task):
+    """A task whose goal is drawn at reset and again after a random number of control steps
+    (``resample_steps_min``–``resample_steps_max``). Subclasses implement ``sample_goal``."""
+
+    def bind(self, env):
+        self.timer = np.zeros(env.num_envs, dtype=np.int64)
+
+    def sample_goal(self, env, ids) -> None:
+        raise NotImplementedError
+
+    def _sample(self, env, ids):
+        self.sample_goal(env, ids)
+        self.timer[ids] = resample_timer(env.rng, self.cfg.resample_steps_min, self.cfg.resample_steps_max, len(ids))
+
+    def reset(self, env, ids):
+        self._sample(env, ids)
+
+    def post_step(self, env):
+        self.timer -= 1
+        due = np.flatnonzero(self.timer <= 0)
+        if len(due):
+            self._sample(env, due)

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from amprl.tasks.base import Task, resample_timer, to_local_xy
+from amprl.tasks.base import ResampledGoalTask, to_local_xy
 
 
 def heading_reward(direction_xy: np.ndarray, speed: np.ndarray, com_vel: np.ndarray) -> np.ndarray:
@@ -17,30 +17,20 @@ def heading_reward(direction_xy: np.ndarray, speed: np.ndarray, com_vel: np.ndar
     return np.exp(-0.25 * (speed - along) ** 2)
 
 
-class HeadingTask(Task):
+class HeadingTask(ResampledGoalTask):
     name = "heading"
     goal_dim = 3
 
     def bind(self, env):
+        super().bind(env)
         n = env.num_envs
         self.direction = np.tile([1.0, 0.0], (n, 1))  # world xy, unit
         self.speed = np.ones(n)
-        self.timer = np.zeros(n, dtype=np.int64)
 
-    def _sample(self, env, ids):
+    def sample_goal(self, env, ids):
         theta = env.rng.uniform(-np.pi, np.pi, len(ids))
         self.direction[ids] = np.stack([np.cos(theta), np.sin(theta)], axis=1)
         self.speed[ids] = env.rng.uniform(self.cfg.speed_min, self.cfg.speed_max, len(ids))
-        self.timer[ids] = resample_timer(env.rng, self.cfg.resample_steps_min, self.cfg.resample_steps_max, len(ids))
-
-    def reset(self, env, ids):
-        self._sample(env, ids)
-
-    def post_step(self, env):
-        self.timer -= 1
-        due = np.flatnonzero(self.timer <= 0)
-        if len(due):
-            self._sample(env, due)
 
     def goal_obs(self, env):
         local = to_local_xy(env, env.qpos[:, :2] + self.direction)

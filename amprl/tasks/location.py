@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from amprl.tasks.base import Task, resample_timer, to_local_xy
+from amprl.tasks.base import ResampledGoalTask, to_local_xy
 
 ARRIVED_DISTANCE = 0.5  # m
 
@@ -31,26 +31,16 @@ def sample_in_disc(rng, centre_xy, radius, lo=0.0):
     return centre_xy + np.stack([r * np.cos(a), r * np.sin(a)], axis=1)
 
 
-class LocationTask(Task):
+class LocationTask(ResampledGoalTask):
     name = "location"
     goal_dim = 2
 
     def bind(self, env):
+        super().bind(env)
         self.target = np.zeros((env.num_envs, 2))
-        self.timer = np.zeros(env.num_envs, dtype=np.int64)
 
-    def _sample(self, env, ids):
+    def sample_goal(self, env, ids):
         self.target[ids] = sample_in_disc(env.rng, env.qpos[ids, :2], self.cfg.target_distance_max)
-        self.timer[ids] = resample_timer(env.rng, self.cfg.resample_steps_min, self.cfg.resample_steps_max, len(ids))
-
-    def reset(self, env, ids):
-        self._sample(env, ids)
-
-    def post_step(self, env):
-        self.timer -= 1
-        due = np.flatnonzero(self.timer <= 0)
-        if len(due):
-            self._sample(env, due)
 
     def goal_obs(self, env):
         return to_local_xy(env, self.target)
