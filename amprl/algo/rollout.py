@@ -35,7 +35,6 @@ class Rollout:
 def collect_rollout(env: CharacterEnv, policy: GaussianPolicy, obs: np.ndarray, num_steps: int,
                     generator: torch.Generator, policy_version: tuple[int, int], deterministic: bool = False):
     """→ (Rollout, last observation to continue from). Actions are sampled with ``generator``."""
-    N = env.num_envs
     buf = {k: [] for k in ("obs", "actions", "log_probs", "task_rewards", "amp_obs", "next_obs", "terminated", "truncated")}
     episodes = {"length": [], "task_return": [], "normalized_task_return": [], "terminated": []}
     for _ in range(num_steps):

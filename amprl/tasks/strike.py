@@ -21,6 +21,7 @@ import numpy as np
 
 from amprl import rotations as rot
 from amprl.env.observations import body_linear_velocity
+from amprl.errors import ConfigError
 from amprl.tasks.base import Task, heading_frame
 from amprl.tasks.location import sample_in_disc
 
@@ -57,9 +58,7 @@ class StrikeTask(Task):
     def bind(self, env):
         m = env.model
         self.eff = mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, self.cfg.strike_body) - 1  # index in env.xpos
-        if self.eff < 0:
-            from amprl.errors import ConfigError
-
+        if not 0 <= self.eff < env.num_bodies:
             raise ConfigError(f"strike_body '{self.cfg.strike_body}' is not a body of the character")
         self.mocap = m.body_mocapid[mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_BODY, "strike_target")]
         self.target = np.zeros((env.num_envs, 3))
@@ -70,7 +69,7 @@ class StrikeTask(Task):
         z = env.rng.uniform(0.9, 1.3, len(ids))
         self.target[ids] = np.concatenate([xy, z[:, None]], axis=1)
         self.hit[ids] = False
-        for k, i in enumerate(ids):
+        for i in ids:
             env.datas[i].mocap_pos[self.mocap] = self.target[i]
 
     def effector(self, env):

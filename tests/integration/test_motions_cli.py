@@ -1,7 +1,6 @@
 """`amprl motions ...` run as real subprocesses (and a real local HTTP server for download)."""
 
 import functools
-import hashlib
 import http.server
 import json
 import os
@@ -9,7 +8,6 @@ import shutil
 import subprocess
 import sys
 import threading
-from pathlib import Path
 
 import imageio.v2 as imageio
 import imageio_ffmpeg

@@ -26,7 +26,7 @@ def test_single_env_passes_the_gymnasium_env_checker(task):
 def test_single_env_reports_episode_end_and_waits_for_reset():
     env = gymnasium.make("amprl/Humanoid-v0", motion="builtin:walk", env_overrides={"episode_steps": 5})
     env.reset(seed=0)
-    for t in range(5):
+    for _ in range(5):
         obs, r, terminated, truncated, info = env.step(np.zeros(28, dtype=np.float32))
     assert truncated and not terminated and info["episode"]["length"] == 5
     assert env.unwrapped.env.episode_step[0] == 5  # not auto-reset

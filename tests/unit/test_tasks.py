@@ -166,3 +166,10 @@ def test_each_task_runs_a_thousand_random_steps(lib, task_name):
     assert returns and all(0.0 <= x <= 1.0 for x in returns)
     if task_name == "style":
         assert max(returns) == 0.0
+
+
+def test_strike_body_must_be_a_character_body(lib):
+    from amprl.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="strike_body 'strike_target'"):
+        make(lib, "strike", strike_body="strike_target")
