@@ -34,6 +34,8 @@ from amprl.state import KinematicState, state_from_qpos_qvel
 from amprl.tasks import make_task
 
 RESET_MAX_PENETRATION = 0.01  # m: a reference pose deeper in the floor than this is lifted out
+CONTACT_RICH_DEPTH = 0.01  # m: a clip whose non-foot bodies go this deep into the floor …
+CONTACT_RICH_FRACTION = 0.02  # … in at least this fraction of its frames is contact-rich (e.g. roll)
 
 
 class CharacterEnv:
@@ -83,6 +85,10 @@ class CharacterEnv:
         ground_geom[self.task.ground_geoms(m)] = True
         # fall_pair[g1, g2]: a contact between these two geoms is a fall (either order)
         self.fall_pair = (fall_geom[:, None] & ground_geom[None, :]) | (ground_geom[:, None] & fall_geom[None, :])
+        # Contact-rich clips (their own non-foot bodies go into the floor): no early termination under "auto".
+        self.clip_contact_rich = np.array([
+            bool((c.geom_lowest_z(mo.qpos, fall_ids).min(axis=1) < -CONTACT_RICH_DEPTH).mean() >= CONTACT_RICH_FRACTION)
+            for mo in motion_lib.motions])
         self.char_geoms = np.flatnonzero((m.geom_bodyid >= 1) & (m.geom_bodyid < c.model.nbody))
         self._body_mass = m.body_mass[1 : c.model.nbody].copy()
         self._body_ipos = m.body_ipos[1 : c.model.nbody].copy()
@@ -306,8 +312,7 @@ class CharacterEnv:
         self.episode_task_return += reward
         cfg = self.cfg
         terminated = self.unstable.copy()
-        if cfg.early_termination:
-            terminated |= self.fallen & (self.episode_step > cfg.termination_grace_steps)
+        terminated |= self.fallen & self.termination_enabled() & (self.episode_step > cfg.termination_grace_steps)
         truncated = (self.episode_step >= cfg.episode_steps) & ~terminated
         obs = self.observe()
         info = {"amp_obs": self.amp_hist.reshape(self.num_envs, -1).copy()}
@@ -328,6 +333,14 @@ class CharacterEnv:
                 self._reset_envs(done)
                 obs[done] = self.observe(done)
         return obs, reward, terminated, truncated, info
+
+    def termination_enabled(self) -> np.ndarray:
+        """Per env: does touching the ground with a non-foot body end the current episode?"""
+        mode = self.cfg.early_termination
+        if mode == "auto":
+            mid = self.reset_motion_id
+            return np.where(mid >= 0, ~self.clip_contact_rich[np.maximum(mid, 0)], True)
+        return np.full(self.num_envs, bool(mode))
 
     def reset_envs(self, ids) -> np.ndarray:
         """Reset the given envs (reference state initialisation); returns their observations."""

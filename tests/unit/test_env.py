@@ -204,3 +204,28 @@ def test_observation_layout(walk_lib, character):
     assert info["amp_obs"].shape == (2, 210)
     np.testing.assert_allclose(obs[:, 0], env.qpos[:, 2], atol=1e-6)  # root height
     np.testing.assert_allclose(obs[:, 43:49], [[1, 0, 0, 0, 0, 1]] * 2, atol=1e-6)  # root rotation, upright
+
+
+def test_auto_early_termination_is_off_for_contact_rich_clips_only(fixtures, character):
+    roll = load_motion(fixtures / "deepmimic/motions/humanoid3d_roll.txt", character)
+    walk = load_motion(fixtures / "deepmimic/motions/humanoid3d_walk.txt", character)
+    run = load_motion(fixtures / "deepmimic/motions/humanoid3d_run.txt", character)  # feet deep, shins near the floor
+    env = make(MotionLibrary([roll, walk, run], character=character), num_envs=16)
+    np.testing.assert_array_equal(env.clip_contact_rich, [True, False, False])
+    env.reset(seed=0)
+    np.testing.assert_array_equal(env.termination_enabled(), env.reset_motion_id != 0)
+    qpos = character.neutral_qpos()
+    qpos[2] = 0.15
+    qpos[3:7] = rot.from_axis_angle(np.array([0.0, 1.0, 0.0]), np.pi / 2)  # lying on the floor
+    for i in range(env.num_envs):
+        env.set_state(i, qpos, np.zeros(character.nv))
+    env.episode_step[:] = env.cfg.termination_grace_steps + 1
+    enabled = env.termination_enabled()
+    assert enabled.any() and not enabled.all()
+    ended = np.zeros(env.num_envs, dtype=bool)
+    for _ in range(10):
+        _, _, te, _, _ = env.step(stand_actions(env))
+        ended |= te & ~ended
+        if ended[enabled].all():
+            break
+    np.testing.assert_array_equal(ended, enabled)
