@@ -5,7 +5,7 @@ env:
   episode_steps: 300
   default_pose_prob: 0.0
   reset_max_dof_vel: 20.0
-  early_termination: true
+  early_termination: auto
   termination_grace_steps: 5
   fall_contact_bodies: null
   num_amp_obs_steps: 2
@@ -51,7 +51,7 @@ amp:
   hidden:
   - 1024
   - 512
-  learning_rate: 0.0001
+  learning_rate: 1.0e-05
   updates_per_iteration: 4
   batch_size: 256
   grad_penalty: 10.0
