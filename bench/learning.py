@@ -87,7 +87,8 @@ def main():
     trainer.save()
     start_eval = evaluate(a.out, episodes=a.episodes)
     rng = np.random.default_rng(0)
-    random_eval = evaluate(a.out, episodes=a.episodes, policy_override=lambda o: rng.uniform(-1, 1, (len(o), 28)))
+    dof = trainer.env.action_dim
+    random_eval = evaluate(a.out, episodes=a.episodes, policy_override=lambda o: rng.uniform(-1, 1, (len(o), dof)))
     throughput = learner_throughput(trainer)
     logger = MetricsLogger(a.out)
     t0 = time.perf_counter()
