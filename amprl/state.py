@@ -29,33 +29,30 @@ class KinematicState(NamedTuple):
         return KinematicState(*(a[idx] for a in self))
 
 
-def state_from_qpos_qvel(character: Character, qpos: np.ndarray, qvel: np.ndarray) -> KinematicState:
-    """From MuJoCo-convention qpos ``[..., nq]`` / qvel ``[..., nv]`` (root angular velocity local)."""
+def kinematic_state(character: Character, qpos: np.ndarray, qvel: np.ndarray, key_pos: np.ndarray) -> KinematicState:
+    """From MuJoCo-convention qpos ``[..., ≥nq]`` / qvel ``[..., ≥nv]`` (root angular velocity in the
+    root frame; entries past the character's, e.g. a ball, are ignored) and world key-body positions."""
     root_quat = rot.normalize(qpos[..., 3:7])
-    xpos, _ = character.forward_kinematics(qpos[..., 0:3], root_quat, qpos[..., 7:])
+    d = character.num_dof
     return KinematicState(
         root_pos=qpos[..., 0:3],
         root_quat=root_quat,
         root_vel=qvel[..., 0:3],
         root_ang_vel=rot.rotate(root_quat, qvel[..., 3:6]),
-        dof_pos=qpos[..., 7:],
-        dof_vel=qvel[..., 6:],
-        key_pos=xpos[..., character.key_body_ids, :],
+        dof_pos=qpos[..., 7 : 7 + d],
+        dof_vel=qvel[..., 6 : 6 + d],
+        key_pos=key_pos,
     )
+
+
+def state_from_qpos_qvel(character: Character, qpos: np.ndarray, qvel: np.ndarray) -> KinematicState:
+    """Key-body positions from our forward kinematics (the motion library's side)."""
+    xpos, _ = character.forward_kinematics(qpos[..., 0:3], qpos[..., 3:7], qpos[..., 7 : 7 + character.num_dof])
+    return kinematic_state(character, qpos, qvel, xpos[..., character.key_body_ids, :])
 
 
 def state_from_mjdata(character: Character, datas: list[mujoco.MjData]) -> KinematicState:
     """From simulator data (after ``mj_forward``/``mj_step``): the body positions MuJoCo computed."""
     qpos = np.stack([d.qpos for d in datas])
     qvel = np.stack([d.qvel for d in datas])
-    key = np.stack([d.xpos[character.key_body_ids] for d in datas])
-    root_quat = qpos[:, 3:7]
-    return KinematicState(
-        root_pos=qpos[:, 0:3],
-        root_quat=root_quat,
-        root_vel=qvel[:, 0:3],
-        root_ang_vel=rot.rotate(root_quat, qvel[:, 3:6]),
-        dof_pos=qpos[:, 7:],
-        dof_vel=qvel[:, 6:],
-        key_pos=key,
-    )
+    return kinematic_state(character, qpos, qvel, np.stack([d.xpos[character.key_body_ids] for d in datas]))

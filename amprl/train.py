@@ -113,7 +113,8 @@ class Trainer:
         m["disc_overpowering"] = float(self.monitor.update(m["disc_ref_accuracy"], m["disc_policy_accuracy"]))
         return m
 
-    def update_policy(self, rollout: Rollout, rewards: torch.Tensor) -> dict:
+    def ppo_batch(self, rollout: Rollout, rewards: torch.Tensor) -> tuple[dict, torch.Tensor]:
+        """Flat PPO batch (obs, actions, log_probs, GAE advantages, TD(λ) returns) and V(s_t) ``[T, N]``."""
         T, N = rewards.shape
         flat = lambda x: x.reshape(T * N, *x.shape[2:])  # noqa: E731
         with torch.no_grad():
@@ -123,8 +124,12 @@ class Trainer:
                                self.cfg.ppo.gamma, self.cfg.ppo.lam)
         batch = {"obs": flat(rollout.obs), "actions": flat(rollout.actions), "log_probs": flat(rollout.log_probs),
                  "advantages": flat(adv), "returns": flat(ret)}
+        return batch, values
+
+    def update_policy(self, rollout: Rollout, rewards: torch.Tensor) -> dict:
+        batch, values = self.ppo_batch(rollout, rewards)
         m = ppo_update(self.policy, self.value, self.policy_opt, self.value_opt, batch, self.cfg.ppo, self.gen)
-        self.policy.obs_norm.update(flat(rollout.obs))  # for the next rollout (log-probs stay on-policy)
+        self.policy.obs_norm.update(batch["obs"])  # for the next rollout (log-probs stay on-policy)
         self.updates += 1
         m["value_mean"] = values.mean().item()
         return m

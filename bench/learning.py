@@ -35,16 +35,14 @@ def learner_throughput(trainer, repeats: int = 3) -> dict:
 
     rollout = trainer.collect()
     _, rewards = trainer.score(rollout)
-    T, N = rewards.shape
-    flat = lambda x: x.reshape(T * N, *x.shape[2:])  # noqa: E731
-    batch = {"obs": flat(rollout.obs), "actions": flat(rollout.actions), "log_probs": flat(rollout.log_probs),
-             "advantages": torch.randn(T * N), "returns": torch.randn(T * N)}
+    batch, _ = trainer.ppo_batch(rollout, rewards)
+    B = batch["obs"].shape[0]
     cfg = trainer.cfg.ppo
     policy, value = trainer.policy, trainer.value
     state = ({k: v.clone() for k, v in policy.state_dict().items()}, {k: v.clone() for k, v in value.state_dict().items()})
     popt = torch.optim.Adam([p for p in policy.parameters() if p.requires_grad], lr=cfg.policy_lr)
     vopt = torch.optim.Adam(value.net.parameters(), lr=cfg.value_lr)
-    samples = cfg.epochs * T * N
+    samples = cfg.epochs * B
     best_ppo = best_bare = 0.0
     gen = torch.Generator().manual_seed(0)
     for _ in range(repeats):
@@ -53,8 +51,8 @@ def learner_throughput(trainer, repeats: int = 3) -> dict:
         best_ppo = max(best_ppo, samples / (time.perf_counter() - t0))
         t0 = time.perf_counter()
         for _ in range(cfg.epochs):
-            perm = torch.randperm(T * N, generator=gen)
-            for s in range(0, T * N, cfg.minibatch_size):
+            perm = torch.randperm(B, generator=gen)
+            for s in range(0, B, cfg.minibatch_size):
                 idx = perm[s : s + cfg.minibatch_size]
                 loss = policy.mean(batch["obs"][idx]).square().mean() + value(batch["obs"][idx]).square().mean()
                 popt.zero_grad()

@@ -30,7 +30,7 @@ from amprl.env.observations import body_linear_velocity, body_obs_dim, policy_bo
 from amprl.errors import AmprlError, ConfigError
 from amprl.features import amp_feature_dim, amp_features
 from amprl.motion.library import MotionLibrary
-from amprl.state import KinematicState, state_from_qpos_qvel
+from amprl.state import KinematicState, kinematic_state, state_from_qpos_qvel
 from amprl.tasks import make_task
 
 RESET_MAX_PENETRATION = 0.01  # m: a reference pose deeper in the floor than this is lifted out
@@ -89,7 +89,6 @@ class CharacterEnv:
         self.clip_contact_rich = np.array([
             bool((c.geom_lowest_z(mo.qpos, fall_ids).min(axis=1) < -CONTACT_RICH_DEPTH).mean() >= CONTACT_RICH_FRACTION)
             for mo in motion_lib.motions])
-        self.char_geoms = np.flatnonzero((m.geom_bodyid >= 1) & (m.geom_bodyid < c.model.nbody))
         self._body_mass = m.body_mass[1 : c.model.nbody].copy()
         self._body_ipos = m.body_ipos[1 : c.model.nbody].copy()
         self._pool: tuple | None = None
@@ -143,43 +142,33 @@ class CharacterEnv:
             hit = self.fall_pair[g[:, 0], g[:, 1]]
             self.fallen[np.repeat(ids, counts)[hit]] = True
 
-    @property
-    def xipos(self) -> np.ndarray:
-        """Body centres of mass ``[N, B, 3]`` (from body frames: no extra copy out of MjData)."""
-        return self.xpos + rot.rotate(self.xquat, self._body_ipos)
-
-    def _mass_mean(self, x: np.ndarray) -> np.ndarray:
-        return np.einsum("nbi,b->ni", x, self._body_mass) / self._body_mass.sum()
+    def _com_and_xipos(self, idx=slice(None)) -> tuple[np.ndarray, np.ndarray]:
+        """Character centre of mass ``[n, 3]`` (= MuJoCo's subtree_com of the root, the point cvel
+        refers to) and body centres of mass ``[n, B, 3]``, from the body frames (no extra copy)."""
+        xipos = self.xpos[idx] + rot.rotate(self.xquat[idx], self._body_ipos)
+        return np.einsum("nbi,b->ni", xipos, self._body_mass) / self._body_mass.sum(), xipos
 
     @property
     def com(self) -> np.ndarray:
-        """Character centre of mass ``[N, 3]`` (= MuJoCo's subtree_com of the root, the point cvel refers to)."""
-        return self._mass_mean(self.xipos)
+        return self._com_and_xipos()[0]
 
     @property
     def com_vel(self) -> np.ndarray:
         """Centre-of-mass velocity of each character ``[N, 3]`` (instantaneous, m/s)."""
-        xipos = self.xipos
-        return self._mass_mean(body_linear_velocity(xipos, self.cvel, self._mass_mean(xipos)))
+        com, xipos = self._com_and_xipos()
+        v = body_linear_velocity(xipos, self.cvel, com)
+        return np.einsum("nbi,b->ni", v, self._body_mass) / self._body_mass.sum()
 
     def kinematic_state(self, idx=slice(None)) -> KinematicState:
-        c = self.character
-        q, v = self.qpos[idx], self.qvel[idx]
-        root_quat = q[:, 3:7]
-        return KinematicState(
-            root_pos=q[:, 0:3], root_quat=root_quat, root_vel=v[:, 0:3],
-            root_ang_vel=rot.rotate(root_quat, v[:, 3:6]),
-            dof_pos=q[:, 7 : 7 + c.num_dof], dof_vel=v[:, 6 : 6 + c.num_dof],
-            key_pos=self.xpos[idx][:, c.key_body_ids - 1],
-        )
+        return kinematic_state(self.character, self.qpos[idx], self.qvel[idx],
+                               self.xpos[idx][:, self.character.key_body_ids - 1])
 
     def amp_features(self, idx=slice(None)) -> np.ndarray:
         return amp_features(self.character, self.kinematic_state(idx))
 
     def observe(self, idx=slice(None)) -> np.ndarray:
-        xpos, xquat = self.xpos[idx], self.xquat[idx]
-        com = np.einsum("nbi,b->ni", xpos + rot.rotate(xquat, self._body_ipos), self._body_mass) / self._body_mass.sum()
-        body = policy_body_obs(xpos, xquat, self.cvel[idx], com)
+        com, _ = self._com_and_xipos(idx)
+        body = policy_body_obs(self.xpos[idx], self.xquat[idx], self.cvel[idx], com)
         goal = self.task.goal_obs(self)[idx]
         return np.concatenate([body, goal.astype(np.float32)], axis=1)
 
@@ -385,6 +374,5 @@ class CharacterEnv:
         self._pool_next = int(s["pool_next"])
         for k, v in s["task"].items():
             getattr(self.task, k)[...] = v
-        self.sim_time[:] = 0.0
+        self.sim_time[:] = s["sim_time"]  # equal to the restored MjData times: no false instability
         self._read(self._all_ids)
-        self.sim_time[:] = s["sim_time"]

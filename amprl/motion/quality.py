@@ -36,12 +36,8 @@ def foot_sliding(character: Character, motion: Motion, *, contact_height: float 
     times = np.concatenate([motion.times[:-1] + k * motion.length for k in range(reps)] + [[reps * motion.length]])
     qpos, _ = motion.qpos_qvel_at(np.minimum(times, reps * motion.length - 1e-9))
     low = character.geom_lowest_z(qpos, character.foot_body_ids)  # [T, F]
-    m, d = character.model, mujoco.MjData(character.model)
-    pos = np.empty((len(qpos), len(character.foot_body_ids), 2))
-    for t, q in enumerate(qpos):
-        d.qpos[:] = q
-        mujoco.mj_kinematics(m, d)
-        pos[t] = d.xpos[character.foot_body_ids, :2]
+    xpos, _ = character.forward_kinematics(qpos[:, :3], qpos[:, 3:7], qpos[:, 7:])
+    pos = xpos[:, character.foot_body_ids, :2]
     travel = []
     for f in range(low.shape[1]):
         contact = low[:, f] < contact_height

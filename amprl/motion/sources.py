@@ -23,11 +23,16 @@ BUILTIN = ("builtin:walk",)
 DEFAULT_MOTION = "builtin:walk"
 
 
+def is_clip_name(spec: str) -> bool:
+    """``builtin:walk`` / ``deepmimic:walk`` rather than a path (``C:\\…`` and existing files are paths)."""
+    return spec in BUILTIN or (":" in spec and not Path(spec).exists() and len(spec.split(":")[0]) > 1)
+
+
 def expand_specs(specs: Sequence[str]) -> list[str]:
     """Specs with folders expanded to their files; names are kept as names."""
     out: list[str] = []
     for spec in specs:
-        if spec in BUILTIN or (":" in spec and not Path(spec).exists() and len(spec.split(":")[0]) > 1):
+        if is_clip_name(spec):
             out.append(spec)
             continue
         p = Path(spec)
@@ -47,7 +52,7 @@ def load_spec(spec: str, character: Character | None = None) -> Motion:
         from amprl.motion.synth import synth_walk
 
         return synth_walk(character=character)
-    if ":" in spec and not Path(spec).exists() and len(spec.split(":")[0]) > 1:
+    if is_clip_name(spec):
         return load_motion(resolve_named_clip(spec), character)
     if not Path(spec).exists():
         raise MotionFormatError(spec, "no such file, folder or clip name (names: builtin:walk, deepmimic:<clip>)")
