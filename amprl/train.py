@@ -17,7 +17,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from amprl.algo.amp import OverpowerMonitor, PolicyFeatureReplay, style_reward, update_discriminator
+from amprl.algo.amp import OverpowerMonitor, PolicyFeatureReplay, mix_rewards, style_reward, update_discriminator
 from amprl.algo.gae import compute_gae
 from amprl.algo.ppo import ppo_update
 from amprl.algo.rollout import Rollout, collect_rollout
@@ -96,7 +96,7 @@ class Trainer:
         """(style reward, total reward) ``[T, N]`` of a rollout under the current discriminator."""
         T, N = rollout.task_rewards.shape
         r_s = style_reward(self.disc, rollout.amp_obs.reshape(T * N, -1), self.cfg.amp).reshape(T, N)
-        return r_s, self.task_weight * rollout.task_rewards + (1.0 - self.task_weight) * r_s
+        return r_s, mix_rewards(rollout.task_rewards, r_s, self.task_weight)
 
     def update_disc(self, rollout: Rollout) -> dict:
         a = self.cfg.amp

@@ -68,6 +68,11 @@ def style_reward(disc: Discriminator, amp_obs: torch.Tensor, cfg) -> torch.Tenso
     return r * cfg.style_reward_scale
 
 
+def mix_rewards(task_rewards: torch.Tensor, style_rewards: torch.Tensor, task_weight: float) -> torch.Tensor:
+    """The reward PPO sees (paper Eq. 4): ``r = w_G · r_G + w_S · r_S`` with ``w_S = 1 − w_G``."""
+    return task_weight * task_rewards + (1.0 - task_weight) * style_rewards
+
+
 class PolicyFeatureReplay:
     """A fixed-size buffer of policy AMP features for the discriminator (paper §6.3).
 

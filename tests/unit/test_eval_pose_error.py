@@ -1,0 +1,54 @@
+"""The paper's pose error (Eq. 10) along a DTW alignment, on hand-computed cases."""
+
+import numpy as np
+import pytest
+
+from amprl.eval import dtw_mean_cost, pose_error_matrix, reference_body_positions, root_relative
+
+
+@pytest.mark.parametrize("cost,expect", [
+    # best path (0,0)→(1,1)→(1,2): total 3 over 3 cells (÷ rows would give 1.5, ÷ rows+cols 0.6)
+    ([[1, 3, 9], [9, 1, 1]], 1.0),
+    # a single row: the path must visit every column
+    ([[2, 4, 6]], 4.0),
+    # the diagonal is expensive, the detour below it is cheap: (0,0)→(1,0)→(2,1)→(2,2)
+    ([[0, 8, 8], [0, 8, 8], [8, 0, 0]], 0.0),
+    # every path must pay the corners: 1 + 5 = 6 over (0,0)→(1,1) = 2 cells
+    ([[1, 7], [7, 5]], 3.0),
+])
+def test_dtw_mean_cost_on_hand_computed_cases(cost, expect):
+    assert dtw_mean_cost(np.array(cost, dtype=float)) == pytest.approx(expect)
+
+
+def test_dtw_mean_cost_divides_by_the_cells_of_the_chosen_path():
+    # the middle of the diagonal is blocked: the best path (0,0)(0,1)(1,2)(2,2) costs 0+1+1+0 = 2 over
+    # 4 cells → 0.5 (÷ rows gives 0.67, and the diagonal's own mean 10/3)
+    cost = np.array([[0, 1, 9], [9, 10, 1], [9, 9, 0]], dtype=float)
+    assert dtw_mean_cost(cost) == pytest.approx(0.5)
+
+
+@pytest.fixture(scope="module")
+def walk_env():
+    from amprl.config import Config
+    from amprl.train import build_env
+
+    return build_env(Config.load(overrides=["env.num_envs=1"]))
+
+
+def test_a_time_shifted_copy_of_the_clip_has_zero_pose_error(walk_env):
+    ref = root_relative(reference_body_positions(walk_env, 0, 0.2, 60))
+    late = np.concatenate([np.repeat(ref[:1], 8, axis=0), ref])  # starts 8 frames late, then the same motion
+    slow = np.repeat(ref, 2, axis=0)  # the same motion at half speed
+    frame_by_frame = np.linalg.norm(late[:60] - ref, axis=-1).mean()
+    assert frame_by_frame > 0.02  # a per-frame mean calls this wrong …
+    assert dtw_mean_cost(pose_error_matrix(late, ref)) == pytest.approx(0.0, abs=1e-12)  # … DTW does not
+    assert dtw_mean_cost(pose_error_matrix(slow, ref)) == pytest.approx(0.0, abs=1e-12)
+
+
+def test_pose_error_is_root_relative_and_in_metres(walk_env):
+    ref = root_relative(reference_body_positions(walk_env, 0, 0.0, 10))
+    moved = reference_body_positions(walk_env, 0, 0.0, 10) + np.array([3.0, -2.0, 0.0])  # translated
+    assert dtw_mean_cost(pose_error_matrix(root_relative(moved), ref)) == pytest.approx(0.0, abs=1e-9)
+    bent = ref.copy()
+    bent[:, 1:] += np.array([0.0, 0.0, 0.1])  # every non-root body 10 cm higher: 14/15 of them moved
+    assert dtw_mean_cost(pose_error_matrix(bent, ref)) == pytest.approx(0.1 * 14 / 15, rel=1e-6)

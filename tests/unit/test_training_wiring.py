@@ -1,0 +1,125 @@
+"""The wiring between rollout, reward mixing, GAE and PPO in the embedded trainer, on a real env."""
+
+import numpy as np
+import pytest
+import torch
+
+from amprl.algo.amp import mix_rewards
+from amprl.algo.rollout import Rollout, collect_rollout
+from amprl.config import Config
+from amprl.train import Trainer, build_env, build_models
+
+TINY = ["env.num_envs=4", "train.steps_per_iteration=8", "ppo.hidden=[32]", "amp.hidden=[32]", "amp.replay_size=1000",
+        "amp.updates_per_iteration=1", "amp.batch_size=16"]
+
+
+def tiny_trainer(tmp_path, *extra) -> Trainer:
+    tr = Trainer(Config.load(overrides=TINY + list(extra)), tmp_path)
+    with torch.no_grad():  # a policy whose mean really depends on the (normalised) observation
+        tr.policy.mean_net[-1].weight.normal_(0.0, 0.3)
+    return tr
+
+
+def test_first_minibatch_ratio_is_one_with_the_normaliser_the_rollout_used(tmp_path, monkeypatch):
+    """Behaviour log-probs from the rollout equal the update's before any step: the rollout and the
+    update use the same log-prob and the same observation normaliser (updated only after PPO)."""
+    import amprl.algo.ppo as ppo
+
+    tr = tiny_trainer(tmp_path, "ppo.minibatch_size=8")
+    ratios = []
+    real = ppo.clipped_surrogate_loss
+    monkeypatch.setattr(ppo, "clipped_surrogate_loss", lambda r, a, c: ratios.append(r.detach().clone()) or real(r, a, c))
+    for _ in range(2):  # the second iteration runs with a normaliser that the first update changed
+        n = len(ratios)
+        tr.train_iteration()
+        torch.testing.assert_close(ratios[n], torch.ones_like(ratios[n]), atol=1e-3, rtol=0)
+
+
+def test_observation_normaliser_counts_each_rollout_once_after_the_update(tmp_path):
+    tr = tiny_trainer(tmp_path)
+    n0 = tr.policy.obs_norm.count.item()
+    assert n0 == 4  # the reset observations
+    tr.train_iteration()
+    assert tr.policy.obs_norm.count.item() == n0 + 4 * 8
+    assert tr.value.obs_norm is tr.policy.obs_norm  # one normaliser for policy and value
+
+
+def test_reward_mix_weights_task_by_w_g_and_style_by_one_minus_w_g():
+    r_g, r_s = torch.tensor([1.0, 0.0]), torch.tensor([0.0, 1.0])
+    torch.testing.assert_close(mix_rewards(r_g, r_s, 0.3), torch.tensor([0.3, 0.7]))
+
+
+def test_style_task_trains_on_the_style_reward_alone(tmp_path):
+    tr = tiny_trainer(tmp_path)
+    assert tr.task_weight == 0.0
+    rollout = tr.collect()
+    r_s, total = tr.score(rollout)
+    assert r_s.abs().sum() > 0
+    torch.testing.assert_close(total, r_s)  # swapped weights would give the (zero) task reward
+
+
+def test_task_reward_weight_from_the_config_mixes_task_and_style(tmp_path):
+    tr = tiny_trainer(tmp_path, "task.name=heading", "amp.task_reward_weight=0.3")
+    rollout = tr.collect()
+    r_s, total = tr.score(rollout)
+    assert rollout.task_rewards.abs().sum() > 0
+    torch.testing.assert_close(total, 0.3 * rollout.task_rewards + 0.7 * r_s)
+    assert tiny_trainer(tmp_path, "task.name=heading").task_weight == 0.5  # the task's own default
+
+
+def test_truncated_steps_keep_the_pre_reset_observation_as_next_obs():
+    """With a 3-step time limit, ``next_obs`` at the truncated step is the observation a run without
+    the limit sees at step 3 (same seed, deterministic policy), not the reset observation."""
+    cfg = Config.load(overrides=TINY + ["env.episode_steps=3"])
+    long_cfg = Config.load(overrides=TINY)
+    short, long_ = build_env(cfg), build_env(long_cfg)
+    policy, _, _ = build_models(cfg, short)
+    g = torch.Generator().manual_seed(0)
+    obs_s, _ = short.reset(seed=5)
+    obs_l, _ = long_.reset(seed=5)
+    rs, _ = collect_rollout(short, policy, obs_s, 5, g, (0, 0), deterministic=True)
+    rl, _ = collect_rollout(long_, policy, obs_l, 5, g, (0, 0), deterministic=True)
+    assert rs.truncated[2].all() and not rs.truncated[[0, 1, 3, 4]].any() and not rl.truncated.any()
+    torch.testing.assert_close(rs.next_obs[2], rl.obs[3])  # pre-reset
+    assert not torch.allclose(rs.next_obs[2], rs.obs[3])  # the reset observation is something else
+    torch.testing.assert_close(rs.next_obs[:2], rs.obs[1:3])  # elsewhere next_obs is the next obs
+
+
+def _hand_rollout(obs_dim, terminated, truncated, rewards):
+    T, N = rewards.shape
+    g = torch.Generator().manual_seed(0)
+    return Rollout(obs=torch.randn(T, N, obs_dim, generator=g), actions=torch.zeros(T, N, 28),
+                   log_probs=torch.zeros(T, N), task_rewards=rewards, amp_obs=torch.zeros(T, N, 210),
+                   next_obs=torch.randn(T, N, obs_dim, generator=g) * 3.0, terminated=terminated,
+                   truncated=truncated, policy_version=(0, 0))
+
+
+def test_ppo_batch_bootstraps_truncated_steps_from_next_obs_and_not_terminated_ones(tmp_path):
+    tr = tiny_trainer(tmp_path)
+    gamma = tr.cfg.ppo.gamma
+    f = torch.zeros(2, 2, dtype=torch.bool)
+    term, trunc = f.clone(), f.clone()
+    term[1, 0] = True  # env 0 ends by termination at the last step …
+    trunc[1, 1] = True  # … env 1 by the time limit
+    r = torch.tensor([[0.5, 0.25], [1.0, 2.0]])
+    ro = _hand_rollout(tr.env.obs_dim, term, trunc, r)
+    batch, values = tr.ppo_batch(ro, r)
+    ret = batch["returns"].reshape(2, 2)
+    with torch.no_grad():
+        v_next = tr.value(ro.next_obs[1, 1])
+    assert ret[1, 0].item() == pytest.approx(1.0, abs=1e-6)  # no bootstrap after a termination
+    assert ret[1, 1].item() == pytest.approx(2.0 + gamma * v_next.item(), rel=1e-5)
+    torch.testing.assert_close(batch["returns"], batch["advantages"] + values.reshape(-1))
+
+
+def test_rollout_log_probs_are_those_of_the_sampled_actions(tmp_path):
+    tr = tiny_trainer(tmp_path)
+    ro = tr.collect()
+    T, N = ro.log_probs.shape
+    with torch.no_grad():
+        dist = tr.policy.dist(ro.obs.reshape(T * N, -1))
+        expect = dist.log_prob(ro.actions.reshape(T * N, -1)).sum(-1).reshape(T, N)
+        at_mean = dist.log_prob(dist.mean).sum(-1).reshape(T, N)
+    torch.testing.assert_close(ro.log_probs, expect, atol=0, rtol=2e-5)
+    assert (ro.log_probs - at_mean).abs().max() > 0.5  # sampled actions, not the mean
+    assert np.all(np.isfinite(ro.actions.numpy()))
