@@ -12,7 +12,7 @@ from pathlib import Path
 from typing import Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from amprl.errors import ConfigError
 
@@ -57,6 +57,13 @@ class TaskConfig(_Strict):
     course_speed: float = Field(2.0, gt=0, description="v* along the course, m/s (not stated in the paper)")
     observe_ceiling: bool = Field(True, description="add 100 overhead-clearance samples to the height map")
 
+    @model_validator(mode="after")
+    def _ranges(self):
+        for lo, hi in (("speed_min", "speed_max"), ("resample_steps_min", "resample_steps_max")):
+            if getattr(self, lo) > getattr(self, hi):
+                raise ValueError(f"{lo} ({getattr(self, lo)}) must not exceed {hi} ({getattr(self, hi)})")
+        return self
+
 
 class MotionConfig(_Strict):
     clips: list[str] = Field(default_factory=lambda: ["builtin:walk"], description="files, folders or names (builtin:walk, deepmimic:walk)")
@@ -97,7 +104,7 @@ class AmpConfig(_Strict):
 
 
 class TrainConfig(_Strict):
-    seed: int = 0
+    seed: int = Field(0, ge=0, description="random seed of the env, the policy's actions and the networks")
     steps_per_iteration: int = Field(64, ge=1, description="control steps per env per iteration (64 envs → 4096 samples [paper])")
     max_samples: int = Field(2_000_000, ge=1, description="stop after this many env steps (≈ 25 min on 2 CPU cores)")
     checkpoint_every: int = Field(25, ge=1, description="iterations between checkpoints")
@@ -120,6 +127,44 @@ class Config(_Strict):
         return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False)
 
 
+# What ``amprl train --resume RUN --set key=value`` may change. These take effect from the next
+# iteration (learning rates are written into the restored optimisers); every other key shapes the
+# networks, the env's state, the observation layout, the clips or the RNG streams saved in the
+# checkpoint, and a change to it is refused (start a new run instead).
+RESUME_MAY_CHANGE = frozenset({
+    "ppo.log_std", "ppo.gamma", "ppo.lam", "ppo.clip", "ppo.epochs", "ppo.minibatch_size", "ppo.policy_lr",
+    "ppo.value_lr", "ppo.value_loss_weight", "ppo.bound_loss_weight", "ppo.max_grad_norm", "ppo.normalize_advantages",
+    "amp.learning_rate", "amp.updates_per_iteration", "amp.batch_size", "amp.grad_penalty", "amp.logit_reg",
+    "amp.weight_decay", "amp.replay_keep_prob", "amp.style_reward_scale", "amp.task_reward_weight",
+    "amp.overpower_accuracy",
+    "train.steps_per_iteration", "train.max_samples", "train.checkpoint_every", "train.torch_threads",
+    "env.episode_steps",
+})
+
+
+def flatten(data: dict, prefix: str = "") -> dict:
+    out = {}
+    for k, v in data.items():
+        if isinstance(v, dict):
+            out.update(flatten(v, f"{prefix}{k}."))
+        else:
+            out[f"{prefix}{k}"] = v
+    return out
+
+
+def resume_changes(saved: Config, new: Config) -> dict[str, tuple]:
+    """``{key: (saved value, new value)}`` of every key that differs; raises on one that may not change."""
+    a, b = flatten(saved.model_dump(mode="json")), flatten(new.model_dump(mode="json"))
+    changes = {k: (a[k], b[k]) for k in a if a[k] != b[k]}
+    for k, (old, new_v) in changes.items():
+        if k not in RESUME_MAY_CHANGE:
+            raise ConfigError(f"{k} cannot change on resume (the run was trained with {old!r}, asked for {new_v!r}); "
+                              "start a new run with --out instead")
+    if "ppo.log_std" in changes and new.ppo.learn_std:
+        raise ConfigError("ppo.log_std cannot change on resume when ppo.learn_std is true (it is a trained parameter)")
+    return changes
+
+
 def apply_overrides(data: dict, overrides: list[str]) -> dict:
     """``["env.num_envs=32", "task.name=heading"]`` applied to a nested dict (values parsed as YAML)."""
     for item in overrides:
@@ -132,7 +177,11 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
             cur = cur.setdefault(p, {})
             if not isinstance(cur, dict):
                 raise ConfigError(f"override '{item}': '{p}' is not a section")
-        cur[parts[-1]] = yaml.safe_load(value)
+        try:
+            cur[parts[-1]] = yaml.safe_load(value)
+        except yaml.YAMLError as e:
+            problem = str(e).splitlines()[0]
+            raise ConfigError(f"override '{item}': the value is not valid YAML ({problem})") from None
     return data
 
 

@@ -21,7 +21,8 @@ from amprl.algo.amp import style_reward
 from amprl.checkpoint import load_checkpoint
 from amprl.config import Config
 from amprl.errors import AmprlError
-from amprl.train import CHECKPOINT, build_env, build_models
+from amprl.run_folder import CHECKPOINT
+from amprl.train import build_env, build_models
 
 
 def load_run(run_dir: str | Path):

@@ -2,22 +2,22 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 
 import numpy as np
 
 from amprl.errors import AmprlError
+from amprl.run_folder import METRICS, parse_metrics
 
 PANELS = (("style_reward", "style reward"), ("task_reward", "task reward"), ("episode_length", "episode length (steps)"),
           ("disc_accuracy", "discriminator accuracy"))
 
 
 def read_metrics(run_dir: Path) -> list[dict]:
-    path = Path(run_dir) / "metrics.jsonl"
+    path = Path(run_dir) / METRICS
     if not path.exists():
-        raise AmprlError(f"{run_dir}: no metrics.jsonl (has it trained yet?)")
-    rows = [json.loads(line) for line in path.read_text().splitlines() if line.strip()]
+        raise AmprlError(f"{run_dir}: no {METRICS} (has it trained yet?)")
+    rows, _ = parse_metrics(path)  # a last line cut short by a crash is left out
     if not rows:
         raise AmprlError(f"{path}: empty")
     for r in rows:

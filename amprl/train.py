@@ -8,10 +8,11 @@ discriminator (style reward) and mix with the task reward → put its AMP featur
 
 from __future__ import annotations
 
-import json
 import logging
+import shutil
 import signal
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
@@ -22,16 +23,17 @@ from amprl.algo.gae import compute_gae
 from amprl.algo.ppo import ppo_update
 from amprl.algo.rollout import Rollout, collect_rollout
 from amprl.checkpoint import load_checkpoint, save_checkpoint, to_numpy_tree
-from amprl.config import Config
+from amprl.config import Config, resume_changes
 from amprl.env.env import CharacterEnv
 from amprl.errors import AmprlError
 from amprl.motion.library import MotionLibrary
 from amprl.motion.sources import load_specs
 from amprl.nn.models import Discriminator, GaussianPolicy, ValueNet
 from amprl.nn.normalizer import RunningNorm
+from amprl.run_folder import (CHECKPOINT, CONFIG, RunLock, append_history, check_new_run_folder, clear_run_files,
+                              is_run_folder, reconcile_metrics, write_text_atomic)
 
 log = logging.getLogger("amprl")
-CHECKPOINT = "checkpoint.pt"
 
 
 def build_env(cfg: Config, seed: int | None = None, num_envs: int | None = None) -> CharacterEnv:
@@ -188,27 +190,87 @@ class Trainer:
         self.iteration, self.samples, self.updates = int(c["iteration"]), int(c["samples"]), int(c["updates"])
         self.incarnation = int(c["incarnation"]) + 1
         self.monitor.streak = int(c["monitor_streak"])
+        self.apply_config()
+
+    def apply_config(self) -> None:
+        """After a checkpoint restore, the config wins over the two settings the state dicts carry:
+        the optimisers' learning rates and the fixed action log-std. (Everything else is read from
+        ``self.cfg`` each iteration, or was built from it.)"""
+        cfg = self.cfg
+        for opt, lr in ((self.policy_opt, cfg.ppo.policy_lr), (self.value_opt, cfg.ppo.value_lr),
+                        (self.disc_opt, cfg.amp.learning_rate)):
+            for group in opt.param_groups:
+                group["lr"] = lr
+        if not cfg.ppo.learn_std:
+            with torch.no_grad():
+                self.policy.log_std.fill_(cfg.ppo.log_std)
 
     def save(self) -> Path:
         return save_checkpoint(self.state_dict(), self.run_dir / CHECKPOINT)
 
 
-def start_run(cfg: Config, run_dir: Path) -> Trainer:
-    run_dir.mkdir(parents=True, exist_ok=True)
-    (run_dir / "config.yaml").write_text(cfg.to_yaml())
-    return Trainer(cfg, run_dir)
+@contextmanager
+def new_run(cfg: Config, run_dir: Path, overwrite: bool = False):
+    """Start a run in ``run_dir`` and hold its lock while the ``with`` body trains: yields the Trainer.
+
+    Everything that can fail on bad input (the folder, the config, the clips) fails before anything is
+    written; a folder this call created is removed again if the start fails."""
+    run_dir = Path(run_dir)
+    check_new_run_folder(run_dir, overwrite)
+    trainer = Trainer(cfg, run_dir)  # loads the clips and builds the env: nothing written yet
+    created = not run_dir.exists()
+    try:
+        run_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as e:
+        raise AmprlError(f"--out {run_dir}: cannot create the run folder ({e.strerror})") from None
+    try:
+        lock = RunLock(run_dir).acquire()
+    except BaseException:
+        if created:
+            shutil.rmtree(run_dir, ignore_errors=True)
+        raise
+    try:
+        try:
+            if overwrite:
+                clear_run_files(run_dir)
+            write_text_atomic(run_dir / CONFIG, cfg.to_yaml())
+            append_history(run_dir, "start", samples=0, iteration=0, overwrite=overwrite)
+        except BaseException:
+            if created:
+                shutil.rmtree(run_dir, ignore_errors=True)
+            raise
+        yield trainer
+    finally:
+        lock.release()
 
 
-def resume_run(run_dir: Path, overrides: list[str] | None = None) -> Trainer:
-    cfg_path = run_dir / "config.yaml"
-    if not cfg_path.exists():
-        raise AmprlError(f"{run_dir}: not a run folder (no config.yaml)")
-    cfg = Config.load(cfg_path, overrides)
-    state = load_checkpoint(run_dir / CHECKPOINT)
-    trainer = Trainer(cfg, run_dir)
-    trainer.load_state_dict(state)
-    (run_dir / "config.yaml").write_text(cfg.to_yaml())
-    return trainer
+@contextmanager
+def resumed_run(run_dir: Path, overrides: list[str] | None = None):
+    """Continue the run in ``run_dir`` from its checkpoint: yields ``(trainer, changes)``.
+
+    The config is the folder's ``config.yaml`` plus ``overrides``; keys that differ from the config
+    the checkpoint was trained with must be in :data:`amprl.config.RESUME_MAY_CHANGE` (else a
+    one-line error, nothing written). Allowed changes are applied, written to ``config.yaml`` and
+    recorded in ``history.jsonl``; metrics rows past the checkpoint are superseded."""
+    run_dir = Path(run_dir)
+    if not is_run_folder(run_dir):
+        raise AmprlError(f"{run_dir}: not a run folder (no {CONFIG})")
+    with RunLock(run_dir):
+        cfg = Config.load(run_dir / CONFIG, overrides)
+        state = load_checkpoint(run_dir / CHECKPOINT)
+        try:
+            saved = Config.model_validate(state["config"])
+        except Exception as e:
+            raise AmprlError(f"{run_dir / CHECKPOINT}: its saved config is not valid for this amprl: {e}") from None
+        changes = resume_changes(saved, cfg)
+        trainer = Trainer(cfg, run_dir)
+        trainer.load_state_dict(state)
+        superseded = reconcile_metrics(run_dir, trainer.iteration)
+        write_text_atomic(run_dir / CONFIG, cfg.to_yaml())
+        append_history(run_dir, "resume", samples=trainer.samples, iteration=trainer.iteration,
+                       incarnation=trainer.incarnation, superseded_metrics_rows=superseded,
+                       changes={k: {"old": o, "new": n} for k, (o, n) in changes.items()})
+        yield trainer, changes
 
 
 class StopFlag:
@@ -249,24 +311,3 @@ def run_training(trainer: Trainer, max_samples: int, logger, progress) -> str:
                 break
     trainer.save()
     return reason
-
-
-class MetricsLogger:
-    """JSONL metrics file + TensorBoard events in the run folder."""
-
-    def __init__(self, run_dir: Path):
-        from torch.utils.tensorboard import SummaryWriter
-
-        self.jsonl = open(run_dir / "metrics.jsonl", "a", buffering=1)
-        self.tb = SummaryWriter(str(run_dir / "tb"))
-
-    def log(self, m: dict) -> None:
-        self.jsonl.write(json.dumps(m) + "\n")
-        step = m["samples"]
-        for k, v in m.items():
-            if isinstance(v, (int, float)) and k not in ("samples",) and np.isfinite(v):
-                self.tb.add_scalar(k, v, step)
-
-    def close(self) -> None:
-        self.jsonl.close()
-        self.tb.close()

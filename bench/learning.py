@@ -26,7 +26,8 @@ import torch
 from amprl.config import Config
 from amprl.eval import evaluate
 from amprl.plot import plot_run
-from amprl.train import MetricsLogger, start_run
+from amprl.run_folder import MetricsLogger
+from amprl.train import new_run
 
 
 def learner_throughput(trainer, repeats: int = 3) -> dict:
@@ -77,11 +78,11 @@ def main():
     fixtures = Path(os.environ.get("AMPRL_FIXTURES", Path(__file__).resolve().parents[2] / "shared" / "fixtures"))
     clip = fixtures / "deepmimic" / "motions" / "humanoid3d_walk.txt"
     cfg = Config.load(overrides=[f'motion.clips=["{clip}"]', *a.overrides])
-    if a.out.exists():
-        import shutil
+    with new_run(cfg, a.out, overwrite=True) as trainer:
+        run(a, trainer)
 
-        shutil.rmtree(a.out)
-    trainer = start_run(cfg, a.out)
+
+def run(a, trainer):
     trainer.save()
     start_eval = evaluate(a.out, episodes=a.episodes)
     rng = np.random.default_rng(0)

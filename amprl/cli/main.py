@@ -1,9 +1,17 @@
-"""The ``amprl`` command: thin wiring from flags to the library. Errors print one line, no traceback."""
+"""The ``amprl`` command: thin wiring from flags to the library.
+
+Exit codes, the same for every command:
+  0    success (also a training run stopped cleanly with Ctrl-C: its checkpoint is written)
+  1    a bug in amprl: a traceback, then a line saying so
+  2    a mistake in the input (flag, file, config, run folder): one line ``error: …`` naming it, no traceback
+  130  aborted by a second Ctrl-C
+"""
 
 from __future__ import annotations
 
 import os
 import sys
+import traceback
 
 os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering by default; must precede `import mujoco`
 
@@ -27,12 +35,36 @@ app.command("plot")(run_tools.plot_cmd)
 app.command("export")(run_tools.export_cmd)
 
 
-def main() -> None:
+def one_line(text: str) -> str:
+    return " ".join(str(text).split())
+
+
+def main(argv: list[str] | None = None) -> None:
     try:
-        app()
+        code = app(args=argv, standalone_mode=False)
     except AmprlError as e:
-        print(f"error: {e}", file=sys.stderr)
+        print(f"error: {one_line(e)}", file=sys.stderr)
         sys.exit(2)
+    except OSError as e:  # a file the user named: missing, unwritable, disk full, …
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"error: {where}{one_line(e.strerror or e)}", file=sys.stderr)
+        sys.exit(2)
+    except KeyboardInterrupt:
+        print("error: aborted (Ctrl-C)", file=sys.stderr)
+        sys.exit(130)
+    except Exception as e:
+        if type(e).__name__ == "NoArgsIsHelpError":  # `amprl` or `amprl motions` alone: the help was printed
+            sys.exit(0)
+        if hasattr(e, "format_message") and hasattr(e, "exit_code"):  # a usage error from the flag parser
+            ctx = getattr(e, "ctx", None)
+            hint = f" (see {ctx.command_path} --help)" if ctx is not None else ""
+            print(f"error: {one_line(e.format_message())}{hint}", file=sys.stderr)
+            sys.exit(2)
+        traceback.print_exc()
+        print(f"internal error: this is a bug in amprl ({type(e).__name__}); please report it with the traceback above",
+              file=sys.stderr)
+        sys.exit(1)
+    sys.exit(code if isinstance(code, int) else 0)
 
 
 if __name__ == "__main__":

@@ -10,6 +10,7 @@ import typer
 from rich.console import Console
 from rich.table import Table
 
+from amprl.cli.outputs import FORCE_HELP, check_output_file
 from amprl.errors import AmprlError
 
 app = typer.Typer(help="Inspect, convert, download and render motion clips.", no_args_is_help=True)
@@ -69,7 +70,7 @@ def inspect(
             )
         Console().print(t)
     if failed:
-        raise typer.Exit(1)
+        raise typer.Exit(2)  # input mistakes (one line each above); the good files were still reported
 
 
 @app.command()
@@ -119,9 +120,19 @@ def render(
     height: int = typer.Option(360, help="Video height in pixels."),
     cycles: int = typer.Option(2, help="How many times to play a looping clip."),
     still: Path = typer.Option(None, help="Also save the middle frame as a PNG here."),
+    force: bool = typer.Option(False, "--force", help=FORCE_HELP),
 ):
     """Kinematic playback video with MuJoCo's offscreen renderer (MUJOCO_GL=egl by default)."""
     from amprl.character import load_character
+
+    check_output_file(out, "-o", (".mp4",), force)
+    if still is not None:
+        check_output_file(still, "--still", (".png",), force)
+    for name, v in (("--width", width), ("--height", height)):
+        if v < 1:
+            raise AmprlError(f"{name} must be >= 1, got {v}")
+    if fps <= 0:
+        raise AmprlError(f"--fps must be > 0, got {fps}")
     from amprl.motion.sources import load_spec
     from amprl.render import render_motion
 

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import typer
 
+from amprl.cli.outputs import FORCE_HELP, check_output_file, plot_formats
 from amprl.errors import AmprlError
-
 
 def eval_cmd(
     run: Path = typer.Argument(..., help="Run folder (holds config.yaml and checkpoint.pt)."),
@@ -22,6 +22,8 @@ def eval_cmd(
 
     if episodes < 1:
         raise AmprlError(f"--episodes must be >= 1, got {episodes}")
+    if steps is not None and steps < 1:
+        raise AmprlError(f"--steps must be >= 1, got {steps}")
     res = evaluate(run, episodes=episodes, max_steps=steps, seed=seed)
     if as_json:
         print(json.dumps(res))
@@ -38,19 +40,27 @@ def render_cmd(
     width: int = typer.Option(640, help="Video width in pixels."),
     height: int = typer.Option(360, help="Video height in pixels."),
     seed: int = typer.Option(0, help="Seed of the reference start."),
+    force: bool = typer.Option(False, "--force", help=FORCE_HELP),
 ):
     """Film the trained character with a tracking camera (offscreen, MUJOCO_GL=egl)."""
     from amprl.render import render_run
+
+    check_output_file(out, "-o", (".mp4",), force)
+    for name, v in (("--steps", steps), ("--width", width), ("--height", height)):
+        if v < 1:
+            raise AmprlError(f"{name} must be >= 1, got {v}")
 
     print(f"wrote {render_run(run, out, steps=steps, ghost=ghost, width=width, height=height, seed=seed)}")
 
 
 def plot_cmd(
     run: Path = typer.Argument(..., help="Run folder."),
-    out: Path = typer.Option(..., "-o", "--out", help="Output image (.png)."),
+    out: Path = typer.Option(..., "-o", "--out", help="Output image (.png, .pdf, .svg, …; overwritten if it exists)."),
 ):
     """Learning curves: style reward, task reward, episode length, discriminator accuracy."""
     from amprl.plot import plot_run
+
+    check_output_file(out, "-o", plot_formats(), force=True)
 
     print(f"wrote {plot_run(run, out)}")
 
@@ -58,9 +68,12 @@ def plot_cmd(
 def export_cmd(
     run: Path = typer.Argument(..., help="Run folder."),
     onnx: Path = typer.Option(..., "--onnx", help="Output ONNX file (policy with its observation normaliser baked in)."),
+    force: bool = typer.Option(False, "--force", help=FORCE_HELP),
 ):
     """Export the policy to ONNX and check it against torch with onnxruntime."""
     from amprl.export import check_onnx, export_onnx
+
+    check_output_file(onnx, "--onnx", (".onnx",), force)
 
     path, obs_dim = export_onnx(run, onnx)
     err = check_onnx(run, path)

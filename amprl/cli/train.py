@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import time
 from pathlib import Path
@@ -17,14 +18,16 @@ def train(
     out: Path = typer.Option(None, "--out", "-o", help="Run folder (default: runs/<task>-<time>)."),
     max_samples: int = typer.Option(None, "--max-samples", help="Stop cleanly after this many env steps (checkpoint written)."),
     config: Path = typer.Option(None, "--config", "-c", help="YAML file of config overrides (sections env, task, motion, ppo, amp, train)."),
-    overrides: list[str] = typer.Option(None, "--set", help="One config override, e.g. --set env.num_envs=32; repeatable."),
-    seed: int = typer.Option(None, help="Random seed (default: train.seed = 0)."),
+    overrides: list[str] = typer.Option(None, "--set", help="One config override, e.g. --set env.num_envs=32; repeatable. On --resume only some keys may change (README: run folders)."),
+    seed: int = typer.Option(None, help="Random seed, >= 0 (default: train.seed = 0)."),
     resume: Path = typer.Option(None, "--resume", help="Continue the run in this folder exactly where its checkpoint left off."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace the run already in --out (its checkpoint, metrics and TensorBoard events) with a new one."),
 ):
     """Train a character with AMP in one process (no servers): rollouts → style reward → PPO + D."""
     from amprl.cli.progress import TrainProgress
     from amprl.config import Config
-    from amprl.train import CHECKPOINT, MetricsLogger, resume_run, run_training, start_run
+    from amprl.run_folder import CHECKPOINT, CONFIG, HISTORY, METRICS, TB, MetricsLogger
+    from amprl.train import new_run, resumed_run, run_training
 
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
     sets = list(overrides or [])
@@ -33,35 +36,44 @@ def train(
     if task:
         sets.append(f"task.name={task}")
     if seed is not None:
+        if seed < 0:
+            raise AmprlError(f"--seed must be >= 0, got {seed}")
         sets.append(f"train.seed={seed}")
     if max_samples is not None:
         if max_samples <= 0:
             raise AmprlError(f"--max-samples must be positive, got {max_samples}")
         sets.append(f"train.max_samples={max_samples}")
     if resume is not None:
-        if motion or task or config:
-            raise AmprlError("--resume continues a run with its saved config; use --set or --max-samples to change it")
-        trainer = resume_run(resume, sets)
+        if motion or task or config or out or overwrite or seed is not None:
+            raise AmprlError("--resume continues a run with its saved config; only --set and --max-samples may go with it")
+        opened = resumed_run(resume, sets)
         run_dir = resume
     else:
         cfg = Config.load(config, sets)
         run_dir = out or Path("runs") / f"{cfg.task.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-        if (run_dir / CHECKPOINT).exists():
-            raise AmprlError(f"{run_dir} already holds a run; pass --resume {run_dir} to continue it, or another --out")
-        trainer = start_run(cfg, run_dir)
-    cfg = trainer.cfg
-    print(f"run folder: {run_dir}  (task {cfg.task.name}, clips {', '.join(cfg.motion.clips)}, "
-          f"{cfg.env.num_envs} envs, {cfg.train.max_samples:,} samples)", flush=True)
-    logger = MetricsLogger(run_dir)
-    progress = TrainProgress(trainer.samples)
-    try:
-        reason = run_training(trainer, cfg.train.max_samples, logger, progress)
-    finally:
-        progress.close()
-        logger.close()
+        opened = new_run(cfg, run_dir, overwrite=overwrite)
+    with contextlib.ExitStack() as stack:
+        got = stack.enter_context(opened)
+        trainer, changes = got if isinstance(got, tuple) else (got, {})
+        cfg = trainer.cfg
+        print(f"run folder: {run_dir}  (task {cfg.task.name}, clips {', '.join(cfg.motion.clips)}, "
+              f"{cfg.env.num_envs} envs, {cfg.train.max_samples:,} samples)", flush=True)
+        if resume is not None:
+            print(f"resumed at iteration {trainer.iteration}, {trainer.samples:,} samples (incarnation {trainer.incarnation})",
+                  flush=True)
+            for k, (old, new) in changes.items():
+                print(f"  changed {k}: {old!r} → {new!r}", flush=True)
+        logger = MetricsLogger(run_dir, resume_samples=trainer.samples if resume is not None else None)
+        progress = TrainProgress(trainer.samples)
+        try:
+            reason = run_training(trainer, cfg.train.max_samples, logger, progress)
+        finally:
+            progress.close()
+            logger.close()
     print(f"{'stopped (Ctrl-C)' if reason == 'interrupted' else 'done'}: {trainer.samples:,} samples, "
           f"{trainer.iteration} iterations", flush=True)
-    print(f"  checkpoint   {run_dir / CHECKPOINT}\n  config       {run_dir / 'config.yaml'}\n"
-          f"  metrics      {run_dir / 'metrics.jsonl'}\n  tensorboard  {run_dir / 'tb'}  (tensorboard --logdir {run_dir / 'tb'})")
+    print(f"  checkpoint   {run_dir / CHECKPOINT}\n  config       {run_dir / CONFIG}\n"
+          f"  metrics      {run_dir / METRICS}\n  history      {run_dir / HISTORY}\n"
+          f"  tensorboard  {run_dir / TB}  (tensorboard --logdir {run_dir / TB})")
     if reason == "interrupted":
         print(f"  continue with: amprl train --resume {run_dir}")

@@ -50,7 +50,7 @@ def test_inspect_bad_file_is_one_clear_line_and_the_rest_still_reported(tmp_path
     bad = tmp_path / "broken.txt"
     bad.write_text('{"Loop": "wrap", "Frames": [[0.03, 1, 2')
     r = amprl("motions", "inspect", bad, fixtures / "deepmimic/motions/humanoid3d_walk.txt", "--json", check=False)
-    assert r.returncode == 1
+    assert r.returncode == 2
     assert "broken.txt: not valid JSON" in r.stderr and "Traceback" not in r.stderr
     assert len(r.stdout.splitlines()) == 1  # the good file is still reported
 

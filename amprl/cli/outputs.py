@@ -1,0 +1,28 @@
+"""Output files named on the command line: checked before any work is done."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from amprl.errors import AmprlError
+
+FORCE_HELP = "Overwrite the output file if it exists."
+
+
+def check_output_file(path: Path, flag: str, suffixes: tuple[str, ...], force: bool) -> None:
+    """Refuse an output path that cannot be written as asked, before any work is done."""
+    if path.is_dir():
+        raise AmprlError(f"{flag} {path}: is a folder; give a file name ending in {' or '.join(suffixes)}")
+    if path.suffix.lower() not in suffixes:
+        raise AmprlError(f"{flag} {path}: cannot write '{path.suffix or '(no extension)'}'; use {', '.join(suffixes)}")
+    parent = next((q for q in path.parents if q.exists()), None)
+    if parent is not None and not parent.is_dir():
+        raise AmprlError(f"{flag} {path}: {parent} is a file, not a folder")
+    if path.exists() and not force:
+        raise AmprlError(f"{flag} {path}: already exists; pass --force to overwrite it")
+
+
+def plot_formats() -> tuple[str, ...]:
+    from matplotlib.figure import Figure
+
+    return tuple(sorted("." + k for k in Figure().canvas.get_supported_filetypes()))
