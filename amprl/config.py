@@ -111,6 +111,37 @@ class TrainConfig(_Strict):
     torch_threads: int = Field(2, ge=1, description="CPU threads for the learner's torch ops")
 
 
+class ClusterConfig(_Strict):
+    """The distributed service (``amprl cluster up``, compose, Kubernetes): addresses, sizes, limits."""
+
+    redis_url: str | None = Field(None, description="redis://[:password@]host:port/db for weights, heartbeats and the "
+                                  "run registry; None: `cluster up` starts a redis-server child on a free port")
+    host: str = Field("127.0.0.1", description="address the servers bind to and `cluster up` connects to")
+    replay_port: int = Field(50051, ge=0, le=65535, description="gRPC port of the replay service (0: any free port)")
+    learner_port: int = Field(50052, ge=0, le=65535, description="gRPC port of the learner (health + status)")
+    discriminator_port: int = Field(50053, ge=0, le=65535, description="gRPC port of the discriminator (health + status)")
+    actors: int = Field(2, ge=1, description="actor processes `cluster up` starts")
+    actor_num_envs: int | None = Field(None, ge=1, description="envs per actor (default: env.num_envs / actors)")
+    queue_capacity_batches: int = Field(3, ge=1, description="PPO queue capacity, in learner batches "
+                                        "(steps_per_iteration × num_envs transitions each); inserts block when full")
+    max_policy_lag: int = Field(1, ge=0, description="segments collected by a policy more than this many learner "
+                                "updates old are dropped and counted [Sample Factory]; 0: strictly on-policy")
+    amp_rounds_behind: int = Field(4, ge=1, description="inserts block when the discriminator is this many D rounds "
+                                   "behind the embedded sample-to-insert ratio (it can never run ahead of it)")
+    insert_window: int = Field(4, ge=1, description="messages an actor may have in flight unacknowledged (credits)")
+    message_bytes: int = Field(2_000_000, ge=10_000, description="target size of one Insert message (segments are packed up to it)")
+    max_message_bytes: int = Field(64 * 2**20, ge=2**20, description="gRPC max send/receive message size on every channel")
+    sample_timeout_seconds: float = Field(60.0, gt=0, description="deadline of SamplePPO / SampleAMP calls")
+    heartbeat_seconds: float = Field(2.0, gt=0, description="actors refresh their heartbeat key this often")
+    heartbeat_ttl_seconds: float = Field(10.0, gt=0, description="an actor without a heartbeat this long is not live")
+    token_file: str | None = Field(None, description="file holding the bearer token every RPC must carry (None: no auth)")
+    tls_cert: str | None = Field(None, description="PEM certificate of the servers (TLS on when set, with tls_key)")
+    tls_key: str | None = Field(None, description="PEM private key of tls_cert")
+    tls_ca: str | None = Field(None, description="PEM CA: clients verify servers with it; servers then also require "
+                               "client certificates signed by it (mutual TLS)")
+    checkpoint_every_rounds: int = Field(50, ge=1, description="discriminator: D rounds between its checkpoints")
+
+
 class Config(_Strict):
     env: EnvConfig = Field(default_factory=EnvConfig)
     task: TaskConfig = Field(default_factory=TaskConfig)
@@ -118,6 +149,7 @@ class Config(_Strict):
     ppo: PPOConfig = Field(default_factory=PPOConfig)
     amp: AmpConfig = Field(default_factory=AmpConfig)
     train: TrainConfig = Field(default_factory=TrainConfig)
+    cluster: ClusterConfig = Field(default_factory=ClusterConfig)
 
     @classmethod
     def load(cls, path=None, overrides=None) -> "Config":
@@ -139,6 +171,7 @@ RESUME_MAY_CHANGE = frozenset({
     "amp.overpower_accuracy",
     "train.steps_per_iteration", "train.max_samples", "train.checkpoint_every", "train.torch_threads",
     "env.episode_steps",
+    *(f"cluster.{k}" for k in ClusterConfig.model_fields),  # where the services run is not part of the state
 })
 
 

@@ -18,20 +18,8 @@ import numpy as np
 import torch
 
 from amprl.algo.amp import style_reward
-from amprl.checkpoint import load_checkpoint
-from amprl.config import Config
-from amprl.errors import AmprlError
-from amprl.run_folder import CHECKPOINT
-from amprl.train import build_env, build_models
-
-
-def load_run(run_dir: str | Path):
-    run_dir = Path(run_dir)
-    if not (run_dir / "config.yaml").exists():
-        raise AmprlError(f"{run_dir}: not a run folder (no config.yaml)")
-    cfg = Config.load(run_dir / "config.yaml")
-    state = load_checkpoint(run_dir / CHECKPOINT)
-    return cfg, state
+from amprl.algo.rollout import policy_actor, run_policy
+from amprl.builder import load_trained_run
 
 
 def root_relative(xpos: np.ndarray) -> np.ndarray:
@@ -78,16 +66,13 @@ def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = No
     """Run ``episodes`` deterministic episodes (RSI starts) of the run's policy; see module docstring.
 
     ``policy_override``: a function obs → actions used instead of the run's policy (baselines)."""
-    cfg, state = load_run(run_dir)
-    if max_steps is not None:
-        cfg.env.episode_steps = max_steps
     n = min(episodes, 32)
-    env = build_env(cfg, seed=seed, num_envs=n)
+    run = load_trained_run(run_dir, num_envs=n, seed=seed, episode_steps=max_steps)
+    cfg, env, disc = run.cfg, run.env, run.disc
     env.auto_reset = False
-    policy, _, disc = build_models(cfg, env)
-    policy.load_state_dict(state["policy"])
-    disc.load_state_dict(state["disc"])
-    act = policy_override or (lambda o: policy(torch.from_numpy(o)).numpy())
+    act = policy_actor(run.policy, deterministic=True)
+    if policy_override is not None:
+        act = lambda o: (policy_override(o), None)  # noqa: E731
     lengths, falls, task_returns, styles, pose_errors = [], [], [], [], []
     done_total = 0
     batch = 0
@@ -101,9 +86,8 @@ def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = No
         ended_at = np.full(n, env.cfg.episode_steps)
         term_flag = np.zeros(n, dtype=bool)
         ret = np.zeros(n)
-        for t in range(env.cfg.episode_steps):
-            a = act(obs)
-            obs, r, term, trunc, info = env.step(a)
+        for t, step in enumerate(run_policy(env, act, obs, env.cfg.episode_steps)):
+            r, term, trunc, info = step.reward, step.terminated, step.truncated, step.info
             rs = style_reward(disc, torch.from_numpy(info["amp_obs"]), cfg.amp).numpy()
             style_sum += np.where(active, rs, 0.0)
             ret += np.where(active, r, 0.0)

@@ -11,8 +11,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from amprl.eval import load_run
-from amprl.train import build_env, build_models
+from amprl.builder import load_trained_run
 
 
 class _Deterministic(torch.nn.Module):
@@ -25,10 +24,8 @@ class _Deterministic(torch.nn.Module):
 
 
 def export_onnx(run_dir: str | Path, out: str | Path) -> tuple[Path, int]:
-    cfg, state = load_run(run_dir)
-    env = build_env(cfg, num_envs=1)
-    policy, _, _ = build_models(cfg, env)
-    policy.load_state_dict(state["policy"])
+    run = load_trained_run(run_dir)
+    policy, env = run.policy, run.env
     policy.eval()
     model = _Deterministic(policy).float()
     for b in policy.obs_norm.buffers():
@@ -45,10 +42,8 @@ def check_onnx(run_dir: str | Path, onnx_path: str | Path, num: int = 64, seed: 
     """Max |onnxruntime − torch| over random observations."""
     import onnxruntime as ort
 
-    cfg, state = load_run(run_dir)
-    env = build_env(cfg, num_envs=1)
-    policy, _, _ = build_models(cfg, env)
-    policy.load_state_dict(state["policy"])
+    run = load_trained_run(run_dir)
+    policy, env = run.policy, run.env
     obs = np.random.default_rng(seed).normal(size=(num, env.obs_dim)).astype(np.float32) * 3
     with torch.no_grad():
         ref = policy.mean(torch.from_numpy(obs)).numpy()

@@ -102,16 +102,11 @@ def render_run(run_dir, out, *, steps: int = 300, ghost: bool | None = None, wid
 
     For style-only runs the reference clip, played from the same start time, walks beside it as a
     translucent ghost (``ghost_offset`` m to its left); ``ghost`` forces it on or off."""
-    import torch
+    from amprl.algo.rollout import policy_actor, run_policy
+    from amprl.builder import load_trained_run
 
-    from amprl.eval import load_run
-    from amprl.train import build_env, build_models
-
-    cfg, state = load_run(run_dir)
-    env = build_env(cfg, seed=seed, num_envs=1)
-    env.auto_reset = False
-    policy, _, _ = build_models(cfg, env)
-    policy.load_state_dict(state["policy"])
+    run = load_trained_run(run_dir, num_envs=1, seed=seed)
+    cfg, env = run.cfg, run.env
     obs, _ = env.reset(seed=seed)
     show_ghost = (cfg.task.name == "style") if ghost is None else ghost
     mid, t0 = int(env.reset_motion_id[0]), float(env.reset_time[0])
@@ -127,6 +122,7 @@ def render_run(run_dir, out, *, steps: int = 300, ghost: bool | None = None, wid
     out.parent.mkdir(parents=True, exist_ok=True)
     nq = env.model.nq
     try:
+        steps_iter = run_policy(env, policy_actor(run.policy, deterministic=True), obs, steps)  # auto-resets
         with imageio.get_writer(out, fps=cfg.env.control_hz, codec="libx264", quality=7, macro_block_size=8) as writer:
             for t in range(steps + 1):
                 data.qpos[:nq] = env.datas[0].qpos
@@ -141,11 +137,7 @@ def render_run(run_dir, out, *, steps: int = 300, ghost: bool | None = None, wid
                 writer.append_data(renderer.render())
                 if t == steps:
                     break
-                with torch.no_grad():
-                    a = policy(torch.from_numpy(obs)).numpy()
-                obs, _, term, trunc, _ = env.step(a)
-                if term[0] or trunc[0]:
-                    obs = env.reset_envs([0])
+                next(steps_iter)
     finally:
         renderer.close()
     return out

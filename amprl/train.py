@@ -18,45 +18,25 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from amprl.algo.amp import OverpowerMonitor, PolicyFeatureReplay, mix_rewards, style_reward, update_discriminator
-from amprl.algo.gae import compute_gae
-from amprl.algo.ppo import ppo_update
-from amprl.algo.rollout import Rollout, collect_rollout
+from amprl.algo.amp import (OverpowerMonitor, PolicyFeatureReplay, discriminator_round, sample_reference,
+                            score_transitions)
+from amprl.algo.ppo import policy_round
+from amprl.algo.ppo import ppo_batch as make_ppo_batch
+from amprl.algo.rollout import Rollout, collect_rollout, rollout_metrics
+from amprl.builder import (build_disc_optimizer, build_env, build_models, build_policy_optimizers, model_dims,
+                           set_learning_rates)
 from amprl.checkpoint import load_checkpoint, save_checkpoint, to_numpy_tree
 from amprl.config import Config, resume_changes
-from amprl.env.env import CharacterEnv
 from amprl.errors import AmprlError
-from amprl.motion.library import MotionLibrary
-from amprl.motion.sources import load_specs
-from amprl.nn.models import Discriminator, GaussianPolicy, ValueNet
-from amprl.nn.normalizer import RunningNorm
 from amprl.run_folder import (CHECKPOINT, CONFIG, RunLock, append_history, check_new_run_folder, clear_run_files,
                               is_run_folder, reconcile_metrics, write_text_atomic)
 
 log = logging.getLogger("amprl")
 
 
-def build_env(cfg: Config, seed: int | None = None, num_envs: int | None = None) -> CharacterEnv:
-    lib = MotionLibrary(load_specs(cfg.motion.clips), cfg.motion.weights)
-    env_cfg = cfg.env if num_envs is None else cfg.env.model_copy(update={"num_envs": num_envs})
-    return CharacterEnv(env_cfg, cfg.task, lib, seed=cfg.train.seed if seed is None else seed)
-
-
-def mean_reference_action(env: CharacterEnv) -> np.ndarray:
-    """The normalised action whose PD targets are the mean joint angles over all reference frames."""
-    c = env.character
-    dofs = np.concatenate([m.qpos[:, 7 : 7 + c.num_dof] for m in env.motion_lib.motions])
-    mean = np.clip(dofs.mean(axis=0), c.dof_low, c.dof_high)
-    return np.clip((mean - env.action_mid) / env.action_half, -0.95, 0.95)
-
-
-def build_models(cfg: Config, env: CharacterEnv):
-    obs_norm = RunningNorm(env.obs_dim)
-    policy = GaussianPolicy(env.obs_dim, env.action_dim, tuple(cfg.ppo.hidden), cfg.ppo.log_std, cfg.ppo.learn_std, obs_norm,
-                            initial_action=mean_reference_action(env))
-    value = ValueNet(env.obs_dim, tuple(cfg.ppo.hidden), obs_norm)
-    disc = Discriminator(env.amp_obs_dim, tuple(cfg.amp.hidden))
-    return policy, value, disc
+def task_reward_weight(cfg: Config, task) -> float:
+    """w_G: the config's, or the task's own default (0 for style, 0.5 for the goal tasks)."""
+    return task.task_reward_weight if cfg.amp.task_reward_weight is None else cfg.amp.task_reward_weight
 
 
 class Trainer:
@@ -66,16 +46,14 @@ class Trainer:
         torch.set_num_threads(cfg.train.torch_threads)
         torch.manual_seed(cfg.train.seed)
         self.env = build_env(cfg)
-        self.policy, self.value, self.disc = build_models(cfg, self.env)
-        p = cfg.ppo
-        self.policy_opt = torch.optim.Adam([q for q in self.policy.parameters() if q.requires_grad], lr=p.policy_lr)
-        self.value_opt = torch.optim.Adam(self.value.net.parameters(), lr=p.value_lr)
-        self.disc_opt = torch.optim.Adam(self.disc.net.parameters(), lr=cfg.amp.learning_rate)
-        self.replay = PolicyFeatureReplay(cfg.amp.replay_size, self.env.amp_obs_dim, cfg.amp.replay_keep_prob)
+        self.dims = model_dims(cfg, self.env.character)
+        self.policy, self.value, self.disc = build_models(cfg, self.dims, self.env.motion_lib)
+        self.policy_opt, self.value_opt = build_policy_optimizers(cfg, self.policy, self.value)
+        self.disc_opt = build_disc_optimizer(cfg, self.disc)
+        self.replay = PolicyFeatureReplay(cfg.amp.replay_size, self.dims.amp_obs_dim, cfg.amp.replay_keep_prob)
         self.rng = np.random.default_rng(cfg.train.seed + 1)
         self.gen = torch.Generator().manual_seed(cfg.train.seed + 2)
-        w_g = cfg.amp.task_reward_weight
-        self.task_weight = self.env.task.task_reward_weight if w_g is None else w_g
+        self.task_weight = task_reward_weight(cfg, self.env.task)
         self.monitor = OverpowerMonitor(cfg.amp.overpower_accuracy)
         self.iteration = 0
         self.samples = 0
@@ -96,42 +74,25 @@ class Trainer:
 
     def score(self, rollout: Rollout) -> tuple[torch.Tensor, torch.Tensor]:
         """(style reward, total reward) ``[T, N]`` of a rollout under the current discriminator."""
-        T, N = rollout.task_rewards.shape
-        r_s = style_reward(self.disc, rollout.amp_obs.reshape(T * N, -1), self.cfg.amp).reshape(T, N)
-        return r_s, mix_rewards(rollout.task_rewards, r_s, self.task_weight)
+        return score_transitions(self.disc, rollout.amp_obs, rollout.task_rewards, self.task_weight, self.cfg.amp)
 
     def update_disc(self, rollout: Rollout) -> dict:
         a = self.cfg.amp
-        pol = rollout.amp_obs.reshape(-1, rollout.amp_obs.shape[-1])
-        self.replay.insert(pol, self.rng)
-        n, k = a.updates_per_iteration, a.batch_size
+        self.replay.insert(rollout.amp_obs.reshape(-1, rollout.amp_obs.shape[-1]), self.rng)
+        n = a.updates_per_iteration * a.batch_size
         if n == 0:
             return {}
-        lib, env = self.env.motion_lib, self.env
-        ref = torch.from_numpy(lib.sample_amp_obs(n * k, env.cfg.num_amp_obs_steps, env.dt, self.rng))
-        pol_b = self.replay.sample(n * k, self.rng)
-        self.disc.amp_norm.update(torch.cat([ref, pol_b]))  # update first, then normalise (incl. this batch)
-        m = update_discriminator(self.disc, self.disc_opt, ref.split(k), pol_b.split(k), a)
+        ref = sample_reference(self.env.motion_lib, n, self.cfg.env.num_amp_obs_steps, self.env.dt, self.rng)
+        m = discriminator_round(self.disc, self.disc_opt, ref, self.replay.sample(n, self.rng), a)
         m["disc_overpowering"] = float(self.monitor.update(m["disc_ref_accuracy"], m["disc_policy_accuracy"]))
         return m
 
     def ppo_batch(self, rollout: Rollout, rewards: torch.Tensor) -> tuple[dict, torch.Tensor]:
-        """Flat PPO batch (obs, actions, log_probs, GAE advantages, TD(λ) returns) and V(s_t) ``[T, N]``."""
-        T, N = rewards.shape
-        flat = lambda x: x.reshape(T * N, *x.shape[2:])  # noqa: E731
-        with torch.no_grad():
-            values = self.value(flat(rollout.obs)).reshape(T, N)
-            next_values = self.value(flat(rollout.next_obs)).reshape(T, N)
-        adv, ret = compute_gae(rewards, values, next_values, rollout.terminated, rollout.truncated,
-                               self.cfg.ppo.gamma, self.cfg.ppo.lam)
-        batch = {"obs": flat(rollout.obs), "actions": flat(rollout.actions), "log_probs": flat(rollout.log_probs),
-                 "advantages": flat(adv), "returns": flat(ret)}
-        return batch, values
+        return make_ppo_batch(self.value, rollout, rewards, self.cfg.ppo)
 
     def update_policy(self, rollout: Rollout, rewards: torch.Tensor) -> dict:
         batch, values = self.ppo_batch(rollout, rewards)
-        m = ppo_update(self.policy, self.value, self.policy_opt, self.value_opt, batch, self.cfg.ppo, self.gen)
-        self.policy.obs_norm.update(batch["obs"])  # for the next rollout (log-probs stay on-policy)
+        m = policy_round(self.policy, self.value, self.policy_opt, self.value_opt, batch, self.cfg.ppo, self.gen)
         self.updates += 1
         m["value_mean"] = values.mean().item()
         return m
@@ -146,18 +107,9 @@ class Trainer:
         t2 = time.perf_counter()
         self.iteration += 1
         self.samples += rollout.num_samples
-        ep = rollout.episodes
-        m.update({
-            "iteration": self.iteration, "samples": self.samples, "policy_version": list(rollout.policy_version),
-            "style_reward": r_style.mean().item(), "task_reward": rollout.task_rewards.mean().item(),
-            "total_reward": rewards.mean().item(),
-            "episode_length": float(np.mean(ep["length"])) if len(ep["length"]) else float("nan"),
-            "episodes_ended": int(len(ep["length"])),
-            "fall_rate": float(np.mean(ep["terminated"])) if len(ep["length"]) else float("nan"),
-            "normalized_task_return": float(np.mean(ep["normalized_task_return"])) if len(ep["length"]) else float("nan"),
-            "collect_seconds": t1 - t0, "update_seconds": t2 - t1,
-            "samples_per_second": rollout.num_samples / (t2 - t0),
-        })
+        m.update({"iteration": self.iteration, "samples": self.samples, **rollout_metrics(rollout, r_style, rewards),
+                  "collect_seconds": t1 - t0, "update_seconds": t2 - t1,
+                  "samples_per_second": rollout.num_samples / (t2 - t0)})
         return m
 
     # ---------------------------------------------------------------------------- state
@@ -197,10 +149,7 @@ class Trainer:
         the optimisers' learning rates and the fixed action log-std. (Everything else is read from
         ``self.cfg`` each iteration, or was built from it.)"""
         cfg = self.cfg
-        for opt, lr in ((self.policy_opt, cfg.ppo.policy_lr), (self.value_opt, cfg.ppo.value_lr),
-                        (self.disc_opt, cfg.amp.learning_rate)):
-            for group in opt.param_groups:
-                group["lr"] = lr
+        set_learning_rates(cfg, self.policy_opt, self.value_opt, self.disc_opt)
         if not cfg.ppo.learn_std:
             with torch.no_grad():
                 self.policy.log_std.fill_(cfg.ppo.log_std)

@@ -88,36 +88,37 @@ MUTANTS = [
     m("P6", "Gaussian log-prob averaged over DoFs instead of summed", "amprl/nn/models.py",
       [("- log_std - 0.5 * math.log(2 * math.pi)).sum(-1)", "- log_std - 0.5 * math.log(2 * math.pi)).mean(-1)")],
       PPO + WIRING),
-    m("P7", "behaviour log-prob of the mean action, not the sampled one", "amprl/algo/rollout.py",
-      [("logp = dist.log_prob(a).sum(-1)", "logp = dist.log_prob(dist.mean).sum(-1)")], WIRING),
+    m("P7", "behaviour log-prob of the mean action, not the sampled one", "amprl/nn/models.py",
+      [("return a, gaussian_log_prob(mu, self.log_std, a)", "return a, gaussian_log_prob(mu, self.log_std, mu)")], WIRING),
     # ------------------------------------------------------------------ wiring
     m("W1", "w_G / w_S swapped", "amprl/algo/amp.py",
       [("return task_weight * task_rewards + (1.0 - task_weight) * style_rewards",
         "return task_weight * style_rewards + (1.0 - task_weight) * task_rewards")], WIRING),
     m("W2", "truncated steps keep the reset observation as next_obs", "amprl/algo/rollout.py",
       [("pre_reset[ended] = info[\"final_obs\"][ended]", "pass")], WIRING),
-    m("W3", "truncated steps treated as terminal (no bootstrap)", "amprl/train.py",
+    m("W3", "truncated steps treated as terminal (no bootstrap)", "amprl/algo/ppo.py",
       [("compute_gae(rewards, values, next_values, rollout.terminated, rollout.truncated,",
         "compute_gae(rewards, values, next_values, rollout.terminated | rollout.truncated, rollout.truncated,")], WIRING),
     m("W4", "terminated steps bootstrap from the next state", "amprl/algo/gae.py",
       [("deltas = rewards + gamma * not_term * next_values - values", "deltas = rewards + gamma * next_values - values")],
       WIRING),
-    m("W5", "V(s_t+1) taken from obs instead of next_obs", "amprl/train.py",
-      [("next_values = self.value(flat(rollout.next_obs))", "next_values = self.value(flat(rollout.obs))")], WIRING),
-    m("W6", "observation normaliser updated before the PPO update (ratio ≠ 1 at the start)", "amprl/train.py",
-      [("        m = ppo_update(self.policy, self.value, self.policy_opt, self.value_opt, batch, self.cfg.ppo, self.gen)\n"
-        "        self.policy.obs_norm.update(batch[\"obs\"])",
-        "        self.policy.obs_norm.update(batch[\"obs\"])\n"
-        "        m = ppo_update(self.policy, self.value, self.policy_opt, self.value_opt, batch, self.cfg.ppo, self.gen)")],
-      WIRING),
-    m("W7", "observation normaliser never updated", "amprl/train.py",
-      [("        self.policy.obs_norm.update(batch[\"obs\"])  # for the next rollout", "        pass  # for the next rollout")],
-      WIRING),
-    m("W8", "AMP normaliser updated after the D step (D sees un-normalised first batches)", "amprl/train.py",
-      [("        self.disc.amp_norm.update(torch.cat([ref, pol_b]))  # update first, then normalise (incl. this batch)\n"
-        "        m = update_discriminator(self.disc, self.disc_opt, ref.split(k), pol_b.split(k), a)",
-        "        m = update_discriminator(self.disc, self.disc_opt, ref.split(k), pol_b.split(k), a)\n"
-        "        self.disc.amp_norm.update(torch.cat([ref, pol_b]))")], WIRING),
+    m("W5", "V(s_t+1) taken from obs instead of next_obs", "amprl/algo/ppo.py",
+      [("next_values = value(flat(rollout.next_obs))", "next_values = value(flat(rollout.obs))")], WIRING),
+    m("W6", "observation normaliser updated before the PPO update (ratio ≠ 1 at the start)", "amprl/algo/ppo.py",
+      [("    m = ppo_update(policy, value, policy_opt, value_opt, batch, cfg, generator)\n"
+        "    policy.obs_norm.update(batch[\"obs\"])",
+        "    policy.obs_norm.update(batch[\"obs\"])\n"
+        "    m = ppo_update(policy, value, policy_opt, value_opt, batch, cfg, generator)")], WIRING),
+    m("W7", "observation normaliser never updated", "amprl/algo/ppo.py",
+      [("    policy.obs_norm.update(batch[\"obs\"])  # for the next rollout", "    pass  # for the next rollout")], WIRING),
+    m("W8", "AMP normaliser updated after the D step (D sees un-normalised first batches)", "amprl/algo/amp.py",
+      [("    disc.amp_norm.update(torch.cat([ref, pol]))  # update first, then normalise (incl. this batch)\n"
+        "    k = cfg.batch_size\n"
+        "    return update_discriminator(disc, optimizer, ref.split(k), pol.split(k), cfg)",
+        "    k = cfg.batch_size\n"
+        "    m = update_discriminator(disc, optimizer, ref.split(k), pol.split(k), cfg)\n"
+        "    disc.amp_norm.update(torch.cat([ref, pol]))\n"
+        "    return m")], WIRING),
     # ------------------------------------------------------------------ env
     m("E1", "grace period one step short (>= instead of >)", "amprl/env/env.py",
       [("(self.episode_step > cfg.termination_grace_steps)", "(self.episode_step >= cfg.termination_grace_steps)")], ENV),

@@ -68,6 +68,26 @@ def style_reward(disc: Discriminator, amp_obs: torch.Tensor, cfg) -> torch.Tenso
     return r * cfg.style_reward_scale
 
 
+def score_transitions(disc: Discriminator, amp_obs: torch.Tensor, task_rewards: torch.Tensor, task_weight: float,
+                      cfg) -> tuple[torch.Tensor, torch.Tensor]:
+    """(style reward, reward PPO sees), both shaped like ``task_rewards``; ``amp_obs`` ``[..., amp_obs_dim]``."""
+    r_s = style_reward(disc, amp_obs.reshape(-1, amp_obs.shape[-1]), cfg).reshape(task_rewards.shape)
+    return r_s, mix_rewards(task_rewards, r_s, task_weight)
+
+
+def sample_reference(lib, n: int, num_amp_obs_steps: int, dt: float, rng: np.random.Generator) -> torch.Tensor:
+    """``[n, amp_obs_dim]`` reference transitions for the discriminator (random clips by weight, times)."""
+    return torch.from_numpy(lib.sample_amp_obs(n, num_amp_obs_steps, dt, rng))
+
+
+def discriminator_round(disc: Discriminator, optimizer, ref: torch.Tensor, pol: torch.Tensor, cfg) -> dict:
+    """One round of D updates on ``ref`` and ``pol`` (``[n·K, amp_obs_dim]`` each, K = ``cfg.batch_size``):
+    the AMP normaliser takes both batches first, then one optimiser step per K-sized pair."""
+    disc.amp_norm.update(torch.cat([ref, pol]))  # update first, then normalise (incl. this batch)
+    k = cfg.batch_size
+    return update_discriminator(disc, optimizer, ref.split(k), pol.split(k), cfg)
+
+
 def mix_rewards(task_rewards: torch.Tensor, style_rewards: torch.Tensor, task_weight: float) -> torch.Tensor:
     """The reward PPO sees (paper Eq. 4): ``r = w_G · r_G + w_S · r_S`` with ``w_S = 1 − w_G``."""
     return task_weight * task_rewards + (1.0 - task_weight) * style_rewards

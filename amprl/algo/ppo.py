@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import torch
 
+from amprl.algo.gae import compute_gae
 from amprl.nn.models import GaussianPolicy, ValueNet, gaussian_log_prob
 
 
@@ -54,3 +55,26 @@ def ppo_update(policy: GaussianPolicy, value: ValueNet, policy_opt, value_opt, b
                 sums["approx_kl"] += ((ratio - 1) - torch.log(ratio)).mean().item()
             n += 1
     return {k: v / max(n, 1) for k, v in sums.items()}
+
+
+def ppo_batch(value: ValueNet, rollout, rewards: torch.Tensor, cfg) -> tuple[dict, torch.Tensor]:
+    """Flat PPO batch (obs, actions, log_probs, GAE advantages, TD(λ) returns) of a ``[T, N]`` rollout,
+    and V(s_t) ``[T, N]``. Truncated steps bootstrap from V(next_obs) (the pre-reset observation)."""
+    T, N = rewards.shape
+    flat = lambda x: x.reshape(T * N, *x.shape[2:])  # noqa: E731
+    with torch.no_grad():
+        values = value(flat(rollout.obs)).reshape(T, N)
+        next_values = value(flat(rollout.next_obs)).reshape(T, N)
+    adv, ret = compute_gae(rewards, values, next_values, rollout.terminated, rollout.truncated, cfg.gamma, cfg.lam)
+    batch = {"obs": flat(rollout.obs), "actions": flat(rollout.actions), "log_probs": flat(rollout.log_probs),
+             "advantages": flat(adv), "returns": flat(ret)}
+    return batch, values
+
+
+def policy_round(policy: GaussianPolicy, value: ValueNet, policy_opt, value_opt, batch: dict, cfg,
+                 generator: torch.Generator) -> dict:
+    """PPO on one batch, then the observation normaliser takes the batch's observations (after the
+    update, so the behaviour log-probs of the batch stayed those of the policy that collected it)."""
+    m = ppo_update(policy, value, policy_opt, value_opt, batch, cfg, generator)
+    policy.obs_norm.update(batch["obs"])  # for the next rollout (log-probs stay on-policy)
+    return m

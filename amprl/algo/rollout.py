@@ -1,7 +1,8 @@
-"""Rollout collection: run a policy in a CharacterEnv for ``num_steps`` and record what the learner needs."""
+"""The one loop that runs a policy in a CharacterEnv (training rollouts, evaluation, rendering)."""
 
 from __future__ import annotations
 
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -9,6 +10,47 @@ import torch
 
 from amprl.env.env import CharacterEnv
 from amprl.nn.models import GaussianPolicy
+
+EPISODE_KEYS = ("length", "task_return", "normalized_task_return", "terminated")
+
+
+@dataclass
+class Step:
+    """One control step of all envs: what went in, what came out."""
+
+    obs: np.ndarray  # [N, obs_dim] the observation the action was chosen from
+    action: np.ndarray  # [N, A]
+    log_prob: np.ndarray | None  # [N] behaviour log-probability (None for a policy without one)
+    reward: np.ndarray  # [N] task reward
+    terminated: np.ndarray  # [N] bool
+    truncated: np.ndarray  # [N] bool
+    next_obs: np.ndarray  # [N, obs_dim] observation after the step, pre-reset (final_obs where an episode ended)
+    obs_after: np.ndarray  # [N, obs_dim] what the env returned: the reset observation where an episode ended
+    info: dict
+
+
+Actor = Callable[[np.ndarray], tuple[np.ndarray, np.ndarray | None]]
+
+
+def policy_actor(policy: GaussianPolicy, generator: torch.Generator | None = None, deterministic: bool = False) -> Actor:
+    def act(obs: np.ndarray):
+        a, logp = policy.act(torch.from_numpy(obs), generator, deterministic)
+        return a.numpy(), logp.numpy()
+
+    return act
+
+
+def run_policy(env: CharacterEnv, act: Actor, obs: np.ndarray, num_steps: int) -> Iterator[Step]:
+    """Step ``env`` ``num_steps`` times from ``obs`` with actions from ``act``; yields each :class:`Step`."""
+    for _ in range(num_steps):
+        a, logp = act(obs)
+        nobs, r, term, trunc, info = env.step(a)
+        pre_reset = nobs.copy()
+        if "final_obs" in info:
+            ended = term | trunc
+            pre_reset[ended] = info["final_obs"][ended]
+        yield Step(obs, a, logp, r, term, trunc, pre_reset, nobs, info)
+        obs = nobs
 
 
 @dataclass
@@ -30,37 +72,44 @@ class Rollout:
     def num_samples(self) -> int:
         return self.obs.shape[0] * self.obs.shape[1]
 
+    def to(self, device) -> "Rollout":
+        names = ("obs", "actions", "log_probs", "task_rewards", "amp_obs", "next_obs", "terminated", "truncated")
+        return Rollout(**{k: getattr(self, k).to(device) for k in names}, policy_version=self.policy_version,
+                       episodes=self.episodes)
+
 
 @torch.no_grad()
 def collect_rollout(env: CharacterEnv, policy: GaussianPolicy, obs: np.ndarray, num_steps: int,
                     generator: torch.Generator, policy_version: tuple[int, int], deterministic: bool = False):
     """→ (Rollout, last observation to continue from). Actions are sampled with ``generator``."""
     buf = {k: [] for k in ("obs", "actions", "log_probs", "task_rewards", "amp_obs", "next_obs", "terminated", "truncated")}
-    episodes = {"length": [], "task_return": [], "normalized_task_return": [], "terminated": []}
-    for _ in range(num_steps):
-        o = torch.from_numpy(obs)
-        dist = policy.dist(o)
-        if deterministic:
-            a = dist.mean
-        else:
-            a = dist.mean + dist.stddev * torch.randn(dist.mean.shape, generator=generator)
-        logp = dist.log_prob(a).sum(-1)
-        nobs, r, term, trunc, info = env.step(a.numpy())
-        pre_reset = nobs.copy()
-        if "final_obs" in info:
-            ended = term | trunc
-            pre_reset[ended] = info["final_obs"][ended]
+    episodes = {k: [] for k in (*EPISODE_KEYS, "env_ids")}
+    for s in run_policy(env, policy_actor(policy, generator, deterministic), obs, num_steps):
+        if "episodes" in s.info:
             for k in episodes:
-                episodes[k].append(np.asarray(info["episodes"][k]))
-        buf["obs"].append(o)
-        buf["actions"].append(a)
-        buf["log_probs"].append(logp)
-        buf["task_rewards"].append(torch.from_numpy(r.astype(np.float32)))
-        buf["amp_obs"].append(torch.from_numpy(info["amp_obs"]))
-        buf["next_obs"].append(torch.from_numpy(pre_reset))
-        buf["terminated"].append(torch.from_numpy(term))
-        buf["truncated"].append(torch.from_numpy(trunc))
-        obs = nobs
-    stacked = {k: torch.stack(v) for k, v in buf.items()}
+                episodes[k].append(np.asarray(s.info["episodes"][k]))
+        buf["obs"].append(s.obs)
+        buf["actions"].append(s.action)
+        buf["log_probs"].append(s.log_prob)
+        buf["task_rewards"].append(s.reward.astype(np.float32))
+        buf["amp_obs"].append(s.info["amp_obs"])
+        buf["next_obs"].append(s.next_obs)
+        buf["terminated"].append(s.terminated)
+        buf["truncated"].append(s.truncated)
+        obs = s.obs_after
+    stacked = {k: torch.from_numpy(np.stack(v)) for k, v in buf.items()}
     eps = {k: (np.concatenate(v) if v else np.zeros(0)) for k, v in episodes.items()}
     return Rollout(**stacked, policy_version=policy_version, episodes=eps), obs
+
+
+def rollout_metrics(rollout: Rollout, style_rewards: torch.Tensor, rewards: torch.Tensor) -> dict:
+    """The per-iteration numbers of a scored rollout (the same row in the embedded and the cluster run)."""
+    ep = rollout.episodes
+    ended = len(ep.get("length", ()))
+    mean = lambda k: float(np.mean(ep[k])) if ended else float("nan")  # noqa: E731
+    return {
+        "policy_version": list(rollout.policy_version),
+        "style_reward": style_rewards.mean().item(), "task_reward": rollout.task_rewards.mean().item(),
+        "total_reward": rewards.mean().item(), "episode_length": mean("length"), "episodes_ended": int(ended),
+        "fall_rate": mean("terminated"), "normalized_task_return": mean("normalized_task_return"),
+    }

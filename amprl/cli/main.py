@@ -19,6 +19,7 @@ import typer  # noqa: E402
 
 from amprl.cli import motions  # noqa: E402
 from amprl.cli import run_tools  # noqa: E402
+from amprl.cli import services  # noqa: E402
 from amprl.cli import train as train_cmd  # noqa: E402
 from amprl.errors import AmprlError  # noqa: E402
 
@@ -33,6 +34,11 @@ app.command("eval")(run_tools.eval_cmd)
 app.command("render")(run_tools.render_cmd)
 app.command("plot")(run_tools.plot_cmd)
 app.command("export")(run_tools.export_cmd)
+app.command("replay")(services.replay_cmd)
+app.command("actor")(services.actor_cmd)
+app.command("learner")(services.learner_cmd)
+app.command("discriminator")(services.discriminator_cmd)
+app.add_typer(services.cluster_app, name="cluster")
 
 
 def one_line(text: str) -> str:

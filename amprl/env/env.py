@@ -159,6 +159,12 @@ class CharacterEnv:
         v = body_linear_velocity(xipos, self.cvel, com)
         return np.einsum("nbi,b->ni", v, self._body_mass) / self._body_mass.sum()
 
+    def body_linear_velocity(self, body_ids) -> np.ndarray:
+        """World linear velocity ``[N, len(body_ids), 3]`` of the origins of character bodies ``body_ids``
+        (MuJoCo body ids, 1 = root), from cvel and the centre of mass."""
+        idx = np.asarray(body_ids) - 1
+        return body_linear_velocity(self.xpos[:, idx], self.cvel[:, idx], self.com)
+
     def kinematic_state(self, idx=slice(None)) -> KinematicState:
         return kinematic_state(self.character, self.qpos[idx], self.qvel[idx],
                                self.xpos[idx][:, self.character.key_body_ids - 1])

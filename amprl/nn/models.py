@@ -44,9 +44,19 @@ class GaussianPolicy(nn.Module):
     def mean(self, obs: torch.Tensor) -> torch.Tensor:
         return self.mean_net(self.obs_norm(obs))
 
-    def dist(self, obs: torch.Tensor) -> torch.distributions.Normal:
+    @torch.no_grad()
+    def act(self, obs: torch.Tensor, generator: torch.Generator | None = None,
+            deterministic: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
+        """(action ``[B, A]``, its log-probability ``[B]``): a sample with ``generator``, or the mean."""
         mu = self.mean(obs)
-        return torch.distributions.Normal(mu, self.log_std.exp().expand_as(mu))
+        if deterministic:
+            a = mu
+        else:
+            a = mu + self.log_std.exp() * torch.randn(mu.shape, generator=generator)
+        return a, gaussian_log_prob(mu, self.log_std, a)
+
+    def log_prob(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
+        return gaussian_log_prob(self.mean(obs), self.log_std, actions)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:  # deterministic action (for export / eval)
         return self.mean(obs)

@@ -20,7 +20,6 @@ import mujoco
 import numpy as np
 
 from amprl import rotations as rot
-from amprl.env.observations import body_linear_velocity
 from amprl.errors import ConfigError
 from amprl.tasks.base import Task, heading_frame
 from amprl.tasks.location import sample_in_disc
@@ -74,7 +73,7 @@ class StrikeTask(Task):
 
     def effector(self, env):
         pos = env.xpos[:, self.eff]
-        vel = body_linear_velocity(env.xpos[:, self.eff : self.eff + 1], env.cvel[:, self.eff : self.eff + 1], env.com)[:, 0]
+        vel = env.body_linear_velocity([self.eff + 1])[:, 0]
         return pos, vel
 
     def post_step(self, env):

@@ -30,7 +30,7 @@ def test_dtw_mean_cost_divides_by_the_cells_of_the_chosen_path():
 @pytest.fixture(scope="module")
 def walk_env():
     from amprl.config import Config
-    from amprl.train import build_env
+    from amprl.builder import build_env
 
     return build_env(Config.load(overrides=["env.num_envs=1"]))
 

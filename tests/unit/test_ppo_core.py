@@ -53,10 +53,8 @@ def _bandit(seed=0, n=2048):
     obs = torch.randn(n, 3, generator=g)
     policy.obs_norm.update(obs)
     with torch.no_grad():
-        dist = policy.dist(obs)
-        act = dist.mean + dist.stddev * torch.randn(n, 1, generator=g)
-        logp = dist.log_prob(act).sum(-1)
-        adv = (act - dist.mean).squeeze(-1)
+        act, logp = policy.act(obs, g)
+        adv = (act - policy.mean(obs)).squeeze(-1)
     batch = {"obs": obs, "actions": act, "log_probs": logp, "advantages": adv, "returns": torch.full((n,), 3.0)}
     return policy, value, batch
 

@@ -7,7 +7,8 @@ import torch
 from amprl.algo.amp import mix_rewards
 from amprl.algo.rollout import Rollout, collect_rollout
 from amprl.config import Config
-from amprl.train import Trainer, build_env, build_models
+from amprl.builder import build_env, build_models, model_dims
+from amprl.train import Trainer
 
 TINY = ["env.num_envs=4", "train.steps_per_iteration=8", "ppo.hidden=[32]", "amp.hidden=[32]", "amp.replay_size=1000",
         "amp.updates_per_iteration=1", "amp.batch_size=16"]
@@ -73,7 +74,7 @@ def test_truncated_steps_keep_the_pre_reset_observation_as_next_obs():
     cfg = Config.load(overrides=TINY + ["env.episode_steps=3"])
     long_cfg = Config.load(overrides=TINY)
     short, long_ = build_env(cfg), build_env(long_cfg)
-    policy, _, _ = build_models(cfg, short)
+    policy, _, _ = build_models(cfg, model_dims(cfg, short.character), short.motion_lib)
     g = torch.Generator().manual_seed(0)
     obs_s, _ = short.reset(seed=5)
     obs_l, _ = long_.reset(seed=5)
@@ -116,10 +117,11 @@ def test_rollout_log_probs_are_those_of_the_sampled_actions(tmp_path):
     tr = tiny_trainer(tmp_path)
     ro = tr.collect()
     T, N = ro.log_probs.shape
-    with torch.no_grad():
-        dist = tr.policy.dist(ro.obs.reshape(T * N, -1))
+    with torch.no_grad():  # an independent reference: torch's own Normal
+        mu = tr.policy.mean(ro.obs.reshape(T * N, -1))
+        dist = torch.distributions.Normal(mu, tr.policy.log_std.exp().expand_as(mu))
         expect = dist.log_prob(ro.actions.reshape(T * N, -1)).sum(-1).reshape(T, N)
-        at_mean = dist.log_prob(dist.mean).sum(-1).reshape(T, N)
+        at_mean = dist.log_prob(mu).sum(-1).reshape(T, N)
     torch.testing.assert_close(ro.log_probs, expect, atol=0, rtol=2e-5)
     assert (ro.log_probs - at_mean).abs().max() > 0.5  # sampled actions, not the mean
     assert np.all(np.isfinite(ro.actions.numpy()))

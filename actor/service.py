@@ -1,0 +1,209 @@
+"""The actor: stateless and disposable. It runs a CharacterEnv of N envs with the newest policy from
+Redis and streams (s, s') segments to the replay.
+
+* A fresh actor id at every start; the run's config comes from Redis (the learner put it there).
+* Weights: the latest-version pointer and blob in Redis, woken by pub/sub, polled as a fallback.
+* Lag budget: at most ``cluster.max_policy_lag + 1`` rollouts per policy version (with one batch
+  per version, a later one would arrive too old and be dropped), so with lag 0 it is strictly
+  on-policy and waits for each new version.
+* Sending: a background thread keeps one Insert stream open, at most ``insert_window`` messages
+  unacknowledged; on any failure it reconnects with exponential backoff and resends the
+  unacknowledged messages with their original ``seq_no`` (the replay drops what it already has).
+* Heartbeat: a key with a TTL in Redis, refreshed every ``heartbeat_seconds``.
+"""
+
+from __future__ import annotations
+
+import collections
+import logging
+import os
+import signal
+import socket
+import threading
+import time
+import uuid
+
+import grpc
+import numpy as np
+import torch
+
+from amprl.algo.rollout import collect_rollout
+from amprl.builder import build_env, build_models, model_dims
+from amprl.config import Config
+from amprl.v1 import amprl_pb2 as pb
+from amprl.v1 import amprl_pb2_grpc as pb_grpc
+from cluster.rpc import channel
+from cluster.store import Store
+from cluster.wire import rollout_segments, segment_to_proto
+
+log = logging.getLogger("amprl")
+
+
+class Sender:
+    """Keeps an Insert stream to the replay; messages are delivered at least once, stored once."""
+
+    def __init__(self, cfg: Config, address: str, actor_id: str):
+        self.cfg, self.address, self.actor_id = cfg, address, actor_id
+        self.window = cfg.cluster.insert_window
+        self.cond = threading.Condition()
+        self.outbox: collections.deque[pb.InsertRequest] = collections.deque()  # not yet sent on this stream
+        self.unacked: collections.OrderedDict[int, pb.InsertRequest] = collections.OrderedDict()
+        self.next_seq = 1
+        self.stopped = False
+        self.rejected = 0
+        self.reconnects = 0
+        self.acked = 0
+        self.thread = threading.Thread(target=self._run, name="sender", daemon=True)
+        self.thread.start()
+
+    def send(self, segments: list[pb.Segment], timeout: float | None = None) -> int:
+        """Queue one message; blocks while the window and a small outbox are full. Returns its seq_no."""
+        with self.cond:
+            while len(self.unacked) >= self.window + 2 and not self.stopped:
+                self.cond.wait(0.25)
+            req = pb.InsertRequest(actor_id=self.actor_id, seq_no=self.next_seq, segments=segments)
+            self.next_seq += 1
+            self.unacked[req.seq_no] = req
+            self.outbox.append(req)
+            self.cond.notify_all()
+            return req.seq_no
+
+    def _requests(self, alive: threading.Event):
+        while alive.is_set():
+            with self.cond:
+                in_flight = lambda: len(self.unacked) - len(self.outbox)  # noqa: E731  sent, not yet acked
+                while alive.is_set() and (not self.outbox or in_flight() >= self.window):
+                    self.cond.wait(0.25)
+                if not alive.is_set():
+                    return
+                req = self.outbox.popleft()
+                req.flush = in_flight() >= self.window or not self.outbox
+            yield req
+
+    def _ack(self, through: int) -> None:
+        with self.cond:
+            for s in [s for s in self.unacked if s <= through]:
+                del self.unacked[s]
+                self.acked += 1
+            self.cond.notify_all()
+
+    def _run(self) -> None:
+        backoff = 0.1
+        while not self.stopped:
+            alive = threading.Event()
+            alive.set()
+            try:
+                stub = pb_grpc.ReplayStub(channel(self.cfg.cluster, self.address))
+                with self.cond:  # (re)send everything unacknowledged, in order, with the same seq_no
+                    self.outbox = collections.deque(self.unacked.values())
+                for resp in stub.Insert(self._requests(alive)):
+                    self._ack(resp.acked_through)
+                    backoff = 0.1
+            except grpc.RpcError as e:
+                if e.code() == grpc.StatusCode.INVALID_ARGUMENT:
+                    seq = _seq_of(e.details())
+                    with self.cond:
+                        if seq in self.unacked:
+                            del self.unacked[seq]
+                    self.rejected += 1
+                    log.error("actor %s: replay rejected message %s: %s (dropped)", self.actor_id, seq, e.details())
+                elif e.code() == grpc.StatusCode.UNAUTHENTICATED:
+                    log.error("actor %s: replay refused the token: %s", self.actor_id, e.details())
+                else:
+                    log.warning("actor %s: replay stream ended (%s); reconnecting in %.1f s", self.actor_id,
+                                e.code().name, backoff)
+            finally:
+                alive.clear()
+            if self.stopped:
+                break
+            self.reconnects += 1
+            time.sleep(backoff)
+            backoff = min(backoff * 2, 5.0)
+
+    def stop(self) -> None:
+        with self.cond:
+            self.stopped = True
+            self.cond.notify_all()
+
+
+def _seq_of(details: str) -> int | None:
+    try:
+        return int(details.split(":", 1)[0].split()[-1])
+    except (ValueError, IndexError):
+        return None
+
+
+def pack(segments: list[pb.Segment], target_bytes: int) -> list[list[pb.Segment]]:
+    """Group segments into messages of about ``target_bytes`` each (at least one segment per message)."""
+    out, cur, size = [], [], 0
+    for s in segments:
+        n = s.ByteSize()
+        if cur and size + n > target_bytes:
+            out.append(cur)
+            cur, size = [], 0
+        cur.append(s)
+        size += n
+    if cur:
+        out.append(cur)
+    return out
+
+
+def serve(store: Store, replay_address: str, num_envs: int | None = None, seed: int | None = None,
+          max_rollouts: int | None = None, cfg: Config | None = None) -> None:
+    """Collect and stream until SIGTERM / SIGINT (or ``max_rollouts``); ``cfg``: the run's (from Redis)."""
+    cfg = cfg or store.get_config(timeout=120.0)[0]
+    c = cfg.cluster
+    actor_id = f"{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:6]}"
+    n = num_envs or c.actor_num_envs or max(1, cfg.env.num_envs // c.actors)
+    seed = cfg.train.seed if seed is None else seed
+    torch.set_num_threads(1)
+    torch.manual_seed(cfg.train.seed)
+    env = build_env(cfg, seed=seed, num_envs=n)
+    policy, _, _ = build_models(cfg, model_dims(cfg, env.character), env.motion_lib)
+    gen = torch.Generator().manual_seed(seed + 2)
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    sub = store.subscribe("policy")
+    version, used = None, 0
+    sender = Sender(cfg, replay_address, actor_id)
+    steps = 0
+    t0 = time.perf_counter()
+
+    def beat():
+        while not stop.wait(c.heartbeat_seconds):
+            store.heartbeat(actor_id, c.heartbeat_ttl_seconds, pid=os.getpid(), host=socket.gethostname(),
+                            num_envs=n, env_steps=steps, policy_version=list(version or (0, 0)),
+                            steps_per_second=steps / max(time.perf_counter() - t0, 1e-9), acked=sender.acked,
+                            reconnects=sender.reconnects, rejected=sender.rejected)
+
+    store.heartbeat(actor_id, c.heartbeat_ttl_seconds, pid=os.getpid(), num_envs=n, env_steps=0)
+    threading.Thread(target=beat, name="heartbeat", daemon=True).start()
+    print(f"actor {actor_id}: {n} envs, replay {replay_address}, run {store.run_id}", flush=True)
+    obs, _ = env.reset(seed=seed)
+    rollouts = 0
+    try:
+        while not stop.is_set() and (max_rollouts is None or rollouts < max_rollouts):
+            got = store.latest_weights("policy")
+            if got is not None and (got[0]["incarnation"], got[0]["updates"]) != version:
+                head, state = got
+                policy.load_state_dict(state)
+                version, used = (head["incarnation"], head["updates"]), 0
+            if version is None or used > c.max_policy_lag:
+                sub.get_message(timeout=0.5)  # wait for a new version (pub/sub), then poll again
+                continue
+            rollout, obs = collect_rollout(env, policy, obs, cfg.train.steps_per_iteration, gen, version)
+            used += 1
+            rollouts += 1
+            steps += rollout.num_samples
+            segs = [segment_to_proto(s) for s in rollout_segments(rollout, actor_id)]
+            for msg in pack(segs, c.message_bytes):
+                sender.send(msg)
+    finally:
+        stop.set()
+        deadline = time.monotonic() + 5.0
+        while sender.unacked and time.monotonic() < deadline and max_rollouts is not None:
+            time.sleep(0.05)
+        sender.stop()
+        sub.close()
+    print(f"actor {actor_id} stopped: {steps:,} env steps, {sender.acked} messages acked", flush=True)

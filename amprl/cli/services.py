@@ -1,0 +1,244 @@
+"""``amprl replay | actor | learner | discriminator | cluster``: the distributed service's processes.
+
+Every flag also reads an environment variable (shown in ``--help``), so compose files and
+Kubernetes manifests configure the same commands with ``env``.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from pathlib import Path
+
+import typer
+
+from amprl.errors import AmprlError
+
+REDIS_HELP = "Redis URL, redis://[:password@]host:port/db (weights, heartbeats, the run registry)."
+RUN_ID_HELP = "Run id: every Redis key of this run is under amprl:<run id>:."
+REPLAY_HELP = "Address host:port of the replay service."
+TOKEN_HELP = "File holding the bearer token every RPC must carry (overrides cluster.token_file)."
+TLS_HELP = "PEM file (overrides cluster.tls_{}: TLS, mutual with --tls-ca)."
+
+cluster_app = typer.Typer(help="A whole local cluster: start every role, or show a running one's state.",
+                          no_args_is_help=True)
+
+
+def _setup_logging() -> None:
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
+
+
+def _store(redis_url: str | None, run_id: str):
+    from cluster.store import Store
+
+    if not redis_url:
+        raise AmprlError("--redis-url (or AMPRL_REDIS_URL) is required")
+    return Store(redis_url, run_id)
+
+
+def _security(cfg, token_file, tls_cert, tls_key, tls_ca):
+    updates = {k: v for k, v in (("token_file", token_file), ("tls_cert", tls_cert), ("tls_key", tls_key),
+                                 ("tls_ca", tls_ca)) if v is not None}
+    if updates:
+        cfg.cluster = cfg.cluster.model_copy(update={k: str(v) for k, v in updates.items()})
+    return cfg
+
+
+# Shared options (typer needs a fresh Option object per parameter)
+def _opt_redis():
+    return typer.Option(None, "--redis-url", envvar="AMPRL_REDIS_URL", help=REDIS_HELP)
+
+
+def _opt_run_id():
+    return typer.Option(..., "--run-id", envvar="AMPRL_RUN_ID", help=RUN_ID_HELP)
+
+
+def _opt_replay():
+    return typer.Option("127.0.0.1:50051", "--replay", envvar="AMPRL_REPLAY_ADDRESS", help=REPLAY_HELP)
+
+
+def _opt_token():
+    return typer.Option(None, "--token-file", envvar="AMPRL_TOKEN_FILE", help=TOKEN_HELP)
+
+
+def _opt_tls(which: str):
+    return typer.Option(None, f"--tls-{which}", envvar=f"AMPRL_TLS_{which.upper()}", help=TLS_HELP.format(which))
+
+
+def replay_cmd(
+    redis_url: str = _opt_redis(), run_id: str = _opt_run_id(),
+    port: int = typer.Option(None, "--port", envvar="AMPRL_PORT", help="gRPC port (default: cluster.replay_port)."),
+    token_file: Path = _opt_token(), tls_cert: Path = _opt_tls("cert"), tls_key: Path = _opt_tls("key"),
+    tls_ca: Path = _opt_tls("ca"),
+):
+    """The replay service: PPO queue + AMP table over gRPC (Insert, SamplePPO, SampleAMP, Info)."""
+    from replay.server import serve
+
+    _setup_logging()
+    store = _store(redis_url, run_id)
+    cfg, _ = store.get_config(timeout=120.0)
+    serve(_security(cfg, token_file, tls_cert, tls_key, tls_ca), store, port)
+
+
+def actor_cmd(
+    redis_url: str = _opt_redis(), run_id: str = _opt_run_id(), replay: str = _opt_replay(),
+    num_envs: int = typer.Option(None, "--num-envs", envvar="AMPRL_NUM_ENVS", help="Envs in this actor (default: cluster.actor_num_envs or env.num_envs / cluster.actors)."),
+    seed: int = typer.Option(None, "--seed", envvar="AMPRL_SEED", help="Env and action seed (default: train.seed)."),
+    token_file: Path = _opt_token(), tls_cert: Path = _opt_tls("cert"), tls_key: Path = _opt_tls("key"),
+    tls_ca: Path = _opt_tls("ca"),
+):
+    """A stateless actor: MuJoCo rollouts with the newest policy, streamed to the replay."""
+    from actor.service import serve
+
+    _setup_logging()
+    if num_envs is not None and num_envs < 1:
+        raise AmprlError(f"--num-envs must be >= 1, got {num_envs}")
+    store = _store(redis_url, run_id)
+    cfg, _ = store.get_config(timeout=120.0)
+    serve(store, replay, num_envs=num_envs, seed=seed, cfg=_security(cfg, token_file, tls_cert, tls_key, tls_ca))
+
+
+def learner_cmd(
+    redis_url: str = _opt_redis(), run_id: str = _opt_run_id(), replay: str = _opt_replay(),
+    out: Path = typer.Option(None, "--out", "-o", envvar="AMPRL_RUN_DIR", help="Run folder to create."),
+    resume: Path = typer.Option(None, "--resume", help="Run folder to continue from its checkpoint (incarnation + 1)."),
+    config: Path = typer.Option(None, "--config", "-c", help="YAML file of config overrides."),
+    overrides: list[str] = typer.Option(None, "--set", help="One config override section.key=value; repeatable."),
+    max_samples: int = typer.Option(None, "--max-samples", help="Stop after this many env steps."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace a run already in --out."),
+    device: str = typer.Option("cpu", "--device", envvar="AMPRL_DEVICE", help="cpu or cuda."),
+    port: int = typer.Option(None, "--port", envvar="AMPRL_PORT", help="gRPC port (default: cluster.learner_port)."),
+    token_file: Path = _opt_token(), tls_cert: Path = _opt_tls("cert"), tls_key: Path = _opt_tls("key"),
+    tls_ca: Path = _opt_tls("ca"),
+):
+    """The learner: PPO on replayed batches, style reward from the newest D, policy weights to Redis."""
+    from amprl.config import Config
+    from learner.service import serve
+
+    _setup_logging()
+    _check_device(device)
+    sets = list(overrides or []) + ([f"train.max_samples={max_samples}"] if max_samples else [])
+    if resume is not None:
+        if out or config:
+            raise AmprlError("--resume continues a run with its saved config; only --set and --max-samples go with it")
+        if not (resume / "config.yaml").exists():
+            raise AmprlError(f"{resume}: not a run folder (no config.yaml)")
+        cfg, run_dir = Config.load(resume / "config.yaml", sets), resume
+    else:
+        if out is None:
+            raise AmprlError("--out (the run folder) is required unless --resume is given")
+        cfg, run_dir = Config.load(config, sets), out
+    cfg = _security(cfg, token_file, tls_cert, tls_key, tls_ca)
+    store = _store(redis_url, run_id)
+    serve(cfg, run_dir, store, replay, resume=resume is not None, overwrite=overwrite, device=device, port=port)
+
+
+def discriminator_cmd(
+    redis_url: str = _opt_redis(), run_id: str = _opt_run_id(), replay: str = _opt_replay(),
+    device: str = typer.Option("cpu", "--device", envvar="AMPRL_DEVICE", help="cpu or cuda."),
+    port: int = typer.Option(None, "--port", envvar="AMPRL_PORT", help="gRPC port (default: cluster.discriminator_port)."),
+    token_file: Path = _opt_token(), tls_cert: Path = _opt_tls("cert"), tls_key: Path = _opt_tls("key"),
+    tls_ca: Path = _opt_tls("ca"),
+):
+    """The discriminator: D rounds on replayed policy features vs reference clips, D weights to Redis."""
+    from discriminator.service import serve
+
+    _setup_logging()
+    _check_device(device)
+    store = _store(redis_url, run_id)
+    cfg, _ = store.get_config(timeout=120.0)
+    serve(store, replay, device=device, port=port, cfg=_security(cfg, token_file, tls_cert, tls_key, tls_ca))
+
+
+def _check_device(device: str) -> None:
+    import torch
+
+    if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
+        raise AmprlError(f"--device must be cpu or cuda, got '{device}'")
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise AmprlError("--device cuda: no CUDA device is available to this torch build")
+
+
+@cluster_app.command("up")
+def cluster_up(
+    actors: int = typer.Option(None, "--actors", help="Actor processes (default: cluster.actors = 2)."),
+    max_samples: int = typer.Option(None, "--max-samples", help="Stop all roles cleanly after this many env steps."),
+    out: Path = typer.Option(None, "--out", "-o", help="Run folder (default: runs/cluster-<time>)."),
+    resume: bool = typer.Option(False, "--resume", help="Continue the run in --out from its checkpoints."),
+    overwrite: bool = typer.Option(False, "--overwrite", help="Replace a run already in --out."),
+    config: Path = typer.Option(None, "--config", "-c", help="YAML file of config overrides."),
+    overrides: list[str] = typer.Option(None, "--set", help="One config override section.key=value; repeatable."),
+    redis_url: str = typer.Option(None, "--redis-url", envvar="AMPRL_REDIS_URL", help="Use this Redis (default: cluster.redis_url, else a redis-server child on a free port)."),
+    device: str = typer.Option("cpu", "--device", help="Learner and discriminator device: cpu or cuda."),
+):
+    """Start redis (if needed), learner, replay, discriminator and actors as local processes; stop at --max-samples or Ctrl-C."""
+    import time as _time
+
+    from amprl.config import Config
+    from cluster.launcher import Cluster
+
+    _check_device(device)
+    sets = list(overrides or [])
+    if max_samples is not None:
+        if max_samples <= 0:
+            raise AmprlError(f"--max-samples must be positive, got {max_samples}")
+        sets.append(f"train.max_samples={max_samples}")
+    if actors is not None:
+        if actors < 1:
+            raise AmprlError(f"--actors must be >= 1, got {actors}")
+        sets.append(f"cluster.actors={actors}")
+    run_dir = out or Path("runs") / f"cluster-{_time.strftime('%Y%m%d-%H%M%S')}"
+    if resume:
+        if not (run_dir / "config.yaml").exists():
+            raise AmprlError(f"--resume: {run_dir} is not a run folder (no config.yaml)")
+        cfg = Config.load(run_dir / "config.yaml", sets)
+    else:
+        cfg = Config.load(config, sets)
+    cl = Cluster(cfg, run_dir, sets, config, resume, overwrite, redis_url or cfg.cluster.redis_url, cfg.cluster.actors,
+                 device)
+    try:
+        cl.up()
+        code = cl.wait_learner()
+    finally:
+        cl.down()
+    print(f"cluster stopped (learner exit code {code}); run folder {run_dir}")
+    print(f"  evaluate with: amprl eval {run_dir}    continue with: amprl cluster up --resume --out {run_dir}")
+    if code not in (0, None):
+        raise AmprlError(f"the learner failed (exit code {code}); see {run_dir / 'logs' / 'learner.log'}")
+
+
+@cluster_app.command("status")
+def cluster_status_cmd(
+    redis_url: str = typer.Option(None, "--redis-url", envvar="AMPRL_REDIS_URL", help=REDIS_HELP),
+    run_id: str = typer.Option(None, "--run-id", envvar="AMPRL_RUN_ID", help=RUN_ID_HELP + " Default: from --run's cluster.json."),
+    run: Path = typer.Option(None, "--run", help="Run folder of a `cluster up` (its cluster.json names the run id)."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
+):
+    """Each role's health, versions, policy lag, throughput, queue sizes and live actors."""
+    from cluster.launcher import RUN_ID_FILE, cluster_status
+
+    if run_id is None:
+        if run is None or not (run / RUN_ID_FILE).exists():
+            raise AmprlError("give --run-id, or --run RUN (a folder made by `amprl cluster up`)")
+        run_id = json.loads((run / RUN_ID_FILE).read_text())["run_id"]
+    st = cluster_status(_store(redis_url, run_id))
+    if as_json:
+        print(json.dumps(st, indent=1))
+        return
+    print(f"run {st['run_id']}  folder {st['run_dir']}  policy version {st['policy_version']}  D version {st['disc_version']}")
+    for role, e in st["roles"].items():
+        extra = ""
+        if "info" in e:
+            i = e["info"]
+            extra = (f"queue {i['queue_transitions']:,}/{i['queue_capacity_transitions']:,} transitions, AMP table "
+                     f"{i['amp_table_size']:,}, in {i['inserted_transitions_per_second']:,.0f}/s, out "
+                     f"{i['consumed_transitions_per_second']:,.0f}/s, lag {i['mean_consumed_policy_lag']:.2f}, stale "
+                     f"{i['stale_dropped_segments_total']}, dup {i['duplicate_messages_total']}, invalid "
+                     f"{i['invalid_messages_total']}, lost {i['lost_transitions_total']}")
+        elif "version" in e:
+            extra = f"version {e['version']}, {e['samples']:,} samples, {e['samples_per_second']:,.0f}/s"
+        print(f"  {role:14s} {e['health']:10s} {e['address']}  {extra}")
+    print(f"  live actors    {len(st['actors'])}")
+    for aid, a in sorted(st["actors"].items()):
+        print(f"    {aid}  {a.get('num_envs')} envs, {a.get('env_steps', 0):,} steps, "
+              f"{a.get('steps_per_second', 0):,.0f}/s, policy {a.get('policy_version')}")

@@ -1,0 +1,220 @@
+"""``amprl cluster up`` (every role as a local process) and ``amprl cluster status``.
+
+Start order: Redis (a ``redis-server`` child on a free port when no URL is given) → learner (it
+creates the run folder and puts the run's config and the first policy into Redis) → replay →
+discriminator → actors. The learner stops by itself at ``train.max_samples``; Ctrl-C (or SIGTERM)
+asks it to finish its iteration and checkpoint. Then the others are stopped (SIGTERM: the
+discriminator checkpoints), Redis last. The run folder is resumable with ``--resume``.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import socket
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+import grpc
+
+from amprl.config import Config
+from amprl.errors import AmprlError
+from amprl.run_folder import CONFIG, check_new_run_folder
+from cluster.rpc import channel, wait_healthy
+from cluster.store import Store, redact
+
+RUN_ID_FILE = "cluster.json"
+
+
+def free_port(host: str = "127.0.0.1") -> int:
+    with socket.socket() as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+def start_redis(log_dir: Path) -> tuple[subprocess.Popen, str]:
+    exe = shutil.which("redis-server")
+    if exe is None:
+        raise AmprlError("no cluster.redis_url given and no redis-server on PATH: install Redis (apt-get install "
+                         "redis-server) or pass --redis-url redis://HOST:PORT")
+    port = free_port()
+    proc = subprocess.Popen([exe, "--port", str(port), "--bind", "127.0.0.1", "--save", "", "--appendonly", "no"],
+                            stdout=open(log_dir / "redis.log", "w"), stderr=subprocess.STDOUT)
+    url = f"redis://127.0.0.1:{port}/0"
+    deadline = time.monotonic() + 10
+    while time.monotonic() < deadline:
+        try:
+            Store(url, "probe")
+            return proc, url
+        except AmprlError:
+            time.sleep(0.05)
+    proc.kill()
+    raise AmprlError(f"redis-server did not start on port {port} (see {log_dir / 'redis.log'})")
+
+
+class Cluster:
+    """The processes of one local cluster, started and stopped in order."""
+
+    def __init__(self, cfg: Config, run_dir: Path, overrides: list[str], config_file: Path | None, resume: bool,
+                 overwrite: bool, redis_url: str | None, actors: int, device: str = "cpu", echo=print):
+        self.cfg, self.run_dir, self.resume, self.echo = cfg, run_dir, resume, echo
+        self.overrides, self.config_file, self.overwrite, self.device = overrides, config_file, overwrite, device
+        self.actors = actors
+        self.redis_url = redis_url
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.redis: subprocess.Popen | None = None
+        self.log_dir = run_dir / "logs"
+        self.run_id = self._run_id()
+        c = cfg.cluster
+        self.host = c.host
+        self.ports = {role: (getattr(c, f"{role}_port") or free_port(c.host)) for role in ("replay", "learner", "discriminator")}
+        self.replay_address = f"{c.host}:{self.ports['replay']}"
+
+    def _run_id(self) -> str:
+        saved = self.run_dir / RUN_ID_FILE
+        if self.resume and saved.exists():
+            return json.loads(saved.read_text())["run_id"]
+        return f"{self.run_dir.name.replace(':', '-')}-{uuid.uuid4().hex[:8]}"
+
+    def _cmd(self, role: str, *extra) -> list[str]:
+        return [sys.executable, "-m", "amprl.cli.main", role, "--redis-url", self.redis_url, "--run-id", self.run_id, *extra]
+
+    def _spawn(self, name: str, cmd: list[str]) -> subprocess.Popen:
+        out = open(self.log_dir / f"{name}.log", "a")
+        p = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
+                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        self.procs[name] = p
+        return p
+
+    def up(self) -> None:
+        if not self.resume:
+            check_new_run_folder(self.run_dir, self.overwrite)
+        self.run_dir.mkdir(parents=True, exist_ok=True)
+        self.log_dir.mkdir(exist_ok=True)
+        if self.redis_url is None:
+            self.redis, self.redis_url = start_redis(self.log_dir)
+        (self.run_dir / RUN_ID_FILE).write_text(json.dumps({"run_id": self.run_id, "redis_url": redact(self.redis_url)}))
+        learner = ["--out", str(self.run_dir), "--replay", self.replay_address, "--port", str(self.ports["learner"]),
+                   "--device", self.device]
+        if self.resume:
+            learner = ["--resume", str(self.run_dir), *learner[2:]]
+        else:
+            learner += [*(["--config", str(self.config_file)] if self.config_file else []),
+                        *[a for s in self.overrides for a in ("--set", s)], *(["--overwrite"] if self.overwrite else [])]
+        self._spawn("learner", self._cmd("learner", *learner))
+        self._wait("learner", self.ports["learner"])
+        self._spawn("replay", self._cmd("replay", "--port", str(self.ports["replay"])))
+        self._wait("replay", self.ports["replay"])
+        if self.cfg.amp.updates_per_iteration > 0:
+            self._spawn("discriminator", self._cmd("discriminator", "--replay", self.replay_address, "--port",
+                                                   str(self.ports["discriminator"]), "--device", self.device))
+            self._wait("discriminator", self.ports["discriminator"])
+        for i in range(self.actors):
+            self.add_actor(i)
+        self.echo(f"cluster up: run {self.run_id}, folder {self.run_dir}")
+        self.echo(f"  redis          {redact(self.redis_url)}")
+        for role in ("learner", "replay", "discriminator"):
+            if role in self.procs:
+                self.echo(f"  {role:14s} {self.host}:{self.ports[role]}  (pid {self.procs[role].pid})")
+        self.echo(f"  actors         {self.actors} × {self.cfg.cluster.actor_num_envs or max(1, self.cfg.env.num_envs // self.actors)} envs")
+        self.echo(f"  logs           {self.log_dir}")
+
+    def add_actor(self, i: int) -> subprocess.Popen:
+        return self._spawn(f"actor-{i}", self._cmd("actor", "--replay", self.replay_address, "--seed",
+                                                   str(self.cfg.train.seed + 1000 * i)))
+
+    def _wait(self, role: str, port: int, timeout: float = 120.0) -> None:
+        deadline = time.monotonic() + timeout
+        ch = channel(self.cfg.cluster, f"{self.host}:{port}")
+        while time.monotonic() < deadline:
+            if self.procs[role].poll() is not None:
+                raise AmprlError(f"{role} exited with code {self.procs[role].returncode} at start: "
+                                 f"{tail(self.log_dir / f'{role}.log')}")
+            try:
+                wait_healthy(ch, timeout=1.0)
+                return
+            except AmprlError:
+                continue
+        raise AmprlError(f"{role} not healthy after {timeout:.0f} s (see {self.log_dir / f'{role}.log'})")
+
+    def wait_learner(self) -> int:
+        """Block until the learner exits (max samples, or Ctrl-C → forwarded to it); its exit code."""
+        learner = self.procs["learner"]
+        try:
+            while learner.poll() is None:
+                for name, p in list(self.procs.items()):
+                    if name != "learner" and p.poll() is not None and name.startswith(("replay", "discriminator")):
+                        self.echo(f"warning: {name} exited with code {p.returncode}: {tail(self.log_dir / f'{name}.log')}")
+                        del self.procs[name]
+                time.sleep(0.5)
+        except KeyboardInterrupt:
+            self.echo("Ctrl-C: the learner finishes its iteration and checkpoints; then the cluster stops")
+            learner.send_signal(signal.SIGINT)
+            learner.wait()
+        return learner.returncode
+
+    def down(self) -> None:
+        order = [n for n in self.procs if n.startswith("actor")] + ["discriminator", "replay", "learner"]
+        for name in order:
+            p = self.procs.get(name)
+            if p is not None and p.poll() is None:
+                p.send_signal(signal.SIGTERM)
+        for name in order:
+            p = self.procs.get(name)
+            if p is not None:
+                try:
+                    p.wait(timeout=30)
+                except subprocess.TimeoutExpired:
+                    p.kill()
+                    p.wait()
+        if self.redis is not None:
+            self.redis.terminate()
+            self.redis.wait(timeout=10)
+
+
+def tail(path: Path, lines: int = 1) -> str:
+    try:
+        text = [x for x in path.read_text().splitlines() if x.strip()]
+    except OSError:
+        return "(no log)"
+    return " | ".join(text[-lines:]) if text else "(empty log)"
+
+
+def cluster_status(store: Store, timeout: float = 2.0) -> dict:
+    """Health, versions, lag, throughput, queue sizes and live actors of a running cluster."""
+    from grpc_health.v1 import health_pb2, health_pb2_grpc
+
+    from amprl.v1 import amprl_pb2 as pb
+    from amprl.v1 import amprl_pb2_grpc as pb_grpc
+
+    cfg, run_dir = store.get_config()
+    out: dict = {"run_id": store.run_id, "run_dir": run_dir, "roles": {}}
+    for role, info in sorted(store.roles().items()):
+        addr = info.get("address")
+        entry = {"address": addr, "pid": info.get("pid"), "host": info.get("host")}
+        try:
+            ch = channel(cfg.cluster, addr)
+            r = health_pb2_grpc.HealthStub(ch).Check(health_pb2.HealthCheckRequest(), timeout=timeout)
+            entry["health"] = health_pb2.HealthCheckResponse.ServingStatus.Name(r.status)
+            if role == "replay":
+                i = pb_grpc.ReplayStub(ch).Info(pb.InfoRequest(), timeout=timeout)
+                entry["info"] = {f.name: getattr(i, f.name) for f in pb.InfoResponse.DESCRIPTOR.fields
+                                 if f.name != "learner_version"}
+                entry["info"]["learner_version"] = [i.learner_version.incarnation, i.learner_version.updates]
+            else:
+                s = pb_grpc.StatusStub(ch).Get(pb.StatusRequest(), timeout=timeout)
+                entry.update(version=[s.version.incarnation, s.version.updates], samples=s.samples,
+                             samples_per_second=round(s.samples_per_second, 1))
+        except grpc.RpcError as e:
+            entry["health"] = f"unreachable ({e.code().name})"
+        out["roles"][role] = entry
+    out["actors"] = store.live_actors()
+    for kind in ("policy", "disc"):
+        head = store.latest(kind)
+        out[f"{kind}_version"] = None if head is None else [head["incarnation"], head["updates"]]
+    return out

@@ -1,0 +1,148 @@
+"""numpy ↔ protobuf: ``Tensor`` (raw little-endian bytes) and ``Segment``, validated on the way in.
+
+Everything read from the network goes through :func:`tensor_from_proto` or :func:`segment_from_proto`,
+which check dtype, shape (against the run's dimensions), byte length and finiteness and raise
+:class:`WireError` with the reason; nothing is unpickled.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from amprl.algo.rollout import EPISODE_KEYS, Rollout
+from amprl.builder import ModelDims
+from amprl.v1 import amprl_pb2 as pb
+
+DTYPES = {"float32": np.float32, "float64": np.float64, "int64": np.int64, "int32": np.int32, "bool": np.bool_}
+
+
+class WireError(ValueError):
+    """A message that does not describe what it claims: the reason goes back as INVALID_ARGUMENT."""
+
+
+def tensor_to_proto(a: np.ndarray) -> pb.Tensor:
+    a = np.asarray(a)
+    name = a.dtype.name
+    if name not in DTYPES:
+        raise TypeError(f"dtype {name} is not sent on the wire")
+    return pb.Tensor(dtype=name, shape=list(a.shape), data=np.ascontiguousarray(a).astype(a.dtype.newbyteorder("<")).tobytes())
+
+
+def tensor_from_proto(t: pb.Tensor, field: str, dtype: str, shape: tuple) -> np.ndarray:
+    """``shape`` may hold ``None`` for a free dimension (it must still be >= 0 and bounded by the bytes)."""
+    if t.dtype != dtype:
+        raise WireError(f"{field}: dtype '{t.dtype}', expected '{dtype}'")
+    got = tuple(t.shape)
+    if len(got) != len(shape) or any(g < 0 or (s is not None and g != s) for g, s in zip(got, shape)):
+        raise WireError(f"{field}: shape {list(got)}, expected {[('*' if s is None else s) for s in shape]}")
+    dt = np.dtype(DTYPES[dtype]).newbyteorder("<")
+    n = int(np.prod(got, dtype=np.int64)) if got else 1
+    if len(t.data) != n * dt.itemsize:
+        raise WireError(f"{field}: {len(t.data)} bytes for shape {list(got)} of {dtype} (needs {n * dt.itemsize})")
+    a = np.frombuffer(t.data, dtype=dt).reshape(got).astype(DTYPES[dtype])  # a writable, native-order copy
+    if a.dtype.kind == "f" and not np.isfinite(a).all():
+        raise WireError(f"{field}: non-finite values")
+    return a
+
+
+def version_tuple(v: pb.PolicyVersion) -> tuple[int, int]:
+    return (int(v.incarnation), int(v.updates))
+
+
+def version_proto(v: tuple[int, int]) -> pb.PolicyVersion:
+    return pb.PolicyVersion(incarnation=int(v[0]), updates=int(v[1]))
+
+
+@dataclass
+class SegmentData:
+    """One env's T steps, as numpy (``[T, ...]``), with the version and origin."""
+
+    obs: np.ndarray
+    next_obs: np.ndarray
+    actions: np.ndarray
+    log_probs: np.ndarray
+    task_rewards: np.ndarray
+    amp_obs: np.ndarray
+    terminated: np.ndarray
+    truncated: np.ndarray
+    policy_version: tuple[int, int]
+    actor_id: str
+    env_index: int
+    episodes: dict
+
+    @property
+    def steps(self) -> int:
+        return len(self.obs)
+
+
+def rollout_segments(rollout: Rollout, actor_id: str) -> list[SegmentData]:
+    """Split a ``[T, N]`` rollout into N segments (one per env); the stats of each ended episode
+    travel with its env's segment (``rollout.episodes["env_ids"]``)."""
+    T, N = rollout.task_rewards.shape
+    ep = rollout.episodes
+    env_ended = np.asarray(ep.get("env_ids", np.zeros(0, dtype=np.int64)))
+    out = []
+    for i in range(N):
+        sel = env_ended == i
+        out.append(SegmentData(
+            obs=rollout.obs[:, i].numpy(), next_obs=rollout.next_obs[:, i].numpy(), actions=rollout.actions[:, i].numpy(),
+            log_probs=rollout.log_probs[:, i].numpy(), task_rewards=rollout.task_rewards[:, i].numpy(),
+            amp_obs=rollout.amp_obs[:, i].numpy(), terminated=rollout.terminated[:, i].numpy(),
+            truncated=rollout.truncated[:, i].numpy(), policy_version=tuple(rollout.policy_version), actor_id=actor_id,
+            env_index=i, episodes={k: np.asarray(ep[k])[sel] if len(env_ended) else np.zeros(0) for k in EPISODE_KEYS}))
+    return out
+
+
+_EP_DTYPES = {"length": "int64", "task_return": "float32", "normalized_task_return": "float32", "terminated": "bool"}
+
+
+def segment_to_proto(s: SegmentData) -> pb.Segment:
+    f32 = lambda a: tensor_to_proto(np.asarray(a, dtype=np.float32))  # noqa: E731
+    eps = pb.EpisodeStats(**{k: tensor_to_proto(np.asarray(s.episodes[k]).astype(_EP_DTYPES[k])) for k in EPISODE_KEYS})
+    return pb.Segment(obs=f32(s.obs), next_obs=f32(s.next_obs), actions=f32(s.actions), log_probs=f32(s.log_probs),
+                      task_rewards=f32(s.task_rewards), amp_obs=f32(s.amp_obs),
+                      terminated=tensor_to_proto(np.asarray(s.terminated, dtype=bool)),
+                      truncated=tensor_to_proto(np.asarray(s.truncated, dtype=bool)),
+                      policy_version=version_proto(s.policy_version), actor_id=s.actor_id, env_index=s.env_index,
+                      episodes=eps)
+
+
+def segment_from_proto(m: pb.Segment, dims: ModelDims, steps: int, max_env_index: int = 1 << 20) -> SegmentData:
+    """Validate a received segment against the run's dimensions and segment length ``steps``."""
+    T = steps
+    arrays = {
+        "obs": tensor_from_proto(m.obs, "obs", "float32", (T, dims.obs_dim)),
+        "next_obs": tensor_from_proto(m.next_obs, "next_obs", "float32", (T, dims.obs_dim)),
+        "actions": tensor_from_proto(m.actions, "actions", "float32", (T, dims.action_dim)),
+        "log_probs": tensor_from_proto(m.log_probs, "log_probs", "float32", (T,)),
+        "task_rewards": tensor_from_proto(m.task_rewards, "task_rewards", "float32", (T,)),
+        "amp_obs": tensor_from_proto(m.amp_obs, "amp_obs", "float32", (T, dims.amp_obs_dim)),
+        "terminated": tensor_from_proto(m.terminated, "terminated", "bool", (T,)),
+        "truncated": tensor_from_proto(m.truncated, "truncated", "bool", (T,)),
+    }
+    if np.any(arrays["terminated"] & arrays["truncated"]):
+        raise WireError("a step is both terminated and truncated")
+    n_ended = int(np.sum(arrays["terminated"] | arrays["truncated"]))
+    eps = {k: tensor_from_proto(getattr(m.episodes, k), f"episodes.{k}", _EP_DTYPES[k], (n_ended,)) for k in EPISODE_KEYS}
+    if len(eps["length"]) and (eps["length"].min() < 1):
+        raise WireError("episodes.length: lengths must be >= 1")
+    if not m.actor_id or len(m.actor_id) > 200:
+        raise WireError("actor_id: must be 1–200 characters")
+    if not 0 <= m.env_index < max_env_index:
+        raise WireError(f"env_index: {m.env_index} out of range")
+    v = version_tuple(m.policy_version)
+    if v[0] < 0 or v[1] < 0:
+        raise WireError(f"policy_version: {v} must be non-negative")
+    return SegmentData(**arrays, policy_version=v, actor_id=m.actor_id, env_index=int(m.env_index), episodes=eps)
+
+
+def segments_to_rollout(segs: list[SegmentData]) -> Rollout:
+    """Stack N segments of equal length T into a ``[T, N]`` Rollout (the version is the oldest one's)."""
+    st = lambda k: torch.from_numpy(np.stack([getattr(s, k) for s in segs], axis=1))  # noqa: E731
+    eps = {k: np.concatenate([s.episodes[k] for s in segs]) for k in EPISODE_KEYS}
+    return Rollout(obs=st("obs"), actions=st("actions"), log_probs=st("log_probs"), task_rewards=st("task_rewards"),
+                   amp_obs=st("amp_obs"), next_obs=st("next_obs"), terminated=st("terminated"), truncated=st("truncated"),
+                   policy_version=min(s.policy_version for s in segs), episodes=eps)

@@ -1,0 +1,126 @@
+"""The discriminator service: D rounds on replayed policy features vs reference features.
+
+A round is the embedded trainer's D step: ``amp.updates_per_iteration × amp.batch_size`` policy
+transitions from the replay's AMP table (SampleAMP — the replay's rate limiter holds D to the
+embedded sample-to-insert ratio), as many reference transitions from the motion library, then
+:func:`amprl.algo.amp.discriminator_round`. After each round the weights (normaliser included)
+and the round's metrics are published to Redis as version ``(incarnation, rounds)``; every
+``cluster.checkpoint_every_rounds`` rounds and at shutdown its state goes to
+``discriminator.pt`` in the run folder, from which a restarted D resumes (``incarnation + 1``).
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import grpc
+import numpy as np
+import torch
+
+from amprl.algo.amp import discriminator_round, sample_reference
+from amprl.builder import build_disc_optimizer, build_models, build_motion_library, model_dims, set_learning_rates
+from amprl.checkpoint import load_checkpoint, save_checkpoint
+from amprl.config import Config
+from amprl.errors import AmprlError
+from amprl.v1 import amprl_pb2 as pb
+from amprl.v1 import amprl_pb2_grpc as pb_grpc
+from cluster.rpc import Server, StatusService, channel
+from cluster.store import Store
+from cluster.wire import WireError, tensor_from_proto
+
+log = logging.getLogger("amprl")
+CHECKPOINT = "discriminator.pt"
+
+
+class DiscriminatorLearner:
+    def __init__(self, cfg: Config, device: str = "cpu"):
+        self.cfg = cfg
+        self.device = torch.device(device)
+        torch.set_num_threads(cfg.train.torch_threads)
+        torch.manual_seed(cfg.train.seed)
+        self.lib = build_motion_library(cfg)
+        self.dims = model_dims(cfg, self.lib.character)
+        _, _, disc = build_models(cfg, self.dims, self.lib)  # same init as the embedded trainer's D
+        self.disc = disc.to(self.device)
+        self.opt = build_disc_optimizer(cfg, self.disc)
+        self.rng = np.random.default_rng(cfg.train.seed + 1)
+        self.rounds = 0
+        self.incarnation = 0
+        self.dt = 1.0 / cfg.env.control_hz
+
+    @property
+    def version(self) -> tuple[int, int]:
+        return (self.incarnation, self.rounds)
+
+    def round(self, pol: torch.Tensor) -> dict:
+        a = self.cfg.amp
+        ref = sample_reference(self.lib, len(pol), self.cfg.env.num_amp_obs_steps, self.dt, self.rng).to(self.device)
+        m = discriminator_round(self.disc, self.opt, ref, pol.to(self.device), a)
+        self.rounds += 1
+        return m
+
+    def state_dict(self) -> dict:
+        return {"disc": self.disc.state_dict(), "disc_opt": self.opt.state_dict(), "rng": self.rng.bit_generator.state,
+                "counters": {"rounds": self.rounds, "incarnation": self.incarnation}}
+
+    def load_state_dict(self, s: dict) -> None:
+        self.disc.load_state_dict(s["disc"])
+        self.opt.load_state_dict(s["disc_opt"])
+        self.rng.bit_generator.state = s["rng"]
+        self.rounds = int(s["counters"]["rounds"])
+        self.incarnation = int(s["counters"]["incarnation"]) + 1
+        set_learning_rates(self.cfg, disc_opt=self.opt)
+
+
+def serve(store: Store, replay_address: str, device: str = "cpu", port: int | None = None,
+          cfg: Config | None = None) -> None:
+    """Run D rounds until SIGTERM / SIGINT (the run's config comes from Redis, put there by the learner)."""
+    saved, run_dir = store.get_config(timeout=120.0)
+    cfg = cfg or saved
+    run_dir = Path(run_dir)
+    d = DiscriminatorLearner(cfg, device)
+    ckpt = run_dir / CHECKPOINT
+    if ckpt.exists():
+        d.load_state_dict(load_checkpoint(ckpt))
+    n = cfg.amp.updates_per_iteration * cfg.amp.batch_size
+    if n == 0:
+        raise AmprlError("amp.updates_per_iteration is 0: there is nothing for a discriminator service to do")
+    t_start, r_start = time.perf_counter(), d.rounds
+    rate = lambda: (d.rounds - r_start) * n / max(time.perf_counter() - t_start, 1e-9)  # noqa: E731
+    server = Server(cfg.cluster, cfg.cluster.discriminator_port if port is None else port)
+    pb_grpc.add_StatusServicer_to_server(StatusService("discriminator", lambda: (d.version, d.rounds * n, rate(), run_dir)),
+                                         server.grpc)
+    server.start(["amprl.v1.Status"])
+    store.register("discriminator", server.address, pid=os.getpid(), incarnation=d.incarnation)
+    store.publish("disc", d.version, d.disc.state_dict(), meta={})
+    print(f"discriminator serving on {server.address} (run {store.run_id}, version {d.version})", flush=True)
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    replay = pb_grpc.ReplayStub(channel(cfg.cluster, replay_address))
+    try:
+        while not stop.is_set():
+            try:
+                resp = replay.SampleAMP(pb.SampleAMPRequest(num_samples=n), timeout=5.0)
+            except grpc.RpcError as e:
+                if e.code() in (grpc.StatusCode.DEADLINE_EXCEEDED, grpc.StatusCode.UNAVAILABLE):
+                    continue
+                raise AmprlError(f"replay at {replay_address}: {e.code().name}: {e.details()}") from None
+            try:
+                pol = torch.from_numpy(tensor_from_proto(resp.amp_obs, "amp_obs", "float32", (n, d.dims.amp_obs_dim)).copy())
+            except WireError as e:
+                raise AmprlError(f"replay sent a malformed AMP batch: {e}") from None
+            m = d.round(pol)
+            store.publish("disc", d.version, d.disc.state_dict(), meta=m)
+            store.set_status("discriminator", {"version": list(d.version), "rounds": d.rounds, **m})
+            if d.rounds % cfg.cluster.checkpoint_every_rounds == 0:
+                save_checkpoint(d.state_dict(), ckpt)
+    finally:
+        save_checkpoint(d.state_dict(), ckpt)
+        server.stop()
+    print(f"discriminator stopped after {d.rounds} rounds; checkpoint {ckpt}", flush=True)

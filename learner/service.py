@@ -1,0 +1,215 @@
+"""The learner service: PPO on batches from the replay, style reward from the latest D weights.
+
+Each iteration, the embedded order: take a batch of >= ``steps_per_iteration × num_envs`` fresh
+transitions (SamplePPO) → score it with the newest discriminator weights in Redis → GAE → PPO
+(behaviour log-probs keep the ratio right for lagged data) → publish the policy's whole state dict
+(normaliser included) as a new version ``(incarnation, updates)``. It owns the run folder
+(config.yaml, checkpoint.pt, metrics.jsonl, history.jsonl, tb/), in the embedded trainer's format,
+so ``amprl eval / render / plot / export`` work on it; on restart it resumes from its checkpoint
+with ``incarnation + 1``.
+"""
+
+from __future__ import annotations
+
+import logging
+import os
+import signal
+import threading
+import time
+from pathlib import Path
+
+import grpc
+import numpy as np
+import torch
+
+from amprl.algo.amp import OverpowerMonitor, score_transitions
+from amprl.algo.ppo import policy_round
+from amprl.algo.ppo import ppo_batch as make_ppo_batch
+from amprl.algo.rollout import rollout_metrics
+from amprl.builder import (build_models, build_motion_library, build_policy_optimizers, model_dims,
+                           set_learning_rates)
+from amprl.checkpoint import load_checkpoint, save_checkpoint
+from amprl.config import Config
+from amprl.errors import AmprlError
+from amprl.run_folder import (CHECKPOINT, CONFIG, MetricsLogger, RunLock, append_history, check_new_run_folder,
+                              reconcile_metrics, write_text_atomic)
+from amprl.tasks import make_task
+from amprl.v1 import amprl_pb2 as pb
+from amprl.v1 import amprl_pb2_grpc as pb_grpc
+from cluster.rpc import Server, StatusService, channel
+from cluster.store import Store
+from cluster.wire import segment_from_proto, segments_to_rollout, version_proto
+
+log = logging.getLogger("amprl")
+DRIVER = "cluster"
+
+
+class Learner:
+    def __init__(self, cfg: Config, run_dir: Path, store: Store, device: str = "cpu"):
+        self.cfg, self.run_dir, self.store = cfg, Path(run_dir), store
+        self.device = torch.device(device)
+        torch.set_num_threads(cfg.train.torch_threads)
+        torch.manual_seed(cfg.train.seed)
+        self.lib = build_motion_library(cfg)
+        self.dims = model_dims(cfg, self.lib.character)
+        self.policy, self.value, self.disc = (m.to(self.device) for m in build_models(cfg, self.dims, self.lib))
+        self.policy_opt, self.value_opt = build_policy_optimizers(cfg, self.policy, self.value)
+        self.gen = torch.Generator().manual_seed(cfg.train.seed + 2)
+        w_g = cfg.amp.task_reward_weight
+        self.task_weight = make_task(cfg.task).task_reward_weight if w_g is None else w_g
+        self.monitor = OverpowerMonitor(cfg.amp.overpower_accuracy)
+        self.iteration = self.samples = self.updates = self.incarnation = 0
+        self.disc_version: tuple[int, int] | None = None
+        self.disc_meta: dict = {}
+        self.stale_dropped = 0
+
+    @property
+    def version(self) -> tuple[int, int]:
+        return (self.incarnation, self.updates)
+
+    # ------------------------------------------------------------------------------ state
+    def state_dict(self) -> dict:
+        return {"driver": DRIVER, "config": self.cfg.model_dump(mode="json"), "policy": self.policy.state_dict(),
+                "value": self.value.state_dict(), "disc": self.disc.state_dict(), "policy_opt": self.policy_opt.state_dict(),
+                "value_opt": self.value_opt.state_dict(), "torch_rng": self.gen.get_state(),
+                "counters": {"iteration": self.iteration, "samples": self.samples, "updates": self.updates,
+                             "incarnation": self.incarnation, "monitor_streak": self.monitor.streak}}
+
+    def load_state_dict(self, s: dict) -> None:
+        if s.get("driver") != DRIVER:
+            raise AmprlError(f"{self.run_dir / CHECKPOINT}: written by the embedded trainer; continue it with "
+                             f"amprl train --resume {self.run_dir}")
+        self.policy.load_state_dict(s["policy"])
+        self.value.load_state_dict(s["value"])
+        self.disc.load_state_dict(s["disc"])
+        self.policy_opt.load_state_dict(s["policy_opt"])
+        self.value_opt.load_state_dict(s["value_opt"])
+        self.gen.set_state(s["torch_rng"])
+        c = s["counters"]
+        self.iteration, self.samples, self.updates = int(c["iteration"]), int(c["samples"]), int(c["updates"])
+        self.incarnation = int(c["incarnation"]) + 1
+        self.monitor.streak = int(c["monitor_streak"])
+        set_learning_rates(self.cfg, self.policy_opt, self.value_opt)
+        if not self.cfg.ppo.learn_std:
+            with torch.no_grad():
+                self.policy.log_std.fill_(self.cfg.ppo.log_std)
+
+    def save(self) -> None:
+        save_checkpoint(self.state_dict(), self.run_dir / CHECKPOINT)
+
+    def publish(self) -> None:
+        self.store.publish("policy", self.version, self.policy.state_dict(), meta={"samples": self.samples})
+
+    # ------------------------------------------------------------------------------ one iteration
+    def refresh_disc(self) -> None:
+        got = self.store.latest_weights("disc")
+        if got is None:
+            return
+        head, state = got
+        v = (head["incarnation"], head["updates"])
+        if v != self.disc_version:
+            self.disc.load_state_dict({k: v.to(self.device) for k, v in state.items()})
+            self.disc_version, self.disc_meta = v, head.get("meta", {})
+
+    def iteration_from(self, segments: list[pb.Segment], stale_dropped: int, t_wait: float) -> dict:
+        t0 = time.perf_counter()
+        segs = [segment_from_proto(s, self.dims, self.cfg.train.steps_per_iteration) for s in segments]
+        rollout = segments_to_rollout(segs).to(self.device)
+        lags = [self.updates - s.policy_version[1] for s in segs]
+        self.refresh_disc()
+        r_style, rewards = score_transitions(self.disc, rollout.amp_obs, rollout.task_rewards, self.task_weight, self.cfg.amp)
+        batch, values = make_ppo_batch(self.value, rollout, rewards, self.cfg.ppo)
+        m = policy_round(self.policy, self.value, self.policy_opt, self.value_opt, batch, self.cfg.ppo, self.gen)
+        self.updates += 1
+        self.publish()
+        t1 = time.perf_counter()
+        self.iteration += 1
+        self.samples += rollout.num_samples
+        self.stale_dropped += stale_dropped
+        d = {k: v for k, v in self.disc_meta.items() if k.startswith("disc_")}
+        if d:
+            d["disc_overpowering"] = float(self.monitor.update(d["disc_ref_accuracy"], d["disc_policy_accuracy"]))
+        m.update(d)
+        m.update({"iteration": self.iteration, "samples": self.samples, **rollout_metrics(rollout, r_style, rewards),
+                  "value_mean": values.mean().item(), "collect_seconds": t_wait, "update_seconds": t1 - t0,
+                  "samples_per_second": rollout.num_samples / max(t1 - t0 + t_wait, 1e-9),
+                  "policy_lag_mean": float(np.mean(lags)), "policy_lag_max": int(max(lags)),
+                  "stale_dropped_segments": stale_dropped, "disc_version": list(self.disc_version or (0, 0))})
+        return m
+
+
+def open_learner(cfg: Config, run_dir: Path, store: Store, resume: bool, overwrite: bool, device: str) -> Learner:
+    """A new run folder (refused if one is there, unless ``overwrite``) or the one to resume."""
+    if resume and (run_dir / CHECKPOINT).exists():
+        learner = Learner(cfg, run_dir, store, device)
+        learner.load_state_dict(load_checkpoint(run_dir / CHECKPOINT))
+        superseded = reconcile_metrics(run_dir, learner.iteration)
+        write_text_atomic(run_dir / CONFIG, cfg.to_yaml())
+        append_history(run_dir, "resume", samples=learner.samples, iteration=learner.iteration,
+                       incarnation=learner.incarnation, superseded_metrics_rows=superseded, changes={}, driver=DRIVER)
+        return learner
+    check_new_run_folder(run_dir, overwrite)
+    learner = Learner(cfg, run_dir, store, device)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    write_text_atomic(run_dir / CONFIG, cfg.to_yaml())
+    append_history(run_dir, "start", samples=0, iteration=0, overwrite=overwrite, driver=DRIVER)
+    return learner
+
+
+def serve(cfg: Config, run_dir: Path, store: Store, replay_address: str, resume: bool = False, overwrite: bool = False,
+          device: str = "cpu", port: int | None = None) -> str:
+    """Train until ``train.max_samples`` or SIGINT/SIGTERM; checkpoint and return why it stopped."""
+    run_dir = Path(run_dir)
+    if not resume:
+        check_new_run_folder(run_dir, overwrite)
+    run_dir.mkdir(parents=True, exist_ok=True)
+    with RunLock(run_dir):
+        learner = open_learner(cfg, run_dir, store, resume, overwrite, device)
+        store.put_config(cfg, str(run_dir))
+        learner.publish()
+        t_start, s_start = time.perf_counter(), learner.samples
+        rate = lambda: (learner.samples - s_start) / max(time.perf_counter() - t_start, 1e-9)  # noqa: E731
+        server = Server(cfg.cluster, cfg.cluster.learner_port if port is None else port)
+        pb_grpc.add_StatusServicer_to_server(
+            StatusService("learner", lambda: (learner.version, learner.samples, rate(), run_dir)), server.grpc)
+        server.start(["amprl.v1.Status"])
+        store.register("learner", server.address, pid=os.getpid(), incarnation=learner.incarnation, run_dir=str(run_dir))
+        print(f"learner serving on {server.address} (run {store.run_id}, folder {run_dir}, policy version "
+              f"{learner.version})", flush=True)
+        stop = threading.Event()
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(sig, lambda *_: stop.set())
+        replay = pb_grpc.ReplayStub(channel(cfg.cluster, replay_address))
+        logger = MetricsLogger(run_dir, resume_samples=learner.samples if resume else None)
+        batch = cfg.train.steps_per_iteration * cfg.env.num_envs
+        reason = "max_samples"
+        try:
+            while learner.samples < cfg.train.max_samples:
+                if stop.is_set():
+                    reason = "interrupted"
+                    break
+                t0 = time.perf_counter()
+                try:
+                    resp = replay.SamplePPO(pb.SamplePPORequest(min_transitions=batch, learner_version=version_proto(
+                        learner.version), max_policy_lag=cfg.cluster.max_policy_lag), timeout=5.0)
+                except grpc.RpcError as e:
+                    if e.code() in (grpc.StatusCode.DEADLINE_EXCEEDED, grpc.StatusCode.UNAVAILABLE):
+                        continue  # no data yet / replay restarting: ask again (checks the stop flag)
+                    raise AmprlError(f"replay at {replay_address}: {e.code().name}: {e.details()}") from None
+                m = learner.iteration_from(list(resp.segments), resp.stale_dropped, time.perf_counter() - t0)
+                logger.log(m)
+                store.set_status("learner", {"version": list(learner.version), "samples": learner.samples,
+                                             "iteration": learner.iteration, "samples_per_second": rate(),
+                                             "style_reward": m["style_reward"], "episode_length": m["episode_length"]})
+                print(f"it {m['iteration']:5d}  samples {m['samples']:>10,}  style {m['style_reward']:.3f}  "
+                      f"task {m['task_reward']:.3f}  ep.len {m['episode_length']:6.1f}  lag {m['policy_lag_mean']:.2f}",
+                      flush=True)
+                if learner.iteration % cfg.train.checkpoint_every == 0:
+                    learner.save()
+        finally:
+            learner.save()
+            logger.close()
+            server.stop()
+        print(f"learner {'stopped' if reason == 'interrupted' else 'done'}: {learner.samples:,} samples, "
+              f"{learner.iteration} iterations; checkpoint {run_dir / CHECKPOINT}", flush=True)
+        return reason

@@ -1,0 +1,185 @@
+"""The replay service: gRPC ``Replay`` over :class:`replay.tables.ReplayTables`.
+
+Insert is a bidirectional stream per actor: each ``InsertRequest`` carries a per-actor ``seq_no``;
+a resent one (``seq_no`` already stored) is dropped and acknowledged, not stored twice. Acks are
+cumulative (``acked_through``) and batched: the server answers when the actor asks (``flush``) or
+after ``insert_window`` messages; ``credits`` is how many more the actor may send. A malformed
+message ends the stream with INVALID_ARGUMENT naming the ``seq_no`` and the reason (counted); the
+server keeps serving. What the replay holds is counted in Redis, so a replay that restarts after a
+crash reports what its predecessor held (acked, never consumed) as lost.
+"""
+
+from __future__ import annotations
+
+import logging
+import signal
+import threading
+
+import grpc
+
+from amprl.builder import model_dims
+from amprl.character import load_character
+from amprl.config import Config
+from amprl.v1 import amprl_pb2 as pb
+from amprl.v1 import amprl_pb2_grpc as pb_grpc
+from cluster.rpc import Server
+from cluster.store import Store
+from cluster.wire import WireError, segment_from_proto, segment_to_proto, tensor_to_proto, version_proto, version_tuple
+from replay.tables import ReplayTables
+
+log = logging.getLogger("amprl")
+COUNTER_FIELDS = ("inserted_segments_total", "inserted_transitions_total", "consumed_segments_total",
+                  "consumed_transitions_total", "stale_dropped_segments_total", "stale_dropped_transitions_total",
+                  "duplicate_messages_total", "invalid_messages_total", "amp_samples_total", "double_consumed_total")
+
+
+def amp_samples_per_insert(cfg: Config) -> float:
+    """The embedded trainer's ratio: D samples per iteration / transitions per iteration."""
+    return cfg.amp.updates_per_iteration * cfg.amp.batch_size / (cfg.train.steps_per_iteration * cfg.env.num_envs)
+
+
+class ReplayService(pb_grpc.ReplayServicer):
+    def __init__(self, cfg: Config, store: Store):
+        self.cfg, self.store = cfg, store
+        self.dims = model_dims(cfg, load_character())
+        self.steps = cfg.train.steps_per_iteration
+        batch = cfg.train.steps_per_iteration * cfg.env.num_envs
+        self.tables = ReplayTables(
+            capacity_transitions=cfg.cluster.queue_capacity_batches * batch, amp_dim=self.dims.amp_obs_dim,
+            amp_capacity=cfg.amp.replay_size, amp_keep_prob=cfg.amp.replay_keep_prob,
+            samples_per_insert=amp_samples_per_insert(cfg), round_size=cfg.amp.updates_per_iteration * cfg.amp.batch_size,
+            rounds_behind=cfg.cluster.amp_rounds_behind, seed=cfg.train.seed + 11)
+        self.last_seq: dict[str, int] = {k.decode(): int(v) for k, v in store.r.hgetall(store.key("replay", "last_seq")).items()}
+        self.streams = 0
+        self.lock = threading.Lock()
+        self.incarnation = int(store.r.incr(store.key("replay", "incarnation"))) - 1
+        self.lost_transitions = self._account_previous()
+
+    # ------------------------------------------------------------------------------ bookkeeping in Redis
+    def _account_previous(self) -> int:
+        """What a previous replay of this run held when it stopped (acked, never consumed): lost."""
+        key = self.store.key("replay", "counters")
+        prev = {k.decode(): int(v) for k, v in self.store.r.hgetall(key).items()}
+        held = prev.get("inserted_transitions_total", 0) - prev.get("consumed_transitions_total", 0) - prev.get(
+            "stale_dropped_transitions_total", 0)
+        lost = max(0, held) + prev.get("lost_transitions_total", 0)
+        if held > 0:
+            log.warning("replay: the previous replay of this run (incarnation %d) stopped holding %d acked transitions "
+                        "that were never consumed: counted as lost", self.incarnation - 1, held)
+        self.store.r.delete(key)
+        self.store.r.hset(key, "lost_transitions_total", lost)
+        return lost
+
+    def _persist(self, **incr) -> None:
+        p = self.store.r.pipeline(transaction=False)
+        for k, v in incr.items():
+            if v:
+                p.hincrby(self.store.key("replay", "counters"), k, int(v))
+        p.execute()
+
+    # ------------------------------------------------------------------------------ RPCs
+    def Insert(self, request_iterator, context):
+        with self.lock:
+            self.streams += 1
+        window = self.cfg.cluster.insert_window
+        pending = 0
+        actor = None
+        try:
+            for req in request_iterator:
+                actor = req.actor_id
+                if not actor or len(actor) > 200:
+                    self._invalid(context, req.seq_no, "actor_id must be 1–200 characters")
+                if req.seq_no < 1:
+                    self._invalid(context, req.seq_no, "seq_no must be >= 1")
+                last = self.last_seq.get(actor, 0)
+                if req.seq_no <= last:
+                    self.tables.count("duplicate_messages_total")
+                    self._persist(duplicate_messages_total=1)
+                else:
+                    try:
+                        segs = [segment_from_proto(s, self.dims, self.steps) for s in req.segments]
+                    except WireError as e:
+                        self._invalid(context, req.seq_no, str(e))
+                    if not segs:
+                        self._invalid(context, req.seq_no, "a message needs at least one segment")
+                    if any(s.actor_id != actor for s in segs):
+                        self._invalid(context, req.seq_no, "segment actor_id differs from the message's")
+                    if not self.tables.insert(segs, (actor, req.seq_no)):
+                        context.abort(grpc.StatusCode.UNAVAILABLE, "replay is shutting down")
+                    self.last_seq[actor] = req.seq_no
+                    n = sum(s.steps for s in segs)
+                    p = self.store.r.pipeline(transaction=True)
+                    p.hset(self.store.key("replay", "last_seq"), actor, req.seq_no)
+                    p.hincrby(self.store.key("replay", "counters"), "inserted_transitions_total", n)
+                    p.hincrby(self.store.key("replay", "counters"), "inserted_segments_total", len(segs))
+                    p.execute()
+                pending += 1
+                if req.flush or pending >= window:
+                    pending = 0
+                    yield pb.InsertResponse(acked_through=self.last_seq.get(actor, 0), credits=window,
+                                            duplicates_dropped=self.tables.c["duplicate_messages_total"])
+        finally:
+            with self.lock:
+                self.streams -= 1
+
+    def _invalid(self, context, seq_no: int, reason: str):
+        self.tables.count("invalid_messages_total")
+        self._persist(invalid_messages_total=1)
+        log.warning("replay: rejected message seq_no %d: %s", seq_no, reason)
+        context.abort(grpc.StatusCode.INVALID_ARGUMENT, f"seq_no {seq_no}: {reason}")
+
+    def SamplePPO(self, request, context):
+        if request.min_transitions < 1:
+            context.abort(grpc.StatusCode.INVALID_ARGUMENT, "min_transitions must be >= 1")
+        timeout = context.time_remaining() or self.cfg.cluster.sample_timeout_seconds
+        before = self.tables.c["stale_dropped_transitions_total"]
+        got = self.tables.sample_ppo(request.min_transitions, version_tuple(request.learner_version),
+                                     request.max_policy_lag, max(0.0, timeout - 0.05))
+        stale_tr = self.tables.c["stale_dropped_transitions_total"] - before
+        if got is None:
+            self._persist(stale_dropped_transitions_total=stale_tr)
+            context.abort(grpc.StatusCode.DEADLINE_EXCEEDED, f"fewer than {request.min_transitions} fresh transitions "
+                          f"arrived in time ({self.tables.queue_transitions} queued)")
+        segs, dropped = got
+        self._persist(consumed_transitions_total=sum(s.steps for s in segs), consumed_segments_total=len(segs),
+                      stale_dropped_transitions_total=stale_tr)
+        return pb.SamplePPOResponse(segments=[segment_to_proto(s) for s in segs], stale_dropped=dropped)
+
+    def SampleAMP(self, request, context):
+        if not 1 <= request.num_samples <= 1_000_000:
+            context.abort(grpc.StatusCode.INVALID_ARGUMENT, "num_samples must be in 1..1000000")
+        timeout = context.time_remaining() or self.cfg.cluster.sample_timeout_seconds
+        x = self.tables.sample_amp(request.num_samples, max(0.0, timeout - 0.05))
+        if x is None:
+            context.abort(grpc.StatusCode.DEADLINE_EXCEEDED, "the rate limiter holds the discriminator to the "
+                          "sample-to-insert ratio: not enough new policy transitions yet")
+        return pb.SampleAMPResponse(amp_obs=tensor_to_proto(x))
+
+    def Info(self, request, context):
+        t, c = self.tables, self.tables.c
+        ins, con = t.rates()
+        return pb.InfoResponse(
+            queue_segments=len(t.queue), queue_transitions=t.queue_transitions, queue_capacity_transitions=t.capacity,
+            amp_table_size=t.amp.size, **{k: int(c[k]) for k in COUNTER_FIELDS if k != "stale_dropped_transitions_total"},
+            lost_transitions_total=self.lost_transitions, insert_blocked_seconds_total=t.blocked["insert"],
+            sample_blocked_seconds_total=t.blocked["sample"], inserted_transitions_per_second=ins,
+            consumed_transitions_per_second=con, learner_version=version_proto(t.learner_version),
+            mean_consumed_policy_lag=t.lag_sum / max(t.lag_n, 1), connected_actors=self.streams,
+            incarnation=self.incarnation)
+
+
+def serve(cfg: Config, store: Store, port: int | None = None) -> None:
+    """Run the replay until SIGTERM / SIGINT."""
+    service = ReplayService(cfg, store)
+    server = Server(cfg.cluster, cfg.cluster.replay_port if port is None else port, max_workers=cfg.cluster.actors + 16)
+    pb_grpc.add_ReplayServicer_to_server(service, server.grpc)
+    server.start(["amprl.v1.Replay"])
+    store.register("replay", server.address, pid=__import__("os").getpid(), incarnation=service.incarnation)
+    print(f"replay serving on {server.address} (run {store.run_id}, incarnation {service.incarnation})", flush=True)
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
+    stop.wait()
+    service.tables.close()
+    server.stop()
+    print("replay stopped", flush=True)
