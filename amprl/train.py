@@ -52,7 +52,8 @@ class Trainer:
         self.disc_opt = build_disc_optimizer(cfg, self.disc)
         self.replay = PolicyFeatureReplay(cfg.amp.replay_size, self.dims.amp_obs_dim, cfg.amp.replay_keep_prob)
         self.rng = np.random.default_rng(cfg.train.seed + 1)
-        self.gen = torch.Generator().manual_seed(cfg.train.seed + 2)
+        self.gen = torch.Generator().manual_seed(cfg.train.seed + 2)  # action noise (an actor's stream)
+        self.ppo_gen = torch.Generator().manual_seed(cfg.train.seed + 3)  # minibatch order (the learner's stream)
         self.task_weight = task_reward_weight(cfg, self.env.task)
         self.monitor = OverpowerMonitor(cfg.amp.overpower_accuracy)
         self.iteration = 0
@@ -60,7 +61,8 @@ class Trainer:
         self.updates = 0
         self.incarnation = 0
         self.obs, _ = self.env.reset(seed=cfg.train.seed)
-        self.policy.obs_norm.update(self.obs)
+        # The observation normaliser first learns from the first rollout (after its update), as in the
+        # cluster, where the learner never sees an env: both drivers start from the same state.
 
     # ---------------------------------------------------------------------------- pieces
     @property
@@ -92,7 +94,7 @@ class Trainer:
 
     def update_policy(self, rollout: Rollout, rewards: torch.Tensor) -> dict:
         batch, values = self.ppo_batch(rollout, rewards)
-        m = policy_round(self.policy, self.value, self.policy_opt, self.value_opt, batch, self.cfg.ppo, self.gen)
+        m = policy_round(self.policy, self.value, self.policy_opt, self.value_opt, batch, self.cfg.ppo, self.ppo_gen)
         self.updates += 1
         m["value_mean"] = values.mean().item()
         return m
@@ -119,7 +121,8 @@ class Trainer:
             "policy": self.policy.state_dict(), "value": self.value.state_dict(), "disc": self.disc.state_dict(),
             "policy_opt": self.policy_opt.state_dict(), "value_opt": self.value_opt.state_dict(),
             "disc_opt": self.disc_opt.state_dict(), "replay": self.replay.state_dict(),
-            "rng": self.rng.bit_generator.state, "torch_rng": self.gen.get_state(), "torch_global_rng": torch.get_rng_state(),
+            "rng": self.rng.bit_generator.state, "torch_rng": self.gen.get_state(),
+            "torch_ppo_rng": self.ppo_gen.get_state(), "torch_global_rng": torch.get_rng_state(),
             "env": self.env.state_dict(), "obs": self.obs,
             "counters": {"iteration": self.iteration, "samples": self.samples, "updates": self.updates,
                          "incarnation": self.incarnation, "monitor_streak": self.monitor.streak},
@@ -135,6 +138,7 @@ class Trainer:
         self.replay.load_state_dict(s["replay"])
         self.rng.bit_generator.state = s["rng"]
         self.gen.set_state(s["torch_rng"])
+        self.ppo_gen.set_state(s["torch_ppo_rng"])
         torch.set_rng_state(s["torch_global_rng"])
         self.env.load_state_dict(to_numpy_tree(s["env"]))
         self.obs = s["obs"].numpy().copy()

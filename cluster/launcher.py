@@ -44,7 +44,8 @@ def start_redis(log_dir: Path) -> tuple[subprocess.Popen, str]:
                          "redis-server) or pass --redis-url redis://HOST:PORT")
     port = free_port()
     proc = subprocess.Popen([exe, "--port", str(port), "--bind", "127.0.0.1", "--save", "", "--appendonly", "no"],
-                            stdout=open(log_dir / "redis.log", "w"), stderr=subprocess.STDOUT)
+                            stdout=open(log_dir / "redis.log", "w"), stderr=subprocess.STDOUT,
+                            start_new_session=True)  # a Ctrl-C must not stop Redis before the learner checkpoints
     url = f"redis://127.0.0.1:{port}/0"
     deadline = time.monotonic() + 10
     while time.monotonic() < deadline:
@@ -185,7 +186,7 @@ def tail(path: Path, lines: int = 1) -> str:
     return " | ".join(text[-lines:]) if text else "(empty log)"
 
 
-def cluster_status(store: Store, timeout: float = 2.0) -> dict:
+def cluster_status(store: Store, timeout: float = 5.0) -> dict:
     """Health, versions, lag, throughput, queue sizes and live actors of a running cluster."""
     from grpc_health.v1 import health_pb2, health_pb2_grpc
 
@@ -199,19 +200,19 @@ def cluster_status(store: Store, timeout: float = 2.0) -> dict:
         entry = {"address": addr, "pid": info.get("pid"), "host": info.get("host")}
         try:
             ch = channel(cfg.cluster, addr)
-            r = health_pb2_grpc.HealthStub(ch).Check(health_pb2.HealthCheckRequest(), timeout=timeout)
+            r = health_pb2_grpc.HealthStub(ch).Check(health_pb2.HealthCheckRequest(), timeout=timeout, wait_for_ready=True)
             entry["health"] = health_pb2.HealthCheckResponse.ServingStatus.Name(r.status)
             if role == "replay":
-                i = pb_grpc.ReplayStub(ch).Info(pb.InfoRequest(), timeout=timeout)
+                i = pb_grpc.ReplayStub(ch).Info(pb.InfoRequest(), timeout=timeout, wait_for_ready=True)
                 entry["info"] = {f.name: getattr(i, f.name) for f in pb.InfoResponse.DESCRIPTOR.fields
                                  if f.name != "learner_version"}
                 entry["info"]["learner_version"] = [i.learner_version.incarnation, i.learner_version.updates]
             else:
-                s = pb_grpc.StatusStub(ch).Get(pb.StatusRequest(), timeout=timeout)
+                s = pb_grpc.StatusStub(ch).Get(pb.StatusRequest(), timeout=timeout, wait_for_ready=True)
                 entry.update(version=[s.version.incarnation, s.version.updates], samples=s.samples,
                              samples_per_second=round(s.samples_per_second, 1))
         except grpc.RpcError as e:
-            entry["health"] = f"unreachable ({e.code().name})"
+            entry["health"] = f"unreachable ({e.code().name}: {e.details()})"
         out["roles"][role] = entry
     out["actors"] = store.live_actors()
     for kind in ("policy", "disc"):

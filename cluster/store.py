@@ -62,6 +62,10 @@ class Store:
         blob = self.r.get(head["key"])
         return None if blob is None else st_load(blob)
 
+    def fetch_version(self, kind: str, incarnation: int, updates: int) -> dict[str, torch.Tensor] | None:
+        blob = self.r.get(self.key("weights", kind, incarnation, updates))
+        return None if blob is None else st_load(blob)
+
     def latest_weights(self, kind: str) -> tuple[dict, dict[str, torch.Tensor]] | None:
         """(head, state dict) of the newest version, or None when none is published yet."""
         for _ in range(3):  # a newer version may replace the blob between the two reads

@@ -54,7 +54,7 @@ class Learner:
         self.dims = model_dims(cfg, self.lib.character)
         self.policy, self.value, self.disc = (m.to(self.device) for m in build_models(cfg, self.dims, self.lib))
         self.policy_opt, self.value_opt = build_policy_optimizers(cfg, self.policy, self.value)
-        self.gen = torch.Generator().manual_seed(cfg.train.seed + 2)
+        self.gen = torch.Generator().manual_seed(cfg.train.seed + 3)  # minibatch order: the embedded trainer's ppo_gen
         w_g = cfg.amp.task_reward_weight
         self.task_weight = make_task(cfg.task).task_reward_weight if w_g is None else w_g
         self.monitor = OverpowerMonitor(cfg.amp.overpower_accuracy)
@@ -102,14 +102,26 @@ class Learner:
 
     # ------------------------------------------------------------------------------ one iteration
     def refresh_disc(self) -> None:
-        got = self.store.latest_weights("disc")
-        if got is None:
+        """Score with the embedded trainer's D: the newest version that has not yet trained on this
+        batch, i.e. at most ``iteration`` D rounds (one round per batch inserted before this one).
+        A D that is behind is used as it is; one that is ahead is read at that earlier version."""
+        head = self.store.latest("disc")
+        if head is None:
             return
-        head, state = got
-        v = (head["incarnation"], head["updates"])
-        if v != self.disc_version:
-            self.disc.load_state_dict({k: v.to(self.device) for k, v in state.items()})
-            self.disc_version, self.disc_meta = v, head.get("meta", {})
+        self.disc_meta = head.get("meta", {})  # D health as of its newest round (the metrics row reports it)
+        target = min(head["updates"], self.iteration)
+        v = (head["incarnation"], target)
+        if v == self.disc_version:
+            return
+        state = self.store.fetch_version("disc", *v) if target != head["updates"] else self.store.fetch(head)
+        if state is None:  # expired, or from a D incarnation that never reached it: the newest then
+            got = self.store.latest_weights("disc")
+            if got is None:
+                return
+            head, state = got
+            v = (head["incarnation"], head["updates"])
+        self.disc.load_state_dict({k: t.to(self.device) for k, t in state.items()})
+        self.disc_version = v
 
     def iteration_from(self, segments: list[pb.Segment], stale_dropped: int, t_wait: float) -> dict:
         t0 = time.perf_counter()

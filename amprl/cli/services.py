@@ -217,11 +217,21 @@ def cluster_status_cmd(
     """Each role's health, versions, policy lag, throughput, queue sizes and live actors."""
     from cluster.launcher import RUN_ID_FILE, cluster_status
 
-    if run_id is None:
+    if run_id is None or redis_url is None:
         if run is None or not (run / RUN_ID_FILE).exists():
-            raise AmprlError("give --run-id, or --run RUN (a folder made by `amprl cluster up`)")
-        run_id = json.loads((run / RUN_ID_FILE).read_text())["run_id"]
-    st = cluster_status(_store(redis_url, run_id))
+            raise AmprlError("give --run-id and --redis-url, or --run RUN (a folder made by `amprl cluster up`)")
+        saved = json.loads((run / RUN_ID_FILE).read_text())
+        run_id = run_id or saved["run_id"]
+        if redis_url is None:
+            if "***" in saved["redis_url"]:
+                raise AmprlError(f"{run / RUN_ID_FILE}: the Redis URL has a password that is not saved; pass --redis-url")
+            redis_url = saved["redis_url"]
+    import redis
+
+    try:
+        st = cluster_status(_store(redis_url, run_id))
+    except redis.exceptions.RedisError as e:
+        raise AmprlError(f"Redis: {e} (has the cluster stopped?)") from None
     if as_json:
         print(json.dumps(st, indent=1))
         return

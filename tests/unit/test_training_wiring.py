@@ -39,7 +39,7 @@ def test_first_minibatch_ratio_is_one_with_the_normaliser_the_rollout_used(tmp_p
 def test_observation_normaliser_counts_each_rollout_once_after_the_update(tmp_path):
     tr = tiny_trainer(tmp_path)
     n0 = tr.policy.obs_norm.count.item()
-    assert n0 == 4  # the reset observations
+    assert n0 == 0  # nothing before the first rollout (as in the cluster, whose learner sees no env)
     tr.train_iteration()
     assert tr.policy.obs_norm.count.item() == n0 + 4 * 8
     assert tr.value.obs_norm is tr.policy.obs_norm  # one normaliser for policy and value

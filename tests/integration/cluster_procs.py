@@ -1,0 +1,117 @@
+"""Helpers for the service tests: each role as a real `amprl <role>` subprocess, against the real
+Redis on loopback (``AMPRL_TEST_REDIS_URL``, default redis://127.0.0.1:6379/0) under a run id of
+its own, so tests never see each other's keys."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+import uuid
+from pathlib import Path
+
+from tests.conftest import REPO
+
+REDIS_URL = os.environ.get("AMPRL_TEST_REDIS_URL", "redis://127.0.0.1:6379/0")
+TINY = ["env.num_envs=8", "train.steps_per_iteration=32", "ppo.hidden=[64,64]", "amp.hidden=[64,64]",
+        "amp.replay_size=5000", "train.torch_threads=1"]
+
+
+def free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+class Procs:
+    """The roles of one test cluster; everything is killed and its Redis keys removed at close."""
+
+    def __init__(self, tmp: Path, sets: list[str] = (), env: dict | None = None):
+        self.tmp, self.run_id = tmp, f"test-{uuid.uuid4().hex[:10]}"
+        self.run_dir = tmp / "run"
+        self.ports = {r: free_port() for r in ("replay", "learner", "discriminator")}
+        self.replay = f"127.0.0.1:{self.ports['replay']}"
+        self.sets = [*TINY, *sets]
+        self.env = {**os.environ, "PYTHONUNBUFFERED": "1", **(env or {})}
+        self.procs: dict[str, subprocess.Popen] = {}
+        self.logs = tmp / "logs"
+        self.logs.mkdir(exist_ok=True)
+        from cluster.store import Store
+
+        self.store = Store(REDIS_URL, self.run_id)
+
+    def start(self, name: str, *args) -> subprocess.Popen:
+        role = name.split("-")[0]
+        cmd = [sys.executable, "-m", "amprl.cli.main", role, "--redis-url", REDIS_URL, "--run-id", self.run_id, *args]
+        p = subprocess.Popen(cmd, cwd=REPO, env=self.env, stdout=open(self.logs / f"{name}.log", "a"),
+                             stderr=subprocess.STDOUT)
+        self.procs[name] = p
+        return p
+
+    def learner(self, *extra, resume=False, max_samples=100_000_000):
+        where = ["--resume", str(self.run_dir)] if resume else ["--out", str(self.run_dir)]
+        sets = [] if resume else [a for s in self.sets for a in ("--set", s)]
+        return self.start("learner", *where, "--replay", self.replay, "--port", str(self.ports["learner"]),
+                          "--max-samples", str(max_samples), *sets, *extra)
+
+    def replay_server(self):
+        return self.start("replay", "--port", str(self.ports["replay"]))
+
+    def discriminator(self):
+        return self.start("discriminator", "--replay", self.replay, "--port", str(self.ports["discriminator"]))
+
+    def actor(self, name="actor-0", *extra):
+        return self.start(name, "--replay", self.replay, *extra)
+
+    def kill(self, name: str) -> None:
+        p = self.procs.pop(name)
+        p.send_signal(signal.SIGKILL)
+        p.wait()
+
+    def log(self, name: str) -> str:
+        return (self.logs / f"{name}.log").read_text()
+
+    def rows(self) -> list[dict]:
+        p = self.run_dir / "metrics.jsonl"
+        if not p.exists():
+            return []
+        return [json.loads(x) for x in p.read_text().splitlines() if x.strip().endswith("}")]
+
+    def wait_rows(self, n: int, timeout: float = 180.0) -> list[dict]:
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            rows = self.rows()
+            if len(rows) >= n:
+                return rows
+            dead = {k: p.returncode for k, p in self.procs.items() if p.poll() is not None and k == "learner"}
+            if dead and len(rows) < n:
+                raise AssertionError(f"learner exited {dead}: {self.log('learner')[-2000:]}")
+            time.sleep(0.1)
+        raise AssertionError(f"only {len(self.rows())} metrics rows after {timeout} s; learner log:\n"
+                             f"{self.log('learner')[-2000:]}")
+
+    def replay_info(self):
+        from amprl.config import ClusterConfig
+        from amprl.v1 import amprl_pb2 as pb
+        from amprl.v1 import amprl_pb2_grpc as pb_grpc
+        from cluster.rpc import channel
+
+        return pb_grpc.ReplayStub(channel(ClusterConfig(), self.replay)).Info(pb.InfoRequest(), timeout=10)
+
+    def wait_healthy(self, role: str, timeout: float = 120.0) -> None:
+        from amprl.config import ClusterConfig
+        from cluster.rpc import channel, wait_healthy
+
+        wait_healthy(channel(ClusterConfig(), f"127.0.0.1:{self.ports[role]}"), timeout=timeout)
+
+    def close(self) -> None:
+        for p in self.procs.values():
+            if p.poll() is None:
+                p.send_signal(signal.SIGKILL)
+        for p in self.procs.values():
+            p.wait()
+        self.store.clear_run()

@@ -1,0 +1,164 @@
+"""The distributed service end to end: real processes, real gRPC on loopback, real Redis."""
+
+from __future__ import annotations
+
+import json
+import signal
+import subprocess
+import sys
+import time
+
+import pytest
+import torch
+
+from tests.conftest import REPO
+from tests.integration.cluster_procs import TINY, Procs
+
+SETS = [a for s in TINY for a in ("--set", s)]
+ANY_PORT = ["--set", "cluster.replay_port=0", "--set", "cluster.learner_port=0", "--set", "cluster.discriminator_port=0"]
+
+
+def amprl(*args, check=True, timeout=300):
+    r = subprocess.run([sys.executable, "-m", "amprl.cli.main", *map(str, args)], cwd=REPO, capture_output=True,
+                       text=True, timeout=timeout)
+    if check and r.returncode != 0:
+        raise AssertionError(f"amprl {' '.join(map(str, args))} exited {r.returncode}:\n{r.stdout}\n{r.stderr}")
+    return r
+
+
+def rows(path):
+    return [json.loads(x) for x in (path / "metrics.jsonl").read_text().splitlines()]
+
+
+def test_cluster_up_with_two_actors_trains_reports_status_stops_on_ctrl_c_and_its_run_evaluates(tmp_path):
+    run = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-m", "amprl.cli.main", "cluster", "up", "--actors", "2", "--max-samples",
+                          "10000000", "--out", str(run), *SETS, *ANY_PORT], cwd=REPO, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 180
+        while time.monotonic() < deadline and not ((run / "metrics.jsonl").exists() and len(rows(run)) >= 3):
+            assert p.poll() is None, p.communicate()
+            time.sleep(0.2)
+        st = json.loads(amprl("cluster", "status", "--run", run, "--json").stdout)
+        text = amprl("cluster", "status", "--run", run).stdout
+    finally:
+        p.send_signal(signal.SIGINT)  # Ctrl-C: the learner finishes its iteration and checkpoints
+        out, err = p.communicate(timeout=180)
+    assert {r: e["health"] for r, e in st["roles"].items()} == {
+        "learner": "SERVING", "replay": "SERVING", "discriminator": "SERVING"}, st
+    assert len(st["actors"]) == 2 and all(a["num_envs"] == 4 for a in st["actors"].values())
+    assert st["policy_version"][1] >= 2 and st["disc_version"][1] >= 1
+    assert st["roles"]["replay"]["info"]["double_consumed_total"] == 0
+    assert "live actors    2" in text and "SERVING" in text
+    assert p.returncode == 0, err
+    assert "cluster up: run" in out and "cluster stopped (learner exit code 0)" in out
+    r = rows(run)
+    assert [m["iteration"] for m in r] == list(range(1, len(r) + 1)) and len(r) >= 3
+    versions = [tuple(m["policy_version"]) for m in r]
+    assert versions == sorted(versions) and versions[-1][1] >= len(r) - 2  # lag <= 1
+    ckpt = torch.load(run / "checkpoint.pt", weights_only=True)["counters"]
+    assert ckpt["samples"] == r[-1]["samples"] and ckpt["iteration"] == len(r)  # nothing lost on Ctrl-C
+    res = json.loads(amprl("eval", run, "--json", "--episodes", "2").stdout)
+    assert 1 <= res["episode_length"] <= 300 and 0 < res["pose_error_m"] < 1
+    assert (run / "discriminator.pt").exists()
+
+
+def test_one_actor_with_lag_zero_matches_the_embedded_trainer(tmp_path):
+    """Same seed, 1 actor, max_policy_lag 0. The first iteration is the same computation in both
+    drivers (same initial networks, env seed, action noise stream, D, minibatch order), so its
+    numbers match to float precision. From the second on, D differs: its policy samples come from
+    the replay's own RNG stream instead of the embedded trainer's one shared stream, so later
+    iterations agree only within a tolerance (the episodes still match while the policies are
+    this close)."""
+    emb, clu = tmp_path / "embedded", tmp_path / "cluster"
+    sets = [*SETS, "--set", "cluster.max_policy_lag=0"]
+    e = subprocess.Popen([sys.executable, "-m", "amprl.cli.main", "train", "--out", str(emb), "--max-samples", "1024", *sets],
+                         cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    amprl("cluster", "up", "--actors", "1", "--max-samples", "1024", "--out", clu, *sets, *ANY_PORT)
+    assert e.wait(timeout=300) == 0, e.stderr.read()
+    a, b = rows(emb), rows(clu)
+    assert len(a) == len(b) == 4
+    for k in ("style_reward", "task_reward", "episode_length", "episodes_ended", "policy_loss", "value_loss",
+              "approx_kl", "clip_fraction"):
+        assert b[0][k] == pytest.approx(a[0][k], rel=1e-5, abs=1e-7), k
+    assert [m["episodes_ended"] for m in b[:2]] == [m["episodes_ended"] for m in a[:2]]
+    for x, y in zip(a[1:], b[1:]):
+        assert y["style_reward"] == pytest.approx(x["style_reward"], abs=0.02)
+        assert y["episode_length"] == pytest.approx(x["episode_length"], rel=0.25)
+        assert y["policy_lag_mean"] == 0.0
+    assert [m["policy_version"] for m in b] == [[0, i] for i in range(4)]
+
+
+def test_killed_actors_replay_learner_and_discriminator_recover_without_double_consumption(tmp_path):
+    c = Procs(tmp_path, sets=["train.checkpoint_every=2", "cluster.checkpoint_every_rounds=2"])
+    try:
+        c.learner()
+        c.wait_healthy("learner")
+        c.replay_server()
+        c.wait_healthy("replay")
+        c.discriminator()
+        c.actor("actor-0")
+        c.actor("actor-1")
+        c.wait_rows(2)
+
+        # 1. SIGKILL an actor mid-stream: training continues on the other; a new one joins
+        c.kill("actor-0")
+        n = len(c.rows())
+        c.wait_rows(n + 2)
+        c.actor("actor-2")
+        info = c.replay_info()
+        assert info.double_consumed_total == 0
+
+        # 2. SIGKILL + restart the replay: actors reconnect and resend; what it held is reported lost
+        before = c.replay_info()
+        c.kill("replay")
+        counters = {k.decode(): int(v) for k, v in c.store.r.hgetall(c.store.key("replay", "counters")).items()}
+        held = (counters.get("inserted_transitions_total", 0) - counters.get("consumed_transitions_total", 0)
+                - counters.get("stale_dropped_transitions_total", 0))
+        assert held >= 0 and before.incarnation == 0
+        c.replay_server()
+        c.wait_healthy("replay")
+        n = len(c.rows())
+        c.wait_rows(n + 2)
+        info = c.replay_info()
+        assert info.incarnation == 1 and info.lost_transitions_total == held
+        assert info.double_consumed_total == 0
+        assert "reconnecting" in c.log("actor-1")
+
+        # 3. SIGKILL + restart the learner right after an odd iteration (its checkpoint is one behind)
+        deadline = time.monotonic() + 120
+        while len(c.rows()) % 2 == 0 and time.monotonic() < deadline:
+            time.sleep(0.02)
+        c.kill("learner")
+        ckpt = torch.load(c.run_dir / "checkpoint.pt", weights_only=True)["counters"]
+        head_before = c.store.latest("policy")
+        assert head_before["updates"] > ckpt["updates"]  # it had published versions it never checkpointed
+        c.learner(resume=True)
+        c.wait_healthy("learner")
+        c.wait_rows(ckpt["iteration"] + 3)
+        head = c.store.latest("policy")
+        assert head["incarnation"] == 1 and head["updates"] > ckpt["updates"]
+        r = c.rows()
+        assert [m["iteration"] for m in r] == list(range(1, len(r) + 1))  # the lost iteration is superseded
+        assert c.replay_info().stale_dropped_segments_total > 0  # from the lost policy versions
+
+        # 4. SIGKILL + restart the discriminator: resumes from discriminator.pt, incarnation + 1
+        d_before = c.store.latest("disc")
+        c.kill("discriminator")
+        c.discriminator()
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and (c.store.latest("disc") or {}).get("incarnation", 0) < 1:
+            time.sleep(0.1)
+        d_after = c.store.latest("disc")
+        assert d_after["incarnation"] == d_before["incarnation"] + 1
+        # from its last checkpoint (every 2 rounds; a kill may land between a publish and its checkpoint)
+        assert d_after["updates"] >= d_before["updates"] - 2
+        assert (d_after["incarnation"], d_after["updates"]) > (d_before["incarnation"], d_before["updates"])
+        n = len(c.rows())
+        c.wait_rows(n + 2)
+        info = c.replay_info()
+        assert info.double_consumed_total == 0
+        assert info.inserted_segments_total >= info.consumed_segments_total + info.queue_segments
+    finally:
+        c.close()
