@@ -8,7 +8,7 @@ VENV   ?= .venv
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.amprl-installed
 
-.PHONY: setup train test clean
+.PHONY: setup train test proto clean
 
 $(STAMP): pyproject.toml
 	$(PYTHON) -m venv $(VENV)
@@ -24,6 +24,9 @@ train: $(STAMP)
 
 test: $(STAMP)
 	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
+
+proto: $(STAMP)   # regenerate amprl/v1/*_pb2*.py from proto/amprl/v1/*.proto (a test fails when they are stale)
+	$(BIN)/python proto/generate.py
 
 clean:
 	rm -rf $(VENV) build *.egg-info .pytest_cache .hypothesis

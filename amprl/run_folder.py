@@ -202,7 +202,7 @@ class MetricsLogger:
         self.jsonl.write(json.dumps(m) + "\n")
         step = m["samples"]
         for k, v in m.items():
-            if isinstance(v, (int, float)) and not isinstance(v, bool) and k != "samples" and np.isfinite(v):
+            if isinstance(v, (int, float)) and not isinstance(v, bool) and k not in ("samples", "wall_time") and np.isfinite(v):
                 self.tb.add_scalar(k, v, step)
         self.tb.flush()  # on disk before the checkpoint that follows: a crash loses no checkpointed event
 

@@ -111,7 +111,7 @@ class Trainer:
         self.samples += rollout.num_samples
         m.update({"iteration": self.iteration, "samples": self.samples, **rollout_metrics(rollout, r_style, rewards),
                   "collect_seconds": t1 - t0, "update_seconds": t2 - t1,
-                  "samples_per_second": rollout.num_samples / (t2 - t0)})
+                  "samples_per_second": rollout.num_samples / (t2 - t0), "wall_time": time.time()})
         return m
 
     # ---------------------------------------------------------------------------- state

@@ -105,7 +105,8 @@ class Server:
 
     def stop(self, grace: float = 2.0) -> None:
         self.health.enter_graceful_shutdown()
-        self.grpc.stop(grace).wait()
+        # bounded: a stream whose request bytes failed to deserialize can keep grpc's stop event unset
+        self.grpc.stop(grace).wait(timeout=grace + 3.0)
 
 
 class _BearerAuth(grpc.AuthMetadataPlugin):

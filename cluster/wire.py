@@ -38,10 +38,12 @@ def tensor_from_proto(t: pb.Tensor, field: str, dtype: str, shape: tuple) -> np.
     got = tuple(t.shape)
     if len(got) != len(shape) or any(g < 0 or (s is not None and g != s) for g, s in zip(got, shape)):
         raise WireError(f"{field}: shape {list(got)}, expected {[('*' if s is None else s) for s in shape]}")
-    dt = np.dtype(DTYPES[dtype]).newbyteorder("<")
+    dt = np.dtype(DTYPES[dtype]).newbyteorder("<") if dtype != "bool" else np.dtype(np.bool_)
     n = int(np.prod(got, dtype=np.int64)) if got else 1
     if len(t.data) != n * dt.itemsize:
         raise WireError(f"{field}: {len(t.data)} bytes for shape {list(got)} of {dtype} (needs {n * dt.itemsize})")
+    if dtype == "bool" and any(b > 1 for b in set(t.data)):
+        raise WireError(f"{field}: bool bytes must be 0 or 1")
     a = np.frombuffer(t.data, dtype=dt).reshape(got).astype(DTYPES[dtype])  # a writable, native-order copy
     if a.dtype.kind == "f" and not np.isfinite(a).all():
         raise WireError(f"{field}: non-finite values")

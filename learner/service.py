@@ -146,6 +146,7 @@ class Learner:
                   "value_mean": values.mean().item(), "collect_seconds": t_wait, "update_seconds": t1 - t0,
                   "samples_per_second": rollout.num_samples / max(t1 - t0 + t_wait, 1e-9),
                   "policy_lag_mean": float(np.mean(lags)), "policy_lag_max": int(max(lags)),
+                  "policy_lag_counts": np.bincount(lags).tolist(), "wall_time": time.time(),
                   "stale_dropped_segments": stale_dropped, "disc_version": list(self.disc_version or (0, 0))})
         return m
 

@@ -16,6 +16,7 @@ import signal
 import threading
 
 import grpc
+import redis
 
 from amprl.builder import model_dims
 from amprl.character import load_character
@@ -70,12 +71,19 @@ class ReplayService(pb_grpc.ReplayServicer):
         self.store.r.hset(key, "lost_transitions_total", lost)
         return lost
 
-    def _persist(self, **incr) -> None:
-        p = self.store.r.pipeline(transaction=False)
-        for k, v in incr.items():
-            if v:
-                p.hincrby(self.store.key("replay", "counters"), k, int(v))
-        p.execute()
+    def _persist(self, last_seq: tuple[str, int] | None = None, **incr) -> None:
+        """Write-through of the counters (and an actor's last stored seq_no) to Redis. Redis being away
+        does not stop the replay: it serves from memory and says so in its log."""
+        try:
+            p = self.store.r.pipeline(transaction=True)
+            if last_seq is not None:
+                p.hset(self.store.key("replay", "last_seq"), *last_seq)
+            for k, v in incr.items():
+                if v:
+                    p.hincrby(self.store.key("replay", "counters"), k, int(v))
+            p.execute()
+        except redis.exceptions.RedisError as e:
+            log.warning("replay: cannot record counters in Redis (%s); a restart would not see them", e)
 
     # ------------------------------------------------------------------------------ RPCs
     def Insert(self, request_iterator, context):
@@ -107,12 +115,8 @@ class ReplayService(pb_grpc.ReplayServicer):
                     if not self.tables.insert(segs, (actor, req.seq_no)):
                         context.abort(grpc.StatusCode.UNAVAILABLE, "replay is shutting down")
                     self.last_seq[actor] = req.seq_no
-                    n = sum(s.steps for s in segs)
-                    p = self.store.r.pipeline(transaction=True)
-                    p.hset(self.store.key("replay", "last_seq"), actor, req.seq_no)
-                    p.hincrby(self.store.key("replay", "counters"), "inserted_transitions_total", n)
-                    p.hincrby(self.store.key("replay", "counters"), "inserted_segments_total", len(segs))
-                    p.execute()
+                    self._persist(last_seq=(actor, req.seq_no), inserted_transitions_total=sum(s.steps for s in segs),
+                                  inserted_segments_total=len(segs))
                 pending += 1
                 if req.flush or pending >= window:
                     pending = 0
@@ -125,7 +129,9 @@ class ReplayService(pb_grpc.ReplayServicer):
     def _invalid(self, context, seq_no: int, reason: str):
         self.tables.count("invalid_messages_total")
         self._persist(invalid_messages_total=1)
-        log.warning("replay: rejected message seq_no %d: %s", seq_no, reason)
+        n = self.tables.c["invalid_messages_total"]
+        if n <= 10 or n % 1000 == 0:  # not one line per message under a flood
+            log.warning("replay: rejected message seq_no %d (%d rejected so far): %s", seq_no, n, reason)
         context.abort(grpc.StatusCode.INVALID_ARGUMENT, f"seq_no {seq_no}: {reason}")
 
     def SamplePPO(self, request, context):

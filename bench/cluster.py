@@ -1,0 +1,286 @@
+"""Benchmarks of the distributed service, each side by side in one run (results go to BENCHMARKS.md).
+
+    python bench/cluster.py throughput [--samples N] [--actors 1 2 4]
+        samples/s of `amprl train` vs `amprl cluster up` with 1, 2, 4 actors, same config, same box
+        (steady state: from the 3rd metrics row to the last, by the rows' wall_time);
+        per-role CPU seconds (from /proc) and the policy-lag histogram of each cluster run
+    python bench/cluster.py ingest [--seconds S] [--streams K]
+        replay ingest of synthetic segments over K Insert streams, drained by SamplePPO, vs one
+        actor's measured collection rate
+    python bench/cluster.py latency [--n N]
+        weight publish → applied latency (Redis SET + PUBLISH → subscriber GET + load_state_dict)
+        for the default policy's state dict, p50 / p99
+    python bench/cluster.py learning [--samples N]
+        the walk learning benchmark through `cluster up` next to `amprl train`, both evaluated with
+        `amprl eval` (fixed sample budget: the result does not depend on wall-clock speed)
+
+Every command prints one JSON object.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import threading
+import time
+import uuid
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+CLI = [sys.executable, "-m", "amprl.cli.main"]
+ANY_PORT = ["--set", "cluster.replay_port=0", "--set", "cluster.learner_port=0", "--set", "cluster.discriminator_port=0"]
+
+
+def rows(run: Path) -> list[dict]:
+    return [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if x.strip()]
+
+
+def steady_rate(run: Path, skip: int = 2) -> float:
+    r = rows(run)
+    a, b = r[skip], r[-1]
+    return (b["samples"] - a["samples"]) / (b["wall_time"] - a["wall_time"])
+
+
+def cpu_seconds(pid: int) -> float:
+    """user + system CPU seconds of a process and its waited-for children (from /proc)."""
+    try:
+        f = Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()
+    except OSError:
+        return float("nan")
+    tick = os.sysconf("SC_CLK_TCK")
+    return sum(int(x) for x in f[11:15]) / tick
+
+
+def throughput(a) -> dict:
+    out = {"samples": a.samples, "config": a.set}
+    tmp = Path(a.out)
+    tmp.mkdir(parents=True, exist_ok=True)
+    sets = [x for s in a.set for x in ("--set", s)]
+    run = tmp / "embedded"
+    subprocess.run([*CLI, "train", "--out", str(run), "--overwrite", "--max-samples", str(a.samples), *sets], check=True,
+                   stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    out["embedded_samples_per_s"] = round(steady_rate(run), 1)
+    for n in a.actors:
+        run = tmp / f"cluster-{n}"
+        p = subprocess.Popen([*CLI, "cluster", "up", "--actors", str(n), "--out", str(run), "--overwrite", "--max-samples",
+                              str(a.samples), *sets, *ANY_PORT], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        cpu: dict[str, float] = {}
+        while p.poll() is None:  # sample the roles' CPU time while they live
+            for pid, role in _children(p.pid):
+                cpu[role] = max(cpu.get(role, 0.0), cpu_seconds(pid))
+            time.sleep(1.0)
+        if p.returncode != 0:
+            raise SystemExit(f"cluster up with {n} actors failed:\n{p.stderr.read()}")
+        r = rows(run)
+        lag = np.sum([np.pad(m["policy_lag_counts"], (0, 4))[:4] for m in r], axis=0)
+        out[f"cluster_{n}_actors_samples_per_s"] = round(steady_rate(run), 1)
+        out[f"cluster_{n}_actors_ratio"] = round(out[f"cluster_{n}_actors_samples_per_s"] / out["embedded_samples_per_s"], 3)
+        out[f"cluster_{n}_actors_cpu_seconds"] = {k: round(v, 1) for k, v in sorted(cpu.items())}
+        out[f"cluster_{n}_actors_policy_lag_hist"] = lag.tolist()
+        out[f"cluster_{n}_actors_stale_dropped_segments"] = int(sum(m["stale_dropped_segments"] for m in r))
+    return out
+
+
+def _children(pid: int) -> list[tuple[int, str]]:
+    out = []
+    for d in Path("/proc").iterdir():
+        if not d.name.isdigit():
+            continue
+        try:
+            stat = (d / "stat").read_text()
+            ppid = int(stat.rsplit(")", 1)[1].split()[1])
+            cmd = (d / "cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if ppid != pid:
+            continue
+        args = [c.decode() for c in cmd if c]
+        role = next((x for x in ("learner", "replay", "discriminator", "actor") if x in args), None)
+        if role is None and any("redis-server" in x for x in args):
+            role = "redis"
+        if role == "actor":
+            role = f"actor-{d.name}"
+        if role:
+            out.append((int(d.name), role))
+    return out
+
+
+def ingest(a) -> dict:
+    import grpc
+    import torch
+
+    from amprl.algo.rollout import collect_rollout
+    from amprl.builder import build_env, build_models, model_dims
+    from amprl.config import Config
+    from amprl.v1 import amprl_pb2 as pb
+    from amprl.v1 import amprl_pb2_grpc as pb_grpc
+    from cluster.rpc import Server, channel
+    from cluster.store import Store
+    from cluster.wire import rollout_segments, segment_to_proto, version_proto
+    from replay.server import ReplayService
+
+    cfg = Config.load(overrides=["amp.updates_per_iteration=0", "cluster.queue_capacity_batches=8"])
+    torch.set_num_threads(1)
+    env = build_env(cfg, num_envs=cfg.env.num_envs)
+    policy, _, _ = build_models(cfg, model_dims(cfg, env.character), env.motion_lib)
+    obs, _ = env.reset(seed=0)
+    collect_rollout(env, policy, obs, 8, torch.Generator().manual_seed(0), (0, 0))  # warm-up
+    t0 = time.perf_counter()
+    ro, _ = collect_rollout(env, policy, obs, cfg.train.steps_per_iteration, torch.Generator().manual_seed(0), (0, 0))
+    actor_rate = ro.num_samples / (time.perf_counter() - t0)
+    segs = [segment_to_proto(s) for s in rollout_segments(ro, "bench")]
+    from actor.service import pack
+
+    msgs = pack(segs, cfg.cluster.message_bytes)
+    store = Store(a.redis_url, f"bench-{uuid.uuid4().hex[:8]}")
+    service = ReplayService(cfg, store)
+    server = Server(cfg.cluster, 0, max_workers=a.streams + 8)
+    pb_grpc.add_ReplayServicer_to_server(service, server.grpc)
+    server.start(["amprl.v1.Replay"])
+    stop = threading.Event()
+    consumed = [0]
+    batch = cfg.train.steps_per_iteration * cfg.env.num_envs
+
+    def drain():
+        stub = pb_grpc.ReplayStub(channel(cfg.cluster, server.address))
+        while not stop.is_set():
+            try:
+                r = stub.SamplePPO(pb.SamplePPORequest(min_transitions=batch, learner_version=version_proto((0, 0)),
+                                                       max_policy_lag=0), timeout=2)
+                consumed[0] += sum(len(s.log_probs.data) // 4 for s in r.segments)
+            except grpc.RpcError:
+                pass
+
+    def feed(k):
+        stub = pb_grpc.ReplayStub(channel(cfg.cluster, server.address))
+        seq = 0
+
+        def reqs():
+            nonlocal seq
+            while not stop.is_set():
+                for m in msgs:
+                    seq += 1
+                    yield pb.InsertRequest(actor_id=f"bench-{k}", seq_no=seq, segments=m, flush=True)
+
+        try:
+            for _ in stub.Insert(reqs()):
+                pass
+        except grpc.RpcError:
+            pass
+
+    threads = [threading.Thread(target=drain, daemon=True)] + [threading.Thread(target=feed, args=(k,), daemon=True)
+                                                               for k in range(a.streams)]
+    for t in threads:
+        t.start()
+    time.sleep(1.0)
+    c0, t0 = consumed[0], time.perf_counter()
+    i0 = service.tables.c["inserted_transitions_total"]
+    time.sleep(a.seconds)
+    dt = time.perf_counter() - t0
+    ins = (service.tables.c["inserted_transitions_total"] - i0) / dt
+    con = (consumed[0] - c0) / dt
+    stop.set()
+    service.tables.close()
+    server.stop(0)
+    store.clear_run()
+    msg_bytes = float(np.mean([sum(s.ByteSize() for s in m) for m in msgs]))
+    return {"streams": a.streams, "message_bytes": round(msg_bytes), "segments_per_message": len(msgs[0]),
+            "inserted_transitions_per_s": round(ins), "consumed_transitions_per_s": round(con),
+            "one_actor_transitions_per_s": round(actor_rate), "ingest_vs_one_actor": round(ins / actor_rate, 1)}
+
+
+def latency(a) -> dict:
+    import torch
+
+    from amprl.builder import build_models, build_motion_library, model_dims
+    from amprl.config import Config
+    from cluster.store import Store
+
+    cfg = Config()
+    lib = build_motion_library(cfg)
+    policy, _, _ = build_models(cfg, model_dims(cfg, lib.character), lib)
+    replica, _, _ = build_models(cfg, model_dims(cfg, lib.character), lib)
+    store = Store(a.redis_url, f"bench-{uuid.uuid4().hex[:8]}")
+    sub = Store(a.redis_url, store.run_id)
+    ps = sub.subscribe("policy")
+    lat = []
+    ready = threading.Event()
+
+    def apply():
+        ready.set()
+        while len(lat) < a.n:
+            msg = ps.get_message(timeout=5)
+            if msg is None:
+                continue
+            head = json.loads(msg["data"])
+            state = sub.fetch(head)
+            replica.load_state_dict(state)
+            lat.append(time.time() - head["published_at"])
+
+    t = threading.Thread(target=apply, daemon=True)
+    t.start()
+    ready.wait()
+    time.sleep(0.5)
+    size = 0
+    for i in range(a.n):
+        head = store.publish("policy", (0, i), policy.state_dict())
+        size = head["bytes"]
+        time.sleep(0.02)
+    t.join(timeout=30)
+    store.clear_run()
+    ms = np.array(lat) * 1000
+    return {"n": len(lat), "blob_bytes": size, "p50_ms": round(float(np.percentile(ms, 50)), 2),
+            "p99_ms": round(float(np.percentile(ms, 99)), 2), "max_ms": round(float(ms.max()), 2)}
+
+
+def learning(a) -> dict:
+    fixtures = Path(os.environ.get("AMPRL_FIXTURES", REPO.parent / "shared" / "fixtures"))
+    clip = fixtures / "deepmimic" / "motions" / "humanoid3d_walk.txt"
+    tmp = Path(a.out)
+    sets = ["--set", f'motion.clips=["{clip}"]', *[x for s in a.set for x in ("--set", s)]]
+    out = {"samples": a.samples, "clip": clip.name}
+    t0 = time.time()
+    subprocess.run([*CLI, "train", "--out", str(tmp / "embedded"), "--overwrite", "--max-samples", str(a.samples), *sets],
+                   check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    out["embedded_minutes"] = round((time.time() - t0) / 60, 1)
+    t0 = time.time()
+    subprocess.run([*CLI, "cluster", "up", "--actors", str(a.actors[0]), "--out", str(tmp / "cluster"), "--overwrite",
+                    "--max-samples", str(a.samples), *sets, *ANY_PORT], check=True, stdout=subprocess.DEVNULL,
+                   stderr=subprocess.DEVNULL)
+    out["cluster_minutes"] = round((time.time() - t0) / 60, 1)
+    for name in ("embedded", "cluster"):
+        r = subprocess.run([*CLI, "eval", str(tmp / name), "--json", "--episodes", "16"], check=True, capture_output=True,
+                           text=True)
+        out[name] = json.loads(r.stdout)
+        last = rows(tmp / name)[-10:]
+        out[name]["train_style_reward_last10"] = round(float(np.mean([m["style_reward"] for m in last])), 3)
+    return out
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("what", choices=["throughput", "ingest", "latency", "learning"])
+    ap.add_argument("--samples", type=int, default=200_000, help="samples per run (throughput, learning)")
+    ap.add_argument("--actors", type=int, nargs="+", default=[1, 2, 4], help="actor counts (throughput); learning uses the first")
+    ap.add_argument("--set", action="append", default=[], help="config override for every run")
+    ap.add_argument("--out", default="/tmp/amprl-bench-cluster", help="where the run folders go")
+    ap.add_argument("--seconds", type=float, default=10.0, help="ingest: measuring time")
+    ap.add_argument("--streams", type=int, default=4, help="ingest: concurrent Insert streams")
+    ap.add_argument("--n", type=int, default=200, help="latency: publishes")
+    ap.add_argument("--redis-url", default=os.environ.get("AMPRL_TEST_REDIS_URL", "redis://127.0.0.1:6379/0"))
+    a = ap.parse_args()
+    res = {"throughput": throughput, "ingest": ingest, "latency": latency, "learning": learning}[a.what](a)
+    print(json.dumps(res, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    sys.exit(main())

@@ -1,0 +1,112 @@
+"""The replay tables' guarantees: FIFO and each segment once, blocking inserts, stale drops, the
+sample-to-insert rate limiter, and the Tensor codec's validation."""
+
+import threading
+import time
+
+import numpy as np
+import pytest
+
+from amprl.builder import ModelDims
+from cluster.wire import SegmentData, WireError, segment_from_proto, segment_to_proto, tensor_from_proto, tensor_to_proto
+from replay.tables import ReplayTables, policy_lag
+
+DIMS = ModelDims(obs_dim=3, action_dim=2, amp_obs_dim=4)
+T = 4
+
+
+def seg(actor="a", version=(0, 0), env_index=0, fill=0.0) -> SegmentData:
+    z = lambda *s: np.full((T, *s), fill, dtype=np.float32)  # noqa: E731
+    return SegmentData(obs=z(3), next_obs=z(3), actions=z(2), log_probs=z(), task_rewards=z(), amp_obs=z(4),
+                       terminated=np.zeros(T, bool), truncated=np.zeros(T, bool), policy_version=version,
+                       actor_id=actor, env_index=env_index,
+                       episodes={k: np.zeros(0) for k in ("length", "task_return", "normalized_task_return", "terminated")})
+
+
+def tables(capacity=16, spi=0.0, round_size=8, behind=2) -> ReplayTables:
+    return ReplayTables(capacity, 4, 100, 0.5, spi, round_size, behind)
+
+
+def test_policy_lag_counts_updates_and_flags_lost_or_future_policies():
+    assert policy_lag((0, 3), (0, 5)) == 2
+    assert policy_lag((0, 5), (1, 5)) == 0  # a restarted learner continues the update count
+    assert policy_lag((0, 7), (1, 5)) is None  # published by the dead incarnation after its checkpoint
+    assert policy_lag((2, 0), (1, 5)) is None
+
+
+def test_queue_hands_out_segments_in_order_and_each_once():
+    t = tables(capacity=100)
+    for i in range(6):
+        assert t.insert([seg(env_index=i)], ("a", i + 1))
+    a, _ = t.sample_ppo(8, (0, 0), 0, timeout=1)
+    b, _ = t.sample_ppo(8, (0, 0), 0, timeout=1)
+    assert [s.env_index for s in a + b] == [0, 1, 2, 3]
+    assert t.queue_transitions == 8 and t.c["consumed_segments_total"] == 4 and t.c["double_consumed_total"] == 0
+
+
+def test_insert_blocks_while_full_until_the_learner_consumes():
+    t = tables(capacity=8)
+    t.insert([seg(), seg(env_index=1)], ("a", 1))  # full
+    assert not t.insert([seg(env_index=2)], ("a", 2), timeout=0.3)  # blocked
+    done = threading.Event()
+    threading.Thread(target=lambda: (t.insert([seg(env_index=2)], ("a", 2)), done.set()), daemon=True).start()
+    time.sleep(0.2)
+    assert not done.is_set()
+    t.sample_ppo(4, (0, 0), 0, timeout=1)
+    assert done.wait(2.0) and t.blocked["insert"] > 0.1
+
+
+def test_segments_older_than_max_policy_lag_are_dropped_and_counted():
+    t = tables(capacity=100)
+    t.insert([seg(version=(0, 0)), seg(version=(0, 1), env_index=1), seg(version=(0, 3), env_index=2)], ("a", 1))
+    got, dropped = t.sample_ppo(4, (0, 3), max_lag=1, timeout=1)
+    assert dropped == 2 and [s.policy_version for s in got] == [(0, 3)]
+    assert t.c["stale_dropped_segments_total"] == 2 and t.c["stale_dropped_transitions_total"] == 8
+    assert t.sample_ppo(4, (0, 3), 1, timeout=0.2) is None  # nothing fresh left: times out
+
+
+def test_rate_limiter_keeps_the_discriminator_at_the_embedded_ratio():
+    t = tables(capacity=1000, spi=2.0, round_size=8, behind=1)  # 2 D samples per inserted transition
+    assert t.sample_amp(8, timeout=0.2) is None  # nothing inserted: D may not run ahead
+    t.insert([seg()], ("a", 1))  # 4 transitions → 8 samples allowed
+    assert t.sample_amp(8, timeout=1).shape == (8, 4)
+    assert t.sample_amp(8, timeout=0.2) is None  # ahead again
+    t.insert([seg(env_index=1)], ("a", 2))  # allowance 16, used 8: D is one round behind (= the limit) …
+    assert t.insert([seg(env_index=2)], ("a", 3), timeout=0.3)  # … so this insert still goes in …
+    assert not t.insert([seg(env_index=3)], ("a", 4), timeout=0.3)  # … and then D is 2 rounds behind: wait
+    t.sample_amp(8, timeout=1)
+    assert t.insert([seg(env_index=3)], ("a", 4), timeout=1)
+
+
+def test_tensor_codec_round_trips_and_rejects_what_it_cannot_be():
+    a = np.arange(12, dtype=np.float32).reshape(3, 4)
+    assert np.array_equal(tensor_from_proto(tensor_to_proto(a), "x", "float32", (3, None)), a)
+    t = tensor_to_proto(a)
+    for bad, msg in [(dict(dtype="float64"), "dtype"), (dict(shape=[4, 3]), "shape"), (dict(data=t.data[:-1]), "bytes")]:
+        u = type(t)()
+        u.CopyFrom(t)
+        for k, v in bad.items():
+            if k == "shape":
+                del u.shape[:]
+                u.shape.extend(v)
+            else:
+                setattr(u, k, v)
+        with pytest.raises(WireError, match=msg):
+            tensor_from_proto(u, "x", "float32", (3, 4))
+    with pytest.raises(WireError, match="non-finite"):
+        tensor_from_proto(tensor_to_proto(np.array([1.0, np.nan], dtype=np.float32)), "x", "float32", (2,))
+    b = tensor_to_proto(np.array([True, False]))
+    b.data = bytes([1, 7])
+    with pytest.raises(WireError, match="0 or 1"):
+        tensor_from_proto(b, "x", "bool", (2,))
+
+
+def test_segment_codec_round_trips_and_checks_the_run_dimensions():
+    s = seg(actor="act", version=(1, 5), env_index=3, fill=0.5)
+    back = segment_from_proto(segment_to_proto(s), DIMS, T)
+    assert back.policy_version == (1, 5) and back.actor_id == "act" and back.env_index == 3
+    assert np.array_equal(back.amp_obs, s.amp_obs)
+    with pytest.raises(WireError, match="obs: shape"):
+        segment_from_proto(segment_to_proto(s), ModelDims(5, 2, 4), T)
+    with pytest.raises(WireError, match="shape"):
+        segment_from_proto(segment_to_proto(s), DIMS, T + 1)  # segments have the run's length
