@@ -3,9 +3,11 @@ Redis and streams (s, s') segments to the replay.
 
 * A fresh actor id at every start; the run's config comes from Redis (the learner put it there).
 * Weights: the latest-version pointer and blob in Redis, woken by pub/sub, polled as a fallback.
-* Lag budget: at most ``cluster.max_policy_lag + 1`` rollouts per policy version (with one batch
-  per version, a later one would arrive too old and be dropped), so with lag 0 it is strictly
-  on-policy and waits for each new version.
+* Lag budget: a new rollout starts only when the lag it will have when the learner takes it — this
+  actor's rollouts still queued in the replay (the replay records what the learner took), plus one
+  while the learner is mid-update — is at most ``cluster.max_policy_lag``, and at most
+  ``max_policy_lag + 1`` rollouts use one policy version. So its data is not older than the lag when
+  the learner takes it (nothing collected just to be dropped); with lag 0 it is strictly on-policy.
 * Sending: a background thread keeps one Insert stream open, at most ``insert_window`` messages
   unacknowledged; on any failure it reconnects with exponential backoff and resends the
   unacknowledged messages with their original ``seq_no`` (the replay drops what it already has).
@@ -182,8 +184,24 @@ def serve(store: Store, replay_address: str, num_envs: int | None = None, seed: 
     print(f"actor {actor_id}: {n} envs, replay {replay_address}, run {store.run_id}", flush=True)
     obs, _ = env.reset(seed=seed)
     rollouts = 0
+    last_seqs: collections.deque[int] = collections.deque()  # last seq_no of each rollout not yet consumed
+    progress = time.monotonic()
     try:
         while not stop.is_set() and (max_rollouts is None or rollouts < max_rollouts):
+            if last_seqs:
+                consumed = store.consumed_seq(actor_id)
+                while last_seqs and last_seqs[0] <= consumed:
+                    last_seqs.popleft()
+                    progress = time.monotonic()
+                if last_seqs and time.monotonic() - progress > c.sample_timeout_seconds / 4:
+                    log.warning("actor %s: rollout up to seq_no %d not taken by the learner for %.0f s (lost with a "
+                                "replay restart?); no longer waiting for it", actor_id, last_seqs[0],
+                                time.monotonic() - progress)
+                    last_seqs.popleft()
+                    progress = time.monotonic()
+            # Read "busy" before the weights: the learner clears it only after publishing, so a False here
+            # means the version fetched next is the newest one this batch will produce.
+            busy = store.learner_busy()
             got = store.latest_weights("policy")
             if got is not None and (got[0]["incarnation"], got[0]["updates"]) != version:
                 head, state = got
@@ -192,13 +210,21 @@ def serve(store: Store, replay_address: str, num_envs: int | None = None, seed: 
             if version is None or used > c.max_policy_lag:
                 sub.get_message(timeout=0.5)  # wait for a new version (pub/sub), then poll again
                 continue
+            # the lag this rollout would have when the learner takes it: one update per rollout of ours still
+            # queued, plus one if the learner is updating on a batch right now
+            if len(last_seqs) + busy > c.max_policy_lag:
+                time.sleep(0.01)
+                continue
+            log.debug("actor %s: rollout with policy %s (%d queued, learner busy %s)", actor_id, version, len(last_seqs), busy)
             rollout, obs = collect_rollout(env, policy, obs, cfg.train.steps_per_iteration, gen, version)
             used += 1
             rollouts += 1
             steps += rollout.num_samples
             segs = [segment_to_proto(s) for s in rollout_segments(rollout, actor_id)]
             for msg in pack(segs, c.message_bytes):
-                sender.send(msg)
+                seq = sender.send(msg)
+            last_seqs.append(seq)
+            progress = time.monotonic()
     finally:
         stop.set()
         deadline = time.monotonic() + 5.0

@@ -140,6 +140,9 @@ class ClusterConfig(_Strict):
     tls_ca: str | None = Field(None, description="PEM CA: clients verify servers with it; servers then also require "
                                "client certificates signed by it (mutual TLS)")
     checkpoint_every_rounds: int = Field(50, ge=1, description="discriminator: D rounds between its checkpoints")
+    learner_threads: int = Field(1, ge=1, description="torch threads of the learner (actors use 1; on a small box "
+                                 "more threads than cores make every process slower)")
+    discriminator_threads: int = Field(1, ge=1, description="torch threads of the discriminator")
 
 
 class Config(_Strict):

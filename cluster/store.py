@@ -120,6 +120,21 @@ class Store:
         vals = self.r.mget(keys) if keys else []
         return {k.decode().rsplit(":", 1)[-1]: json.loads(v) for k, v in zip(keys, vals) if v}
 
+    def set_learner_busy(self, busy: bool) -> None:
+        """While set, the learner is updating on a batch it took: the next policy version is coming."""
+        if busy:
+            self.r.set(self.key("learner", "busy"), "1", ex=300)
+        else:
+            self.r.delete(self.key("learner", "busy"))
+
+    def learner_busy(self) -> bool:
+        return bool(self.r.exists(self.key("learner", "busy")))
+
+    def consumed_seq(self, actor_id: str) -> int:
+        """The highest seq_no of ``actor_id`` whose segments the learner has taken from the replay."""
+        raw = self.r.hget(self.key("replay", "consumed_seq"), actor_id)
+        return int(raw) if raw else 0
+
     def clear_run(self) -> int:
         keys = list(self.r.scan_iter(match=self.prefix + "*", count=1000))
         return self.r.delete(*keys) if keys else 0

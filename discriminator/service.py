@@ -41,7 +41,7 @@ class DiscriminatorLearner:
     def __init__(self, cfg: Config, device: str = "cpu"):
         self.cfg = cfg
         self.device = torch.device(device)
-        torch.set_num_threads(cfg.train.torch_threads)
+        torch.set_num_threads(cfg.cluster.discriminator_threads)
         torch.manual_seed(cfg.train.seed)
         self.lib = build_motion_library(cfg)
         self.dims = model_dims(cfg, self.lib.character)

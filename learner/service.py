@@ -48,7 +48,7 @@ class Learner:
     def __init__(self, cfg: Config, run_dir: Path, store: Store, device: str = "cpu"):
         self.cfg, self.run_dir, self.store = cfg, Path(run_dir), store
         self.device = torch.device(device)
-        torch.set_num_threads(cfg.train.torch_threads)
+        torch.set_num_threads(cfg.cluster.learner_threads)
         torch.manual_seed(cfg.train.seed)
         self.lib = build_motion_library(cfg)
         self.dims = model_dims(cfg, self.lib.character)
@@ -209,7 +209,9 @@ def serve(cfg: Config, run_dir: Path, store: Store, replay_address: str, resume:
                     if e.code() in (grpc.StatusCode.DEADLINE_EXCEEDED, grpc.StatusCode.UNAVAILABLE):
                         continue  # no data yet / replay restarting: ask again (checks the stop flag)
                     raise AmprlError(f"replay at {replay_address}: {e.code().name}: {e.details()}") from None
+                store.set_learner_busy(True)
                 m = learner.iteration_from(list(resp.segments), resp.stale_dropped, time.perf_counter() - t0)
+                store.set_learner_busy(False)
                 logger.log(m)
                 store.set_status("learner", {"version": list(learner.version), "samples": learner.samples,
                                              "iteration": learner.iteration, "samples_per_second": rate(),

@@ -71,13 +71,15 @@ class ReplayService(pb_grpc.ReplayServicer):
         self.store.r.hset(key, "lost_transitions_total", lost)
         return lost
 
-    def _persist(self, last_seq: tuple[str, int] | None = None, **incr) -> None:
+    def _persist(self, last_seq: tuple[str, int] | None = None, consumed_seq: dict | None = None, **incr) -> None:
         """Write-through of the counters (and an actor's last stored seq_no) to Redis. Redis being away
         does not stop the replay: it serves from memory and says so in its log."""
         try:
             p = self.store.r.pipeline(transaction=True)
             if last_seq is not None:
                 p.hset(self.store.key("replay", "last_seq"), *last_seq)
+            if consumed_seq:  # actors read this to bound their in-flight rollouts (policy lag)
+                p.hset(self.store.key("replay", "consumed_seq"), mapping=consumed_seq)
             for k, v in incr.items():
                 if v:
                     p.hincrby(self.store.key("replay", "counters"), k, int(v))
@@ -147,8 +149,10 @@ class ReplayService(pb_grpc.ReplayServicer):
             context.abort(grpc.StatusCode.DEADLINE_EXCEEDED, f"fewer than {request.min_transitions} fresh transitions "
                           f"arrived in time ({self.tables.queue_transitions} queued)")
         segs, dropped = got
-        self._persist(consumed_transitions_total=sum(s.steps for s in segs), consumed_segments_total=len(segs),
-                      stale_dropped_transitions_total=stale_tr)
+        with self.tables.cond:
+            taken = dict(self.tables.taken_seq)
+        self._persist(consumed_seq=taken, consumed_transitions_total=sum(s.steps for s in segs),
+                      consumed_segments_total=len(segs), stale_dropped_transitions_total=stale_tr)
         return pb.SamplePPOResponse(segments=[segment_to_proto(s) for s in segs], stale_dropped=dropped)
 
     def SampleAMP(self, request, context):

@@ -47,6 +47,7 @@ class ReplayTables:
         self.closed = False
         self.learner_version = (0, 0)
         self.last_consumed: dict[str, tuple[int, int]] = {}  # actor → (seq_no, env_index) last handed out
+        self.taken_seq: dict[str, int] = {}  # actor → highest seq_no taken out of the queue (consumed or stale)
         self.c = collections.Counter()  # counters (names as in InfoResponse)
         self.blocked = {"insert": 0.0, "sample": 0.0}
         self.lag_sum = 0.0
@@ -94,6 +95,7 @@ class ReplayTables:
         for s in self.queue:
             lag = policy_lag(s.policy_version, learner)
             if lag is None or lag > max_lag:
+                self.taken_seq[s.actor_id] = max(self.taken_seq.get(s.actor_id, 0), s.seq_key[1])  # type: ignore[attr-defined]
                 dropped += 1
                 self.queue_transitions -= s.steps
                 self.c["stale_dropped_transitions_total"] += s.steps
@@ -132,6 +134,7 @@ class ReplayTables:
                 if last is not None and key <= last:
                     self.c["double_consumed_total"] += 1
                 self.last_consumed[s.actor_id] = key
+                self.taken_seq[s.actor_id] = max(self.taken_seq.get(s.actor_id, 0), key[0])
                 lag = policy_lag(s.policy_version, learner)
                 self.lag_sum += lag or 0
                 self.lag_n += 1

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import json
 import logging
+import os
 from pathlib import Path
 
 import typer
@@ -25,7 +26,7 @@ cluster_app = typer.Typer(help="A whole local cluster: start every role, or show
 
 
 def _setup_logging() -> None:
-    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(levelname)s %(message)s")
+    logging.basicConfig(level=os.environ.get("AMPRL_LOG_LEVEL", "INFO"), format="%(asctime)s %(levelname)s %(message)s")
 
 
 def _store(redis_url: str | None, run_id: str):
