@@ -7,6 +7,8 @@
     history.jsonl            one row per start / resume: time, samples, config changes (old → new)
     tb/                      TensorBoard events (events past the checkpoint are purged on resume)
     run.lock                 held (``flock``) by the one process training in the folder
+    discriminator.pt         cluster runs: the discriminator service's own checkpoint
+    cluster.json, logs/      cluster runs: the run id and Redis URL; one log per role
 
 A crash (kill -9, power loss) can leave rows in ``metrics.jsonl`` for iterations the checkpoint
 does not have, and a torn last line. Resuming moves those rows to ``metrics.superseded.jsonl``,
@@ -36,7 +38,9 @@ SUPERSEDED = "metrics.superseded.jsonl"
 HISTORY = "history.jsonl"
 TB = "tb"
 LOCK = "run.lock"
-RUN_FILES = (CONFIG, CHECKPOINT, CHECKPOINT + ".tmp", METRICS, SUPERSEDED, HISTORY, TB)
+DISC_CHECKPOINT = "discriminator.pt"
+RUN_FILES = (CONFIG, CHECKPOINT, CHECKPOINT + ".tmp", METRICS, SUPERSEDED, HISTORY, TB, DISC_CHECKPOINT,
+             DISC_CHECKPOINT + ".tmp")
 
 
 def is_run_folder(path: Path) -> bool:

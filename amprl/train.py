@@ -211,6 +211,8 @@ def resumed_run(run_dir: Path, overrides: list[str] | None = None):
     with RunLock(run_dir):
         cfg = Config.load(run_dir / CONFIG, overrides)
         state = load_checkpoint(run_dir / CHECKPOINT)
+        if state.get("driver") == "cluster":
+            raise AmprlError(f"{run_dir} was trained by the cluster; continue it with amprl cluster up --resume --out {run_dir}")
         try:
             saved = Config.model_validate(state["config"])
         except Exception as e:

@@ -24,7 +24,7 @@ import grpc
 
 from amprl.config import Config
 from amprl.errors import AmprlError
-from amprl.run_folder import CONFIG, check_new_run_folder
+from amprl.run_folder import check_new_run_folder, clear_run_files
 from cluster.rpc import channel, wait_healthy
 from cluster.store import Store, redact
 
@@ -96,6 +96,9 @@ class Cluster:
         if not self.resume:
             check_new_run_folder(self.run_dir, self.overwrite)
         self.run_dir.mkdir(parents=True, exist_ok=True)
+        if self.overwrite and not self.resume:
+            clear_run_files(self.run_dir)
+            shutil.rmtree(self.log_dir, ignore_errors=True)
         self.log_dir.mkdir(exist_ok=True)
         if self.redis_url is None:
             self.redis, self.redis_url = start_redis(self.log_dir)
@@ -104,9 +107,9 @@ class Cluster:
                    "--device", self.device]
         if self.resume:
             learner = ["--resume", str(self.run_dir), *learner[2:]]
-        else:
+        else:  # (an old run was already cleared above when overwriting)
             learner += [*(["--config", str(self.config_file)] if self.config_file else []),
-                        *[a for s in self.overrides for a in ("--set", s)], *(["--overwrite"] if self.overwrite else [])]
+                        *[a for s in self.overrides for a in ("--set", s)]]
         self._spawn("learner", self._cmd("learner", *learner))
         self._wait("learner", self.ports["learner"])
         self._spawn("replay", self._cmd("replay", "--port", str(self.ports["replay"])))

@@ -27,6 +27,7 @@ from amprl.builder import build_disc_optimizer, build_models, build_motion_libra
 from amprl.checkpoint import load_checkpoint, save_checkpoint
 from amprl.config import Config
 from amprl.errors import AmprlError
+from amprl.run_folder import DISC_CHECKPOINT as CHECKPOINT
 from amprl.v1 import amprl_pb2 as pb
 from amprl.v1 import amprl_pb2_grpc as pb_grpc
 from cluster.rpc import Server, StatusService, channel
@@ -34,7 +35,6 @@ from cluster.store import Store
 from cluster.wire import WireError, tensor_from_proto
 
 log = logging.getLogger("amprl")
-CHECKPOINT = "discriminator.pt"
 
 
 class DiscriminatorLearner:

@@ -32,7 +32,7 @@ from amprl.checkpoint import load_checkpoint, save_checkpoint
 from amprl.config import Config
 from amprl.errors import AmprlError
 from amprl.run_folder import (CHECKPOINT, CONFIG, MetricsLogger, RunLock, append_history, check_new_run_folder,
-                              reconcile_metrics, write_text_atomic)
+                              clear_run_files, reconcile_metrics, write_text_atomic)
 from amprl.tasks import make_task
 from amprl.v1 import amprl_pb2 as pb
 from amprl.v1 import amprl_pb2_grpc as pb_grpc
@@ -164,6 +164,8 @@ def open_learner(cfg: Config, run_dir: Path, store: Store, resume: bool, overwri
     check_new_run_folder(run_dir, overwrite)
     learner = Learner(cfg, run_dir, store, device)
     run_dir.mkdir(parents=True, exist_ok=True)
+    if overwrite:
+        clear_run_files(run_dir)
     write_text_atomic(run_dir / CONFIG, cfg.to_yaml())
     append_history(run_dir, "start", samples=0, iteration=0, overwrite=overwrite, driver=DRIVER)
     return learner

@@ -62,6 +62,8 @@ def test_cluster_up_with_two_actors_trains_reports_status_stops_on_ctrl_c_and_it
     res = json.loads(amprl("eval", run, "--json", "--episodes", "2").stdout)
     assert 1 <= res["episode_length"] <= 300 and 0 < res["pose_error_m"] < 1
     assert (run / "discriminator.pt").exists()
+    r = amprl("train", "--resume", run, check=False)  # the embedded trainer knows whose run it is
+    assert r.returncode == 2 and "trained by the cluster" in r.stderr
 
 
 def test_one_actor_with_lag_zero_matches_the_embedded_trainer(tmp_path):
