@@ -202,11 +202,13 @@ def serve(store: Store, replay_address: str, num_envs: int | None = None, seed: 
             # Read "busy" before the weights: the learner clears it only after publishing, so a False here
             # means the version fetched next is the newest one this batch will produce.
             busy = store.learner_busy()
-            got = store.latest_weights("policy")
-            if got is not None and (got[0]["incarnation"], got[0]["updates"]) != version:
-                head, state = got
-                policy.load_state_dict(state)
-                version, used = (head["incarnation"], head["updates"]), 0
+            head = store.latest("policy")  # the small pointer; the blob only when the version is new
+            if head is not None and (head["incarnation"], head["updates"]) != version:
+                got = store.latest_weights("policy")
+                if got is not None:
+                    head, state = got
+                    policy.load_state_dict(state)
+                    version, used = (head["incarnation"], head["updates"]), 0
             if version is None or used > c.max_policy_lag:
                 sub.get_message(timeout=0.5)  # wait for a new version (pub/sub), then poll again
                 continue

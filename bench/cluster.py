@@ -161,11 +161,20 @@ def ingest(a) -> dict:
     def feed(k):
         stub = pb_grpc.ReplayStub(channel(cfg.cluster, server.address))
         seq = 0
+        mine = []
+        for m in msgs:  # this stream's own actor id on every segment
+            copies = []
+            for s in m:
+                c = pb.Segment()
+                c.CopyFrom(s)
+                c.actor_id = f"bench-{k}"
+                copies.append(c)
+            mine.append(copies)
 
         def reqs():
             nonlocal seq
             while not stop.is_set():
-                for m in msgs:
+                for m in mine:
                     seq += 1
                     yield pb.InsertRequest(actor_id=f"bench-{k}", seq_no=seq, segments=m, flush=True)
 

@@ -93,6 +93,13 @@ class Cluster:
         return p
 
     def up(self) -> None:
+        try:
+            self._up()
+        except KeyboardInterrupt:
+            self.echo("interrupted while starting; stopping what was started")
+            raise
+
+    def _up(self) -> None:
         if not self.resume:
             check_new_run_folder(self.run_dir, self.overwrite)
         self.run_dir.mkdir(parents=True, exist_ok=True)

@@ -173,6 +173,7 @@ def cluster_up(
     device: str = typer.Option("cpu", "--device", help="Learner and discriminator device: cpu or cuda."),
 ):
     """Start redis (if needed), learner, replay, discriminator and actors as local processes; stop at --max-samples or Ctrl-C."""
+    import signal
     import time as _time
 
     from amprl.config import Config
@@ -197,6 +198,11 @@ def cluster_up(
         cfg = Config.load(config, sets)
     cl = Cluster(cfg, run_dir, sets, config, resume, overwrite, redis_url or cfg.cluster.redis_url, cfg.cluster.actors,
                  device)
+
+    def on_term(*_):  # SIGTERM (e.g. from a supervisor) stops the cluster as cleanly as Ctrl-C
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, on_term)
     try:
         cl.up()
         code = cl.wait_learner()
