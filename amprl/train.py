@@ -208,8 +208,9 @@ def resumed_run(run_dir: Path, overrides: list[str] | None = None):
     run_dir = Path(run_dir)
     if not is_run_folder(run_dir):
         raise AmprlError(f"{run_dir}: not a run folder (no {CONFIG})")
-    with RunLock(run_dir):
-        cfg = Config.load(run_dir / CONFIG, overrides)
+    cfg = Config.load(run_dir / CONFIG, overrides)
+
+    def checked_state() -> tuple[dict, dict]:
         state = load_checkpoint(run_dir / CHECKPOINT)
         if state.get("driver") == "cluster":
             raise AmprlError(f"{run_dir} was trained by the cluster; continue it with amprl cluster up --resume --out {run_dir}")
@@ -217,7 +218,11 @@ def resumed_run(run_dir: Path, overrides: list[str] | None = None):
             saved = Config.model_validate(state["config"])
         except Exception as e:
             raise AmprlError(f"{run_dir / CHECKPOINT}: its saved config is not valid for this amprl: {e}") from None
-        changes = resume_changes(saved, cfg)
+        return state, resume_changes(saved, cfg)
+
+    checked_state()  # a mistake in the request is reported even while another process holds the folder
+    with RunLock(run_dir):
+        state, changes = checked_state()  # again under the lock: the checkpoint may have moved on since
         trainer = Trainer(cfg, run_dir)
         trainer.load_state_dict(state)
         superseded = reconcile_metrics(run_dir, trainer.iteration)
