@@ -26,7 +26,6 @@ import time
 import uuid
 
 import grpc
-import numpy as np
 import torch
 
 from amprl.algo.rollout import collect_rollout

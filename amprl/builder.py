@@ -92,6 +92,21 @@ def set_learning_rates(cfg: Config, policy_opt=None, value_opt=None, disc_opt=No
                 group["lr"] = lr
 
 
+def restore_config_settings(cfg: Config, policy: GaussianPolicy, policy_opt=None, value_opt=None, disc_opt=None) -> None:
+    """After a checkpoint restore, the config wins over the two settings state dicts carry: the
+    optimisers' learning rates and the fixed action log-std (everything else is read from the config)."""
+    set_learning_rates(cfg, policy_opt, value_opt, disc_opt)
+    if not cfg.ppo.learn_std:
+        with torch.no_grad():
+            policy.log_std.fill_(cfg.ppo.log_std)
+
+
+def task_reward_weight(cfg: Config) -> float:
+    """w_G: the config's, or the task's own default (0 for style, 0.5 for the goal tasks)."""
+    w = cfg.amp.task_reward_weight
+    return make_task(cfg.task).task_reward_weight if w is None else w
+
+
 @dataclass
 class TrainedRun:
     cfg: Config

@@ -24,7 +24,7 @@ from amprl.algo.ppo import policy_round
 from amprl.algo.ppo import ppo_batch as make_ppo_batch
 from amprl.algo.rollout import Rollout, collect_rollout, rollout_metrics
 from amprl.builder import (build_disc_optimizer, build_env, build_models, build_policy_optimizers, model_dims,
-                           set_learning_rates)
+                           restore_config_settings, task_reward_weight)
 from amprl.checkpoint import load_checkpoint, save_checkpoint, to_numpy_tree
 from amprl.config import Config, resume_changes
 from amprl.errors import AmprlError
@@ -32,11 +32,6 @@ from amprl.run_folder import (CHECKPOINT, CONFIG, RunLock, append_history, check
                               is_run_folder, reconcile_metrics, write_text_atomic)
 
 log = logging.getLogger("amprl")
-
-
-def task_reward_weight(cfg: Config, task) -> float:
-    """w_G: the config's, or the task's own default (0 for style, 0.5 for the goal tasks)."""
-    return task.task_reward_weight if cfg.amp.task_reward_weight is None else cfg.amp.task_reward_weight
 
 
 class Trainer:
@@ -54,7 +49,7 @@ class Trainer:
         self.rng = np.random.default_rng(cfg.train.seed + 1)
         self.gen = torch.Generator().manual_seed(cfg.train.seed + 2)  # action noise (an actor's stream)
         self.ppo_gen = torch.Generator().manual_seed(cfg.train.seed + 3)  # minibatch order (the learner's stream)
-        self.task_weight = task_reward_weight(cfg, self.env.task)
+        self.task_weight = task_reward_weight(cfg)
         self.monitor = OverpowerMonitor(cfg.amp.overpower_accuracy)
         self.iteration = 0
         self.samples = 0
@@ -146,17 +141,7 @@ class Trainer:
         self.iteration, self.samples, self.updates = int(c["iteration"]), int(c["samples"]), int(c["updates"])
         self.incarnation = int(c["incarnation"]) + 1
         self.monitor.streak = int(c["monitor_streak"])
-        self.apply_config()
-
-    def apply_config(self) -> None:
-        """After a checkpoint restore, the config wins over the two settings the state dicts carry:
-        the optimisers' learning rates and the fixed action log-std. (Everything else is read from
-        ``self.cfg`` each iteration, or was built from it.)"""
-        cfg = self.cfg
-        set_learning_rates(cfg, self.policy_opt, self.value_opt, self.disc_opt)
-        if not cfg.ppo.learn_std:
-            with torch.no_grad():
-                self.policy.log_std.fill_(cfg.ppo.log_std)
+        restore_config_settings(self.cfg, self.policy, self.policy_opt, self.value_opt, self.disc_opt)
 
     def save(self) -> Path:
         return save_checkpoint(self.state_dict(), self.run_dir / CHECKPOINT)

@@ -206,8 +206,6 @@ def ingest(a) -> dict:
 
 
 def latency(a) -> dict:
-    import torch
-
     from amprl.builder import build_models, build_motion_library, model_dims
     from amprl.config import Config
     from cluster.store import Store

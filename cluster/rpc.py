@@ -140,9 +140,8 @@ class _MetadataInterceptor(grpc.UnaryUnaryClientInterceptor, grpc.StreamStreamCl
     def __init__(self, token: str):
         self.md = ("authorization", f"Bearer {token}")
 
-    def _details(self, d):
-        md = list(d.metadata or []) + [self.md]
-        return d._replace(metadata=md) if hasattr(d, "_replace") else _Details(d, md)
+    def _details(self, d):  # grpc hands interceptors a namedtuple of the call details
+        return d._replace(metadata=list(d.metadata or []) + [self.md])
 
     def intercept_unary_unary(self, continuation, d, request):
         return continuation(self._details(d), request)
@@ -155,13 +154,6 @@ class _MetadataInterceptor(grpc.UnaryUnaryClientInterceptor, grpc.StreamStreamCl
 
     def intercept_stream_unary(self, continuation, d, it):
         return continuation(self._details(d), it)
-
-
-class _Details(grpc.ClientCallDetails):
-    def __init__(self, d, metadata):
-        self.method, self.timeout, self.credentials = d.method, d.timeout, d.credentials
-        self.wait_for_ready, self.compression = getattr(d, "wait_for_ready", None), getattr(d, "compression", None)
-        self.metadata = metadata
 
 
 def wait_healthy(ch: grpc.Channel, service: str = "", timeout: float = 60.0) -> None:

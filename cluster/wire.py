@@ -42,7 +42,7 @@ def tensor_from_proto(t: pb.Tensor, field: str, dtype: str, shape: tuple) -> np.
     n = int(np.prod(got, dtype=np.int64)) if got else 1
     if len(t.data) != n * dt.itemsize:
         raise WireError(f"{field}: {len(t.data)} bytes for shape {list(got)} of {dtype} (needs {n * dt.itemsize})")
-    if dtype == "bool" and any(b > 1 for b in set(t.data)):
+    if dtype == "bool" and len(t.data) and np.frombuffer(t.data, dtype=np.uint8).max() > 1:
         raise WireError(f"{field}: bool bytes must be 0 or 1")
     a = np.frombuffer(t.data, dtype=dt).reshape(got).astype(DTYPES[dtype])  # a writable, native-order copy
     if a.dtype.kind == "f" and not np.isfinite(a).all():

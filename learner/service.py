@@ -27,13 +27,12 @@ from amprl.algo.ppo import policy_round
 from amprl.algo.ppo import ppo_batch as make_ppo_batch
 from amprl.algo.rollout import rollout_metrics
 from amprl.builder import (build_models, build_motion_library, build_policy_optimizers, model_dims,
-                           set_learning_rates)
+                           restore_config_settings, task_reward_weight)
 from amprl.checkpoint import load_checkpoint, save_checkpoint
-from amprl.config import Config
+from amprl.config import Config, resume_changes
 from amprl.errors import AmprlError
 from amprl.run_folder import (CHECKPOINT, CONFIG, MetricsLogger, RunLock, append_history, check_new_run_folder,
                               clear_run_files, reconcile_metrics, write_text_atomic)
-from amprl.tasks import make_task
 from amprl.v1 import amprl_pb2 as pb
 from amprl.v1 import amprl_pb2_grpc as pb_grpc
 from cluster.rpc import Server, StatusService, channel
@@ -55,8 +54,7 @@ class Learner:
         self.policy, self.value, self.disc = (m.to(self.device) for m in build_models(cfg, self.dims, self.lib))
         self.policy_opt, self.value_opt = build_policy_optimizers(cfg, self.policy, self.value)
         self.gen = torch.Generator().manual_seed(cfg.train.seed + 3)  # minibatch order: the embedded trainer's ppo_gen
-        w_g = cfg.amp.task_reward_weight
-        self.task_weight = make_task(cfg.task).task_reward_weight if w_g is None else w_g
+        self.task_weight = task_reward_weight(cfg)
         self.monitor = OverpowerMonitor(cfg.amp.overpower_accuracy)
         self.iteration = self.samples = self.updates = self.incarnation = 0
         self.disc_version: tuple[int, int] | None = None
@@ -89,10 +87,7 @@ class Learner:
         self.iteration, self.samples, self.updates = int(c["iteration"]), int(c["samples"]), int(c["updates"])
         self.incarnation = int(c["incarnation"]) + 1
         self.monitor.streak = int(c["monitor_streak"])
-        set_learning_rates(self.cfg, self.policy_opt, self.value_opt)
-        if not self.cfg.ppo.learn_std:
-            with torch.no_grad():
-                self.policy.log_std.fill_(self.cfg.ppo.log_std)
+        restore_config_settings(self.cfg, self.policy, self.policy_opt, self.value_opt)
 
     def save(self) -> None:
         save_checkpoint(self.state_dict(), self.run_dir / CHECKPOINT)
@@ -154,12 +149,16 @@ class Learner:
 def open_learner(cfg: Config, run_dir: Path, store: Store, resume: bool, overwrite: bool, device: str) -> Learner:
     """A new run folder (refused if one is there, unless ``overwrite``) or the one to resume."""
     if resume and (run_dir / CHECKPOINT).exists():
+        state = load_checkpoint(run_dir / CHECKPOINT)
+        # the same rules as `amprl train --resume`: what may change is applied, the rest refused
+        changes = resume_changes(Config.model_validate(state["config"]), cfg)
         learner = Learner(cfg, run_dir, store, device)
-        learner.load_state_dict(load_checkpoint(run_dir / CHECKPOINT))
+        learner.load_state_dict(state)
         superseded = reconcile_metrics(run_dir, learner.iteration)
         write_text_atomic(run_dir / CONFIG, cfg.to_yaml())
         append_history(run_dir, "resume", samples=learner.samples, iteration=learner.iteration,
-                       incarnation=learner.incarnation, superseded_metrics_rows=superseded, changes={}, driver=DRIVER)
+                       incarnation=learner.incarnation, superseded_metrics_rows=superseded, driver=DRIVER,
+                       changes={k: {"old": o, "new": n} for k, (o, n) in changes.items()})
         return learner
     check_new_run_folder(run_dir, overwrite)
     learner = Learner(cfg, run_dir, store, device)

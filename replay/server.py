@@ -12,6 +12,7 @@ crash reports what its predecessor held (acked, never consumed) as lost.
 from __future__ import annotations
 
 import logging
+import os
 import signal
 import threading
 
@@ -184,7 +185,7 @@ def serve(cfg: Config, store: Store, port: int | None = None) -> None:
     server = Server(cfg.cluster, cfg.cluster.replay_port if port is None else port, max_workers=cfg.cluster.actors + 16)
     pb_grpc.add_ReplayServicer_to_server(service, server.grpc)
     server.start(["amprl.v1.Replay"])
-    store.register("replay", server.address, pid=__import__("os").getpid(), incarnation=service.incarnation)
+    store.register("replay", server.address, pid=os.getpid(), incarnation=service.incarnation)
     print(f"replay serving on {server.address} (run {store.run_id}, incarnation {service.incarnation})", flush=True)
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
