@@ -112,8 +112,56 @@ def _children(pid: int) -> list[tuple[int, str]]:
     return out
 
 
-def ingest(a) -> dict:
+def _feed(address: str, cluster_cfg, messages: list[list[bytes]], actor: str, seconds: float) -> None:
+    """One Insert stream (a process of its own): replay ``messages`` with this actor's id, for ``seconds``."""
+    from amprl.v1 import amprl_pb2 as pb
+    from amprl.v1 import amprl_pb2_grpc as pb_grpc
+    from cluster.rpc import channel
+
+    mine = []
+    for m in messages:
+        segs = [pb.Segment.FromString(b) for b in m]
+        for x in segs:
+            x.actor_id = actor
+        mine.append(segs)
+    deadline = time.monotonic() + seconds
+
+    def reqs():
+        seq = 0
+        while time.monotonic() < deadline:
+            for m in mine:
+                seq += 1
+                yield pb.InsertRequest(actor_id=actor, seq_no=seq, segments=m, flush=True)
+
+    try:
+        for _ in pb_grpc.ReplayStub(channel(cluster_cfg, address)).Insert(reqs()):
+            pass
+    except Exception:  # the replay stops first at the end of the bench
+        pass
+
+
+def _drain(address: str, cluster_cfg, batch: int, seconds: float) -> None:
+    """The learner's side (a process of its own): SamplePPO batches, parsed, as fast as they come."""
     import grpc
+
+    from amprl.v1 import amprl_pb2 as pb
+    from amprl.v1 import amprl_pb2_grpc as pb_grpc
+    from cluster.rpc import channel
+
+    stub = pb_grpc.ReplayStub(channel(cluster_cfg, address))
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        try:
+            stub.SamplePPO(pb.SamplePPORequest(min_transitions=batch, max_policy_lag=0), timeout=2)
+        except grpc.RpcError:
+            pass
+
+
+def ingest(a) -> dict:
+    """The replay as its own process (`amprl replay`, as deployed), fed by ``--streams`` Insert streams
+    in other processes and drained by a SamplePPO process; rates from the replay's own counters (Info)."""
+    import multiprocessing
+
     import torch
 
     from amprl.algo.rollout import collect_rollout
@@ -121,10 +169,10 @@ def ingest(a) -> dict:
     from amprl.config import Config
     from amprl.v1 import amprl_pb2 as pb
     from amprl.v1 import amprl_pb2_grpc as pb_grpc
-    from cluster.rpc import Server, channel
+    from cluster.rpc import channel
     from cluster.store import Store
-    from cluster.wire import rollout_segments, segment_to_proto, version_proto
-    from replay.server import ReplayService
+    from cluster.wire import rollout_segments, segment_to_proto
+    from actor.service import pack
 
     cfg = Config.load(overrides=["amp.updates_per_iteration=0", "cluster.queue_capacity_batches=8"])
     torch.set_num_threads(1)
@@ -134,74 +182,45 @@ def ingest(a) -> dict:
     collect_rollout(env, policy, obs, 8, torch.Generator().manual_seed(0), (0, 0))  # warm-up
     t0 = time.perf_counter()
     ro, _ = collect_rollout(env, policy, obs, cfg.train.steps_per_iteration, torch.Generator().manual_seed(0), (0, 0))
-    actor_rate = ro.num_samples / (time.perf_counter() - t0)
-    segs = [segment_to_proto(s) for s in rollout_segments(ro, "bench")]
-    from actor.service import pack
-
-    msgs = pack(segs, cfg.cluster.message_bytes)
+    actor_rate = ro.num_samples / (time.perf_counter() - t0)  # measured alone, before the replay starts
+    msgs = pack([segment_to_proto(s) for s in rollout_segments(ro, "bench")], cfg.cluster.message_bytes)
+    wire = [[m.SerializeToString() for m in msg] for msg in msgs]
     store = Store(a.redis_url, f"bench-{uuid.uuid4().hex[:8]}")
-    service = ReplayService(cfg, store)
-    server = Server(cfg.cluster, 0, max_workers=a.streams + 8)
-    pb_grpc.add_ReplayServicer_to_server(service, server.grpc)
-    server.start(["amprl.v1.Replay"])
-    stop = threading.Event()
-    consumed = [0]
-    batch = cfg.train.steps_per_iteration * cfg.env.num_envs
-
-    def drain():
-        stub = pb_grpc.ReplayStub(channel(cfg.cluster, server.address))
-        while not stop.is_set():
-            try:
-                r = stub.SamplePPO(pb.SamplePPORequest(min_transitions=batch, learner_version=version_proto((0, 0)),
-                                                       max_policy_lag=0), timeout=2)
-                consumed[0] += sum(len(s.log_probs.data) // 4 for s in r.segments)
-            except grpc.RpcError:
-                pass
-
-    def feed(k):
-        stub = pb_grpc.ReplayStub(channel(cfg.cluster, server.address))
-        seq = 0
-        mine = []
-        for m in msgs:  # this stream's own actor id on every segment
-            copies = []
-            for s in m:
-                c = pb.Segment()
-                c.CopyFrom(s)
-                c.actor_id = f"bench-{k}"
-                copies.append(c)
-            mine.append(copies)
-
-        def reqs():
-            nonlocal seq
-            while not stop.is_set():
-                for m in mine:
-                    seq += 1
-                    yield pb.InsertRequest(actor_id=f"bench-{k}", seq_no=seq, segments=m, flush=True)
-
-        try:
-            for _ in stub.Insert(reqs()):
-                pass
-        except grpc.RpcError:
-            pass
-
-    threads = [threading.Thread(target=drain, daemon=True)] + [threading.Thread(target=feed, args=(k,), daemon=True)
-                                                               for k in range(a.streams)]
-    for t in threads:
-        t.start()
-    time.sleep(1.0)
-    c0, t0 = consumed[0], time.perf_counter()
-    i0 = service.tables.c["inserted_transitions_total"]
-    time.sleep(a.seconds)
-    dt = time.perf_counter() - t0
-    ins = (service.tables.c["inserted_transitions_total"] - i0) / dt
-    con = (consumed[0] - c0) / dt
-    stop.set()
-    service.tables.close()
-    server.stop(0)
-    store.clear_run()
-    msg_bytes = float(np.mean([sum(s.ByteSize() for s in m) for m in msgs]))
+    store.put_config(cfg, str(Path(a.out) / "ingest"))
+    replay = subprocess.Popen([*CLI, "replay", "--redis-url", a.redis_url, "--run-id", store.run_id, "--port", "0"],
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        for _ in range(300):
+            address = store.roles().get("replay", {}).get("address")
+            if address:
+                break
+            time.sleep(0.1)
+        else:
+            raise RuntimeError("the replay did not register within 30 s")
+        info = pb_grpc.ReplayStub(channel(cfg.cluster, address)).Info
+        span = a.seconds + 3.0
+        mp = multiprocessing.get_context("spawn")
+        procs = [mp.Process(target=_drain, args=(address, cfg.cluster, cfg.train.steps_per_iteration * cfg.env.num_envs, span))]
+        procs += [mp.Process(target=_feed, args=(address, cfg.cluster, wire, f"bench-{k}", span)) for k in range(a.streams)]
+        for p in procs:
+            p.start()
+        time.sleep(2.0)  # streams connected, queue in steady state
+        r0, t0, cpu0 = info(pb.InfoRequest(), timeout=5), time.perf_counter(), cpu_seconds(replay.pid)
+        time.sleep(a.seconds)
+        r1, dt, cpu1 = info(pb.InfoRequest(), timeout=5), time.perf_counter() - t0, cpu_seconds(replay.pid)
+        for p in procs:
+            p.join(timeout=30)
+    finally:
+        replay.send_signal(signal.SIGTERM)
+        replay.wait(timeout=30)
+        store.clear_run()
+    ins = (r1.inserted_transitions_total - r0.inserted_transitions_total) / dt
+    con = (r1.consumed_transitions_total - r0.consumed_transitions_total) / dt
+    msg_bytes = float(np.mean([sum(len(b) for b in m) for m in wire]))
     return {"streams": a.streams, "message_bytes": round(msg_bytes), "segments_per_message": len(msgs[0]),
             "inserted_transitions_per_s": round(ins), "consumed_transitions_per_s": round(con),
+            "replay_cpu_seconds_per_second": round((cpu1 - cpu0) / dt, 2),
+            "replay_cpu_us_per_transition": round(1e6 * (cpu1 - cpu0) / max(ins * dt, 1), 1),
             "one_actor_transitions_per_s": round(actor_rate), "ingest_vs_one_actor": round(ins / actor_rate, 1)}
 
 
@@ -248,26 +267,37 @@ def latency(a) -> dict:
 
 
 def learning(a) -> dict:
+    """Per seed: `amprl train`, then `cluster up`, each evaluated; partial results are written to
+    ``OUT/learning.json`` after every run, so a stopped benchmark keeps what it measured."""
     fixtures = Path(os.environ.get("AMPRL_FIXTURES", REPO.parent / "shared" / "fixtures"))
     clip = fixtures / "deepmimic" / "motions" / "humanoid3d_walk.txt"
     tmp = Path(a.out)
-    sets = ["--set", f'motion.clips=["{clip}"]', *[x for s in a.set for x in ("--set", s)]]
-    out = {"samples": a.samples, "clip": clip.name}
-    t0 = time.time()
-    subprocess.run([*CLI, "train", "--out", str(tmp / "embedded"), "--overwrite", "--max-samples", str(a.samples), *sets],
-                   check=True, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    out["embedded_minutes"] = round((time.time() - t0) / 60, 1)
-    t0 = time.time()
-    subprocess.run([*CLI, "cluster", "up", "--actors", str(a.actors[0]), "--out", str(tmp / "cluster"), "--overwrite",
-                    "--max-samples", str(a.samples), *sets, *ANY_PORT], check=True, stdout=subprocess.DEVNULL,
-                   stderr=subprocess.DEVNULL)
-    out["cluster_minutes"] = round((time.time() - t0) / 60, 1)
+    tmp.mkdir(parents=True, exist_ok=True)
+    out = {"samples": a.samples, "clip": clip.name, "actors": a.actors[0], "seeds": a.seeds, "runs": {}}
+    for seed in a.seeds:
+        sets = ["--set", f'motion.clips=["{clip}"]', "--set", f"train.seed={seed}", *[x for s in a.set for x in ("--set", s)]]
+        for name in ("embedded", "cluster"):
+            run = tmp / f"{name}-seed{seed}"
+            t0 = time.time()
+            cmd = ([*CLI, "train", "--out", str(run)] if name == "embedded" else
+                   [*CLI, "cluster", "up", "--actors", str(a.actors[0]), "--out", str(run), *ANY_PORT])
+            subprocess.run([*cmd, "--overwrite", "--max-samples", str(a.samples), *sets], check=True,
+                           stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+            minutes = round((time.time() - t0) / 60, 1)
+            r = subprocess.run([*CLI, "eval", str(run), "--json", "--episodes", str(a.episodes)], check=True,
+                               capture_output=True, text=True)
+            res = json.loads(r.stdout)
+            last = rows(run)[-10:]
+            res["train_style_reward_last10"] = round(float(np.mean([m["style_reward"] for m in last])), 3)
+            res["minutes"] = minutes
+            if name == "cluster":
+                res["disc_version_behind_iteration"] = [m["iteration"] - 1 - m["disc_version"][1] for m in rows(run)]
+            out["runs"][f"{name}-seed{seed}"] = res
+            (tmp / "learning.json").write_text(json.dumps(out, indent=1))
     for name in ("embedded", "cluster"):
-        r = subprocess.run([*CLI, "eval", str(tmp / name), "--json", "--episodes", "16"], check=True, capture_output=True,
-                           text=True)
-        out[name] = json.loads(r.stdout)
-        last = rows(tmp / name)[-10:]
-        out[name]["train_style_reward_last10"] = round(float(np.mean([m["style_reward"] for m in last])), 3)
+        got = [v for k, v in out["runs"].items() if k.startswith(name)]
+        out[f"{name}_mean"] = {k: round(float(np.mean([g[k] for g in got])), 4) for k in got[0]
+                               if isinstance(got[0][k], (int, float)) and not isinstance(got[0][k], bool)}
     return out
 
 
@@ -281,6 +311,8 @@ def main() -> int:
     ap.add_argument("--seconds", type=float, default=10.0, help="ingest: measuring time")
     ap.add_argument("--streams", type=int, default=4, help="ingest: concurrent Insert streams")
     ap.add_argument("--n", type=int, default=200, help="latency: publishes")
+    ap.add_argument("--seeds", type=int, nargs="+", default=[1234], help="learning: one embedded + one cluster run per seed")
+    ap.add_argument("--episodes", type=int, default=16, help="learning: amprl eval episodes per run")
     ap.add_argument("--redis-url", default=os.environ.get("AMPRL_TEST_REDIS_URL", "redis://127.0.0.1:6379/0"))
     a = ap.parse_args()
     res = {"throughput": throughput, "ingest": ingest, "latency": latency, "learning": learning}[a.what](a)

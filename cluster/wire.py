@@ -1,7 +1,7 @@
 """numpy ↔ protobuf: ``Tensor`` (raw little-endian bytes) and ``Segment``, validated on the way in.
 
-Everything read from the network goes through :func:`tensor_from_proto` or :func:`segment_from_proto`,
-which check dtype, shape (against the run's dimensions), byte length and finiteness and raise
+Everything read from the network goes through :func:`tensor_view` (or its copying
+:func:`tensor_from_proto`) or :func:`segment_from_proto`, which check dtype, shape (against the run's dimensions), byte length and finiteness and raise
 :class:`WireError` with the reason; nothing is unpickled.
 """
 
@@ -31,23 +31,32 @@ def tensor_to_proto(a: np.ndarray) -> pb.Tensor:
     return pb.Tensor(dtype=name, shape=list(a.shape), data=np.ascontiguousarray(a).astype(a.dtype.newbyteorder("<")).tobytes())
 
 
-def tensor_from_proto(t: pb.Tensor, field: str, dtype: str, shape: tuple) -> np.ndarray:
-    """``shape`` may hold ``None`` for a free dimension (it must still be >= 0 and bounded by the bytes)."""
+def tensor_view(t: pb.Tensor, field: str, dtype: str, shape: tuple) -> np.ndarray:
+    """The validated contents of ``t`` as a read-only view of its bytes (no copy).
+    ``shape`` may hold ``None`` for a free dimension (it must still be >= 0 and bounded by the bytes)."""
     if t.dtype != dtype:
         raise WireError(f"{field}: dtype '{t.dtype}', expected '{dtype}'")
     got = tuple(t.shape)
     if len(got) != len(shape) or any(g < 0 or (s is not None and g != s) for g, s in zip(got, shape)):
         raise WireError(f"{field}: shape {list(got)}, expected {[('*' if s is None else s) for s in shape]}")
-    dt = np.dtype(DTYPES[dtype]).newbyteorder("<") if dtype != "bool" else np.dtype(np.bool_)
+    dt = np.dtype(DTYPES[dtype]).newbyteorder("<") if dtype != "bool" else np.dtype(np.uint8)
     n = int(np.prod(got, dtype=np.int64)) if got else 1
-    if len(t.data) != n * dt.itemsize:
-        raise WireError(f"{field}: {len(t.data)} bytes for shape {list(got)} of {dtype} (needs {n * dt.itemsize})")
-    if dtype == "bool" and len(t.data) and np.frombuffer(t.data, dtype=np.uint8).max() > 1:
-        raise WireError(f"{field}: bool bytes must be 0 or 1")
-    a = np.frombuffer(t.data, dtype=dt).reshape(got).astype(DTYPES[dtype])  # a writable, native-order copy
+    data = t.data
+    if len(data) != n * dt.itemsize:
+        raise WireError(f"{field}: {len(data)} bytes for shape {list(got)} of {dtype} (needs {n * dt.itemsize})")
+    a = np.frombuffer(data, dtype=dt).reshape(got)
+    if dtype == "bool":
+        if a.size and a.max() > 1:
+            raise WireError(f"{field}: bool bytes must be 0 or 1")
+        return a.view(np.bool_)
     if a.dtype.kind == "f" and not np.isfinite(a).all():
         raise WireError(f"{field}: non-finite values")
     return a
+
+
+def tensor_from_proto(t: pb.Tensor, field: str, dtype: str, shape: tuple) -> np.ndarray:
+    """Like :func:`tensor_view`, as a writable native-order copy."""
+    return tensor_view(t, field, dtype, shape).astype(DTYPES[dtype])
 
 
 def version_tuple(v: pb.PolicyVersion) -> tuple[int, int]:
@@ -60,7 +69,8 @@ def version_proto(v: tuple[int, int]) -> pb.PolicyVersion:
 
 @dataclass
 class SegmentData:
-    """One env's T steps, as numpy (``[T, ...]``), with the version and origin."""
+    """One env's T steps, as numpy (``[T, ...]``), with the version and origin (read-only views of a
+    message's bytes when decoded with ``copy=False``)."""
 
     obs: np.ndarray
     next_obs: np.ndarray
@@ -112,23 +122,26 @@ def segment_to_proto(s: SegmentData) -> pb.Segment:
                       episodes=eps)
 
 
-def segment_from_proto(m: pb.Segment, dims: ModelDims, steps: int, max_env_index: int = 1 << 20) -> SegmentData:
-    """Validate a received segment against the run's dimensions and segment length ``steps``."""
+def segment_from_proto(m: pb.Segment, dims: ModelDims, steps: int, max_env_index: int = 1 << 20,
+                       copy: bool = True) -> SegmentData:
+    """Validate a received segment against the run's dimensions and segment length ``steps``.
+    With ``copy=False`` the arrays are read-only views of the message's bytes (nothing is copied)."""
     T = steps
+    get = tensor_from_proto if copy else tensor_view
     arrays = {
-        "obs": tensor_from_proto(m.obs, "obs", "float32", (T, dims.obs_dim)),
-        "next_obs": tensor_from_proto(m.next_obs, "next_obs", "float32", (T, dims.obs_dim)),
-        "actions": tensor_from_proto(m.actions, "actions", "float32", (T, dims.action_dim)),
-        "log_probs": tensor_from_proto(m.log_probs, "log_probs", "float32", (T,)),
-        "task_rewards": tensor_from_proto(m.task_rewards, "task_rewards", "float32", (T,)),
-        "amp_obs": tensor_from_proto(m.amp_obs, "amp_obs", "float32", (T, dims.amp_obs_dim)),
-        "terminated": tensor_from_proto(m.terminated, "terminated", "bool", (T,)),
-        "truncated": tensor_from_proto(m.truncated, "truncated", "bool", (T,)),
+        "obs": get(m.obs, "obs", "float32", (T, dims.obs_dim)),
+        "next_obs": get(m.next_obs, "next_obs", "float32", (T, dims.obs_dim)),
+        "actions": get(m.actions, "actions", "float32", (T, dims.action_dim)),
+        "log_probs": get(m.log_probs, "log_probs", "float32", (T,)),
+        "task_rewards": get(m.task_rewards, "task_rewards", "float32", (T,)),
+        "amp_obs": get(m.amp_obs, "amp_obs", "float32", (T, dims.amp_obs_dim)),
+        "terminated": get(m.terminated, "terminated", "bool", (T,)),
+        "truncated": get(m.truncated, "truncated", "bool", (T,)),
     }
     if np.any(arrays["terminated"] & arrays["truncated"]):
         raise WireError("a step is both terminated and truncated")
     n_ended = int(np.sum(arrays["terminated"] | arrays["truncated"]))
-    eps = {k: tensor_from_proto(getattr(m.episodes, k), f"episodes.{k}", _EP_DTYPES[k], (n_ended,)) for k in EPISODE_KEYS}
+    eps = {k: get(getattr(m.episodes, k), f"episodes.{k}", _EP_DTYPES[k], (n_ended,)) for k in EPISODE_KEYS}
     if len(eps["length"]) and (eps["length"].min() < 1):
         raise WireError("episodes.length: lengths must be >= 1")
     if not m.actor_id or len(m.actor_id) > 200:
@@ -139,6 +152,27 @@ def segment_from_proto(m: pb.Segment, dims: ModelDims, steps: int, max_env_index
     if v[0] < 0 or v[1] < 0:
         raise WireError(f"policy_version: {v} must be non-negative")
     return SegmentData(**arrays, policy_version=v, actor_id=m.actor_id, env_index=int(m.env_index), episodes=eps)
+
+
+def _varint(n: int) -> bytes:
+    out = bytearray()
+    while True:
+        b, n = n & 0x7F, n >> 7
+        out.append(b | (0x80 if n else 0))
+        if not n:
+            return bytes(out)
+
+
+def sample_ppo_response_bytes(segments: list[bytes], stale_dropped: int) -> bytes:
+    """The wire encoding of ``SamplePPOResponse(segments, stale_dropped)`` built from segments that are
+    already encoded (as the replay received them): field 1 is length-delimited, so a repeated message
+    field is the concatenation of ``tag · length · bytes``. Nothing is decoded or re-encoded."""
+    parts = []
+    for b in segments:
+        parts += [b"\x0a", _varint(len(b)), b]
+    if stale_dropped:
+        parts += [b"\x10", _varint(stale_dropped)]
+    return b"".join(parts)
 
 
 def segments_to_rollout(segs: list[SegmentData]) -> Rollout:

@@ -120,7 +120,7 @@ class Learner:
 
     def iteration_from(self, segments: list[pb.Segment], stale_dropped: int, t_wait: float) -> dict:
         t0 = time.perf_counter()
-        segs = [segment_from_proto(s, self.dims, self.cfg.train.steps_per_iteration) for s in segments]
+        segs = [segment_from_proto(s, self.dims, self.cfg.train.steps_per_iteration, copy=False) for s in segments]
         rollout = segments_to_rollout(segs).to(self.device)
         lags = [self.updates - s.policy_version[1] for s in segs]
         self.refresh_disc()

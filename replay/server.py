@@ -17,6 +17,7 @@ import signal
 import threading
 
 import grpc
+import numpy as np
 import redis
 
 from amprl.builder import model_dims
@@ -26,8 +27,9 @@ from amprl.v1 import amprl_pb2 as pb
 from amprl.v1 import amprl_pb2_grpc as pb_grpc
 from cluster.rpc import Server
 from cluster.store import Store
-from cluster.wire import WireError, segment_from_proto, segment_to_proto, tensor_to_proto, version_proto, version_tuple
-from replay.tables import ReplayTables
+from cluster.wire import (WireError, sample_ppo_response_bytes, segment_from_proto, tensor_to_proto, version_proto,
+                          version_tuple)
+from replay.tables import QueuedSegment, ReplayTables
 
 log = logging.getLogger("amprl")
 COUNTER_FIELDS = ("inserted_segments_total", "inserted_transitions_total", "consumed_segments_total",
@@ -107,18 +109,22 @@ class ReplayService(pb_grpc.ReplayServicer):
                     self.tables.count("duplicate_messages_total")
                     self._persist(duplicate_messages_total=1)
                 else:
-                    try:
-                        segs = [segment_from_proto(s, self.dims, self.steps) for s in req.segments]
+                    try:  # validated in place (views of the message's bytes); kept as received
+                        views = [segment_from_proto(s, self.dims, self.steps, copy=False) for s in req.segments]
                     except WireError as e:
                         self._invalid(context, req.seq_no, str(e))
-                    if not segs:
+                    if not views:
                         self._invalid(context, req.seq_no, "a message needs at least one segment")
-                    if any(s.actor_id != actor for s in segs):
+                    if any(v.actor_id != actor for v in views):
                         self._invalid(context, req.seq_no, "segment actor_id differs from the message's")
-                    if not self.tables.insert(segs, (actor, req.seq_no)):
+                    segs = [QueuedSegment(m.SerializeToString(), v.steps, v.policy_version, v.actor_id, v.env_index)
+                            for m, v in zip(req.segments, views)]
+                    amp_obs = np.concatenate([v.amp_obs for v in views])
+                    del views
+                    if not self.tables.insert(segs, amp_obs, req.seq_no):
                         context.abort(grpc.StatusCode.UNAVAILABLE, "replay is shutting down")
                     self.last_seq[actor] = req.seq_no
-                    self._persist(last_seq=(actor, req.seq_no), inserted_transitions_total=sum(s.steps for s in segs),
+                    self._persist(last_seq=(actor, req.seq_no), inserted_transitions_total=len(amp_obs),
                                   inserted_segments_total=len(segs))
                 pending += 1
                 if req.flush or pending >= window:
@@ -154,7 +160,7 @@ class ReplayService(pb_grpc.ReplayServicer):
             taken = dict(self.tables.taken_seq)
         self._persist(consumed_seq=taken, consumed_transitions_total=sum(s.steps for s in segs),
                       consumed_segments_total=len(segs), stale_dropped_transitions_total=stale_tr)
-        return pb.SamplePPOResponse(segments=[segment_to_proto(s) for s in segs], stale_dropped=dropped)
+        return sample_ppo_response_bytes([s.data for s in segs], dropped)  # see add_to_server
 
     def SampleAMP(self, request, context):
         if not 1 <= request.num_samples <= 1_000_000:
@@ -179,11 +185,31 @@ class ReplayService(pb_grpc.ReplayServicer):
             incarnation=self.incarnation)
 
 
+def add_to_server(service: ReplayService, server: grpc.Server) -> None:
+    """Register the Replay service. As the generated ``add_ReplayServicer_to_server``, except that
+    SamplePPO returns its response already encoded (the segments' bytes as they were received,
+    :func:`cluster.wire.sample_ppo_response_bytes`), so its serializer passes bytes through."""
+    handlers = {
+        "Insert": grpc.stream_stream_rpc_method_handler(service.Insert, request_deserializer=pb.InsertRequest.FromString,
+                                                        response_serializer=pb.InsertResponse.SerializeToString),
+        "SamplePPO": grpc.unary_unary_rpc_method_handler(service.SamplePPO,
+                                                         request_deserializer=pb.SamplePPORequest.FromString,
+                                                         response_serializer=bytes),
+        "SampleAMP": grpc.unary_unary_rpc_method_handler(service.SampleAMP,
+                                                         request_deserializer=pb.SampleAMPRequest.FromString,
+                                                         response_serializer=pb.SampleAMPResponse.SerializeToString),
+        "Info": grpc.unary_unary_rpc_method_handler(service.Info, request_deserializer=pb.InfoRequest.FromString,
+                                                    response_serializer=pb.InfoResponse.SerializeToString),
+    }
+    server.add_generic_rpc_handlers((grpc.method_handlers_generic_handler("amprl.v1.Replay", handlers),))
+    server.add_registered_method_handlers("amprl.v1.Replay", handlers)
+
+
 def serve(cfg: Config, store: Store, port: int | None = None) -> None:
     """Run the replay until SIGTERM / SIGINT."""
     service = ReplayService(cfg, store)
     server = Server(cfg.cluster, cfg.cluster.replay_port if port is None else port, max_workers=cfg.cluster.actors + 16)
-    pb_grpc.add_ReplayServicer_to_server(service, server.grpc)
+    add_to_server(service, server.grpc)
     server.start(["amprl.v1.Replay"])
     store.register("replay", server.address, pid=os.getpid(), incarnation=service.incarnation)
     print(f"replay serving on {server.address} (run {store.run_id}, incarnation {service.incarnation})", flush=True)

@@ -18,12 +18,12 @@ from __future__ import annotations
 import collections
 import threading
 import time
+from dataclasses import dataclass
 
 import numpy as np
 import torch
 
 from amprl.algo.amp import PolicyFeatureReplay
-from cluster.wire import SegmentData
 
 
 def policy_lag(seg: tuple[int, int], learner: tuple[int, int]) -> int | None:
@@ -34,11 +34,24 @@ def policy_lag(seg: tuple[int, int], learner: tuple[int, int]) -> int | None:
     return learner[1] - seg[1]
 
 
+@dataclass
+class QueuedSegment:
+    """What the PPO queue holds per segment: its wire encoding as received and validated (handed out
+    as it is, never decoded or re-encoded here) and what the queue orders, bounds and counts it by."""
+
+    data: bytes
+    steps: int
+    policy_version: tuple[int, int]
+    actor_id: str
+    env_index: int
+    seq_no: int = 0
+
+
 class ReplayTables:
     def __init__(self, capacity_transitions: int, amp_dim: int, amp_capacity: int, amp_keep_prob: float,
                  samples_per_insert: float, round_size: int, rounds_behind: int, seed: int = 0):
         self.capacity = capacity_transitions
-        self.queue: collections.deque[SegmentData] = collections.deque()
+        self.queue: collections.deque[QueuedSegment] = collections.deque()
         self.queue_transitions = 0
         self.amp = PolicyFeatureReplay(amp_capacity, amp_dim, amp_keep_prob)
         self.rng = np.random.default_rng(seed)
@@ -64,8 +77,9 @@ class ReplayTables:
         return room and (behind or self.spi == 0)
 
     # ------------------------------------------------------------------------------ insert
-    def insert(self, segs: list[SegmentData], seq_key: tuple[str, int], timeout: float | None = None) -> bool:
-        """Store one message's segments (blocking while full). False if closed or timed out."""
+    def insert(self, segs: list[QueuedSegment], amp_obs: np.ndarray, seq_no: int, timeout: float | None = None) -> bool:
+        """Store one message's segments and their ``[n, amp_obs_dim]`` policy features (blocking while
+        full). False if closed or timed out."""
         n = sum(s.steps for s in segs)
         t0 = time.monotonic()
         with self.cond:
@@ -78,9 +92,9 @@ class ReplayTables:
             if self.closed:
                 return False
             for s in segs:
-                s.seq_key = seq_key  # type: ignore[attr-defined]
+                s.seq_no = seq_no
                 self.queue.append(s)
-                self.amp.insert(torch.from_numpy(s.amp_obs), self.rng)
+            self.amp.insert(torch.from_numpy(np.ascontiguousarray(amp_obs, dtype=np.float32)), self.rng)
             self.queue_transitions += n
             self.c["inserted_segments_total"] += len(segs)
             self.c["inserted_transitions_total"] += n
@@ -95,7 +109,7 @@ class ReplayTables:
         for s in self.queue:
             lag = policy_lag(s.policy_version, learner)
             if lag is None or lag > max_lag:
-                self.taken_seq[s.actor_id] = max(self.taken_seq.get(s.actor_id, 0), s.seq_key[1])  # type: ignore[attr-defined]
+                self.taken_seq[s.actor_id] = max(self.taken_seq.get(s.actor_id, 0), s.seq_no)
                 dropped += 1
                 self.queue_transitions -= s.steps
                 self.c["stale_dropped_transitions_total"] += s.steps
@@ -106,7 +120,7 @@ class ReplayTables:
         return dropped
 
     def sample_ppo(self, min_transitions: int, learner: tuple[int, int], max_lag: int,
-                   timeout: float) -> tuple[list[SegmentData], int] | None:
+                   timeout: float) -> tuple[list[QueuedSegment], int] | None:
         """FIFO segments totalling >= ``min_transitions``, each handed out once; None on timeout."""
         t0 = time.monotonic()
         dropped = 0
@@ -129,7 +143,7 @@ class ReplayTables:
                 s = self.queue.popleft()
                 self.queue_transitions -= s.steps
                 got += s.steps
-                key = (s.seq_key[1], s.env_index)  # type: ignore[attr-defined]
+                key = (s.seq_no, s.env_index)
                 last = self.last_consumed.get(s.actor_id)
                 if last is not None and key <= last:
                     self.c["double_consumed_total"] += 1

@@ -6,7 +6,6 @@ from __future__ import annotations
 import subprocess
 import sys
 import uuid
-from pathlib import Path
 
 import grpc
 import numpy as np
@@ -22,7 +21,7 @@ from amprl.v1 import amprl_pb2_grpc as pb_grpc
 from cluster.rpc import Server, channel
 from cluster.store import Store
 from cluster.wire import rollout_segments, segment_to_proto
-from replay.server import ReplayService
+from replay.server import ReplayService, add_to_server
 from tests.conftest import REPO
 from tests.integration.cluster_procs import REDIS_URL, TINY
 
@@ -40,7 +39,7 @@ class LiveReplay:
         self.store = Store(REDIS_URL, f"test-{uuid.uuid4().hex[:10]}")
         self.service = ReplayService(cfg, self.store)
         self.server = Server(cfg.cluster, 0)
-        pb_grpc.add_ReplayServicer_to_server(self.service, self.server.grpc)
+        add_to_server(self.service, self.server.grpc)
         self.server.start(["amprl.v1.Replay"])
         self.address = self.server.address
         self.dims = self.service.dims

@@ -8,8 +8,10 @@ import numpy as np
 import pytest
 
 from amprl.builder import ModelDims
-from cluster.wire import SegmentData, WireError, segment_from_proto, segment_to_proto, tensor_from_proto, tensor_to_proto
-from replay.tables import ReplayTables, policy_lag
+from amprl.v1 import amprl_pb2 as pb
+from cluster.wire import (SegmentData, WireError, sample_ppo_response_bytes, segment_from_proto, segment_to_proto,
+                          tensor_from_proto, tensor_to_proto, tensor_view)
+from replay.tables import QueuedSegment, ReplayTables, policy_lag
 
 DIMS = ModelDims(obs_dim=3, action_dim=2, amp_obs_dim=4)
 T = 4
@@ -21,6 +23,13 @@ def seg(actor="a", version=(0, 0), env_index=0, fill=0.0) -> SegmentData:
                        terminated=np.zeros(T, bool), truncated=np.zeros(T, bool), policy_version=version,
                        actor_id=actor, env_index=env_index,
                        episodes={k: np.zeros(0) for k in ("length", "task_return", "normalized_task_return", "terminated")})
+
+
+def put(t: ReplayTables, segs: list[SegmentData], seq_no: int, timeout=None) -> bool:
+    """Insert as the replay service does: each segment's wire bytes, the message's AMP features."""
+    queued = [QueuedSegment(segment_to_proto(s).SerializeToString(), s.steps, s.policy_version, s.actor_id, s.env_index)
+              for s in segs]
+    return t.insert(queued, np.concatenate([s.amp_obs for s in segs]), seq_no, timeout=timeout)
 
 
 def tables(capacity=16, spi=0.0, round_size=8, behind=2) -> ReplayTables:
@@ -37,7 +46,7 @@ def test_policy_lag_counts_updates_and_flags_lost_or_future_policies():
 def test_queue_hands_out_segments_in_order_and_each_once():
     t = tables(capacity=100)
     for i in range(6):
-        assert t.insert([seg(env_index=i)], ("a", i + 1))
+        assert put(t, [seg(env_index=i)], i + 1)
     a, _ = t.sample_ppo(8, (0, 0), 0, timeout=1)
     b, _ = t.sample_ppo(8, (0, 0), 0, timeout=1)
     assert [s.env_index for s in a + b] == [0, 1, 2, 3]
@@ -46,10 +55,10 @@ def test_queue_hands_out_segments_in_order_and_each_once():
 
 def test_insert_blocks_while_full_until_the_learner_consumes():
     t = tables(capacity=8)
-    t.insert([seg(), seg(env_index=1)], ("a", 1))  # full
-    assert not t.insert([seg(env_index=2)], ("a", 2), timeout=0.3)  # blocked
+    put(t, [seg(), seg(env_index=1)], 1)  # full
+    assert not put(t, [seg(env_index=2)], 2, timeout=0.3)  # blocked
     done = threading.Event()
-    threading.Thread(target=lambda: (t.insert([seg(env_index=2)], ("a", 2)), done.set()), daemon=True).start()
+    threading.Thread(target=lambda: (put(t, [seg(env_index=2)], 2), done.set()), daemon=True).start()
     time.sleep(0.2)
     assert not done.is_set()
     t.sample_ppo(4, (0, 0), 0, timeout=1)
@@ -58,7 +67,7 @@ def test_insert_blocks_while_full_until_the_learner_consumes():
 
 def test_segments_older_than_max_policy_lag_are_dropped_and_counted():
     t = tables(capacity=100)
-    t.insert([seg(version=(0, 0)), seg(version=(0, 1), env_index=1), seg(version=(0, 3), env_index=2)], ("a", 1))
+    put(t, [seg(version=(0, 0)), seg(version=(0, 1), env_index=1), seg(version=(0, 3), env_index=2)], 1)
     got, dropped = t.sample_ppo(4, (0, 3), max_lag=1, timeout=1)
     assert dropped == 2 and [s.policy_version for s in got] == [(0, 3)]
     assert t.c["stale_dropped_segments_total"] == 2 and t.c["stale_dropped_transitions_total"] == 8
@@ -68,14 +77,14 @@ def test_segments_older_than_max_policy_lag_are_dropped_and_counted():
 def test_rate_limiter_keeps_the_discriminator_at_the_embedded_ratio():
     t = tables(capacity=1000, spi=2.0, round_size=8, behind=1)  # 2 D samples per inserted transition
     assert t.sample_amp(8, timeout=0.2) is None  # nothing inserted: D may not run ahead
-    t.insert([seg()], ("a", 1))  # 4 transitions → 8 samples allowed
+    put(t, [seg()], 1)  # 4 transitions → 8 samples allowed
     assert t.sample_amp(8, timeout=1).shape == (8, 4)
     assert t.sample_amp(8, timeout=0.2) is None  # ahead again
-    t.insert([seg(env_index=1)], ("a", 2))  # allowance 16, used 8: D is one round behind (= the limit) …
-    assert t.insert([seg(env_index=2)], ("a", 3), timeout=0.3)  # … so this insert still goes in …
-    assert not t.insert([seg(env_index=3)], ("a", 4), timeout=0.3)  # … and then D is 2 rounds behind: wait
+    put(t, [seg(env_index=1)], 2)  # allowance 16, used 8: D is one round behind (= the limit) …
+    assert put(t, [seg(env_index=2)], 3, timeout=0.3)  # … so this insert still goes in …
+    assert not put(t, [seg(env_index=3)], 4, timeout=0.3)  # … and then D is 2 rounds behind: wait
     t.sample_amp(8, timeout=1)
-    assert t.insert([seg(env_index=3)], ("a", 4), timeout=1)
+    assert put(t, [seg(env_index=3)], 4, timeout=1)
 
 
 def test_tensor_codec_round_trips_and_rejects_what_it_cannot_be():
@@ -110,3 +119,33 @@ def test_segment_codec_round_trips_and_checks_the_run_dimensions():
         segment_from_proto(segment_to_proto(s), ModelDims(5, 2, 4), T)
     with pytest.raises(WireError, match="shape"):
         segment_from_proto(segment_to_proto(s), DIMS, T + 1)  # segments have the run's length
+
+
+def test_queued_segments_go_out_as_the_bytes_that_came_in():
+    """SamplePPO's response is built from the stored encodings: it must parse to the same response a
+    re-encoding would give (tag, length prefix, and the stale count, including 0 and multi-byte varints)."""
+    segs = [seg(actor="act", version=(0, k), env_index=k, fill=0.25 * k) for k in range(3)]
+    protos = [segment_to_proto(s) for s in segs]
+    for dropped in (0, 1, 300, 1 << 40):
+        wire = sample_ppo_response_bytes([m.SerializeToString() for m in protos], dropped)
+        assert pb.SamplePPOResponse.FromString(wire) == pb.SamplePPOResponse(segments=protos, stale_dropped=dropped)
+    big = seg(fill=1.0)
+    big.obs = np.ones((T, 3), np.float32)
+    m = segment_to_proto(big)
+    m.actor_id = "x" * 200  # a length prefix over 127 bytes takes two varint bytes
+    assert pb.SamplePPOResponse.FromString(sample_ppo_response_bytes([m.SerializeToString()] * 2, 0)).segments[1] == m
+    t = tables(capacity=100)
+    put(t, segs, 1)
+    got, _ = t.sample_ppo(12, (0, 2), 5, timeout=1)
+    back = [segment_from_proto(pb.Segment.FromString(q.data), DIMS, T) for q in got]
+    assert [b.env_index for b in back] == [0, 1, 2] and np.array_equal(back[2].obs, segs[2].obs)
+
+
+def test_views_validate_like_copies_and_are_read_only():
+    a = np.arange(6, dtype=np.float32).reshape(2, 3)
+    v = tensor_view(tensor_to_proto(a), "x", "float32", (2, 3))
+    assert np.array_equal(v, a) and not v.flags.writeable
+    s = segment_from_proto(segment_to_proto(seg(fill=0.5)), DIMS, T, copy=False)
+    assert not s.obs.flags.writeable and s.terminated.dtype == np.bool_
+    with pytest.raises(WireError, match="non-finite"):
+        tensor_view(tensor_to_proto(np.array([np.inf], np.float32)), "x", "float32", (1,))
