@@ -31,6 +31,7 @@ import torch
 from amprl.algo.rollout import collect_rollout
 from amprl.builder import build_env, build_models, model_dims
 from amprl.config import Config
+from amprl.telemetry import Telemetry
 from amprl.v1 import amprl_pb2 as pb
 from amprl.v1 import amprl_pb2_grpc as pb_grpc
 from cluster.rpc import channel
@@ -54,6 +55,8 @@ class Sender:
         self.rejected = 0
         self.reconnects = 0
         self.acked = 0
+        self.sent = 0  # messages written to a stream, resends included
+        self.resent = 0
         self.thread = threading.Thread(target=self._run, name="sender", daemon=True)
         self.thread.start()
 
@@ -79,6 +82,7 @@ class Sender:
                     return
                 req = self.outbox.popleft()
                 req.flush = in_flight() >= self.window or not self.outbox
+                self.sent += 1
             yield req
 
     def _ack(self, through: int) -> None:
@@ -96,6 +100,7 @@ class Sender:
             try:
                 stub = pb_grpc.ReplayStub(channel(self.cfg.cluster, self.address))
                 with self.cond:  # (re)send everything unacknowledged, in order, with the same seq_no
+                    self.resent += len(self.unacked) - len(self.outbox)  # those already sent once
                     self.outbox = collections.deque(self.unacked.values())
                 for resp in stub.Insert(self._requests(alive)):
                     self._ack(resp.acked_through)
@@ -150,7 +155,7 @@ def pack(segments: list[pb.Segment], target_bytes: int) -> list[list[pb.Segment]
 
 
 def serve(store: Store, replay_address: str, num_envs: int | None = None, seed: int | None = None,
-          max_rollouts: int | None = None, cfg: Config | None = None) -> None:
+          max_rollouts: int | None = None, cfg: Config | None = None, telemetry: Telemetry | None = None) -> None:
     """Collect and stream until SIGTERM / SIGINT (or ``max_rollouts``); ``cfg``: the run's (from Redis)."""
     cfg = cfg or store.get_config(timeout=120.0)[0]
     c = cfg.cluster
@@ -167,18 +172,25 @@ def serve(store: Store, replay_address: str, num_envs: int | None = None, seed: 
         signal.signal(sig, lambda *_: stop.set())
     sub = store.subscribe("policy")
     version, used = None, 0
+    started = time.time()
     sender = Sender(cfg, replay_address, actor_id)
     steps = 0
     t0 = time.perf_counter()
+    tm = telemetry or Telemetry("actor", store.run_id)
+    tm.add_collector(lambda: [("amprl_actor_messages_sent_total", sender.sent, {}),
+                              ("amprl_actor_messages_resent_total", sender.resent, {}),
+                              ("amprl_actor_reconnects_total", sender.reconnects, {})])
+    for name in ("amprl_env_steps_total", "amprl_actor_lag_wait_seconds_total"):
+        tm.inc(name, 0)
 
     def beat():
         while not stop.wait(c.heartbeat_seconds):
             store.heartbeat(actor_id, c.heartbeat_ttl_seconds, pid=os.getpid(), host=socket.gethostname(),
                             num_envs=n, env_steps=steps, policy_version=list(version or (0, 0)),
                             steps_per_second=steps / max(time.perf_counter() - t0, 1e-9), acked=sender.acked,
-                            reconnects=sender.reconnects, rejected=sender.rejected)
+                            reconnects=sender.reconnects, rejected=sender.rejected, metrics=tm.address)
 
-    store.heartbeat(actor_id, c.heartbeat_ttl_seconds, pid=os.getpid(), num_envs=n, env_steps=0)
+    store.heartbeat(actor_id, c.heartbeat_ttl_seconds, pid=os.getpid(), num_envs=n, env_steps=0, metrics=tm.address)
     threading.Thread(target=beat, name="heartbeat", daemon=True).start()
     print(f"actor {actor_id}: {n} envs, replay {replay_address}, run {store.run_id}", flush=True)
     obs, _ = env.reset(seed=seed)
@@ -208,19 +220,26 @@ def serve(store: Store, replay_address: str, num_envs: int | None = None, seed: 
                     head, state = got
                     policy.load_state_dict(state)
                     version, used = (head["incarnation"], head["updates"]), 0
-            if version is None or used > c.max_policy_lag:
-                sub.get_message(timeout=0.5)  # wait for a new version (pub/sub), then poll again
-                continue
+                    if head["published_at"] >= started:  # (not versions published before this actor existed)
+                        tm.observe("amprl_weight_apply_latency_seconds", time.time() - head["published_at"], kind="policy")
+                    tm.set("amprl_policy_version_updates", version[1])
+                    tm.set("amprl_policy_version_incarnation", version[0])
             # the lag this rollout would have when the learner takes it: one update per rollout of ours still
             # queued, plus one if the learner is updating on a batch right now
-            if len(last_seqs) + busy > c.max_policy_lag:
-                time.sleep(0.01)
+            if version is None or used > c.max_policy_lag or len(last_seqs) + busy > c.max_policy_lag:
+                t_wait = time.perf_counter()
+                if version is None or used > c.max_policy_lag:
+                    sub.get_message(timeout=0.5)  # wait for a new version (pub/sub), then poll again
+                else:
+                    time.sleep(0.01)
+                tm.inc("amprl_actor_lag_wait_seconds_total", time.perf_counter() - t_wait)
                 continue
             log.debug("actor %s: rollout with policy %s (%d queued, learner busy %s)", actor_id, version, len(last_seqs), busy)
             rollout, obs = collect_rollout(env, policy, obs, cfg.train.steps_per_iteration, gen, version)
             used += 1
             rollouts += 1
             steps += rollout.num_samples
+            tm.inc("amprl_env_steps_total", rollout.num_samples)
             segs = [segment_to_proto(s) for s in rollout_segments(rollout, actor_id)]
             for msg in pack(segs, c.message_bytes):
                 seq = sender.send(msg)

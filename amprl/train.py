@@ -240,7 +240,21 @@ class StopFlag:
         return False
 
 
-def run_training(trainer: Trainer, max_samples: int, logger, progress) -> str:
+def export_iteration(telemetry, trainer: Trainer, row: dict) -> None:
+    """The embedded trainer's Prometheus metrics after an iteration (``amprl train --metrics-port``)."""
+    telemetry.observe_row(row)
+    telemetry.inc("amprl_iterations_total")
+    n = trainer.cfg.train.steps_per_iteration * trainer.cfg.env.num_envs
+    telemetry.inc("amprl_trained_samples_total", n)
+    telemetry.inc("amprl_env_steps_total", n)
+    telemetry.set("amprl_policy_version_updates", trainer.policy_version[1])
+    telemetry.set("amprl_policy_version_incarnation", trainer.policy_version[0])
+    if trainer.cfg.amp.updates_per_iteration > 0:
+        telemetry.inc("amprl_disc_rounds_total")
+        telemetry.set("amprl_disc_version_rounds", trainer.iteration)
+
+
+def run_training(trainer: Trainer, max_samples: int, logger, progress, telemetry=None) -> str:
     """Iterate until ``max_samples``; checkpoint every ``checkpoint_every`` iterations and at the end."""
     cfg = trainer.cfg.train
     reason = "max_samples"
@@ -248,6 +262,8 @@ def run_training(trainer: Trainer, max_samples: int, logger, progress) -> str:
         while trainer.samples < max_samples:
             m = trainer.train_iteration()
             logger.log(m)
+            if telemetry is not None:
+                export_iteration(telemetry, trainer, m)
             progress.update(m, max_samples)
             if trainer.iteration % cfg.checkpoint_every == 0:
                 trainer.save()

@@ -21,6 +21,7 @@ import uuid
 from pathlib import Path
 
 import grpc
+from redis import exceptions as redis_errors
 
 from amprl.config import Config
 from amprl.errors import AmprlError
@@ -29,6 +30,7 @@ from cluster.rpc import channel, wait_healthy
 from cluster.store import Store, redact
 
 RUN_ID_FILE = "cluster.json"
+TARGETS_FILE = "prometheus_targets.json"  # Prometheus file_sd: every role's /metrics address
 
 
 def free_port(host: str = "127.0.0.1") -> int:
@@ -83,7 +85,19 @@ class Cluster:
         return f"{self.run_dir.name.replace(':', '-')}-{uuid.uuid4().hex[:8]}"
 
     def _cmd(self, role: str, *extra) -> list[str]:
-        return [sys.executable, "-m", "amprl.cli.main", role, "--redis-url", self.redis_url, "--run-id", self.run_id, *extra]
+        return [sys.executable, "-m", "amprl.cli.main", role, "--redis-url", self.redis_url, "--run-id", self.run_id,
+                "--metrics-port", "0", *extra]
+
+    def write_targets(self) -> list[str]:
+        """Write the file_sd targets of every live role's metrics endpoint (Prometheus re-reads it)."""
+        store = Store(self.redis_url, self.run_id)
+        addrs = [i["metrics"] for i in store.roles().values() if i.get("metrics")]
+        addrs += [a["metrics"] for a in store.live_actors().values() if a.get("metrics")]
+        groups = [{"targets": sorted(set(addrs)), "labels": {"job": "amprl"}}]
+        tmp = self.run_dir / (TARGETS_FILE + ".tmp")
+        tmp.write_text(json.dumps(groups, indent=1))
+        os.replace(tmp, self.run_dir / TARGETS_FILE)
+        return groups[0]["targets"]
 
     def _spawn(self, name: str, cmd: list[str]) -> subprocess.Popen:
         out = open(self.log_dir / f"{name}.log", "a")
@@ -134,6 +148,7 @@ class Cluster:
                 self.echo(f"  {role:14s} {self.host}:{self.ports[role]}  (pid {self.procs[role].pid})")
         self.echo(f"  actors         {self.actors} × {self.cfg.cluster.actor_num_envs or max(1, self.cfg.env.num_envs // self.actors)} envs")
         self.echo(f"  logs           {self.log_dir}")
+        self.echo(f"  metrics        {self.run_dir / TARGETS_FILE}  (Prometheus file_sd; deploy/prometheus/local.yml)")
 
     def add_actor(self, i: int) -> subprocess.Popen:
         return self._spawn(f"actor-{i}", self._cmd("actor", "--replay", self.replay_address, "--seed",
@@ -156,8 +171,15 @@ class Cluster:
     def wait_learner(self) -> int:
         """Block until the learner exits (max samples, or Ctrl-C → forwarded to it); its exit code."""
         learner = self.procs["learner"]
+        last_targets = 0.0
         try:
             while learner.poll() is None:
+                if time.monotonic() - last_targets > 2.0:
+                    last_targets = time.monotonic()
+                    try:
+                        self.write_targets()
+                    except (AmprlError, OSError, redis_errors.RedisError) as e:
+                        self.echo(f"warning: cannot refresh {TARGETS_FILE}: {e}")
                 for name, p in list(self.procs.items()):
                     if name != "learner" and p.poll() is not None and name.startswith(("replay", "discriminator")):
                         self.echo(f"warning: {name} exited with code {p.returncode}: {tail(self.log_dir / f'{name}.log')}")
@@ -207,7 +229,7 @@ def cluster_status(store: Store, timeout: float = 5.0) -> dict:
     out: dict = {"run_id": store.run_id, "run_dir": run_dir, "roles": {}}
     for role, info in sorted(store.roles().items()):
         addr = info.get("address")
-        entry = {"address": addr, "pid": info.get("pid"), "host": info.get("host")}
+        entry = {"address": addr, "pid": info.get("pid"), "host": info.get("host"), "metrics": info.get("metrics")}
         try:
             ch = channel(cfg.cluster, addr)
             r = health_pb2_grpc.HealthStub(ch).Check(health_pb2.HealthCheckRequest(), timeout=timeout, wait_for_ready=True)

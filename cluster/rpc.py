@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hmac
 import logging
+import socket
 import time
 from concurrent import futures
 from pathlib import Path
@@ -69,6 +70,63 @@ class TokenInterceptor(grpc.ServerInterceptor):
         return self._deny_stream if handler_call_details.method.endswith("/Insert") else self._deny
 
 
+def advertised_host(bind: str) -> str:
+    """The name others reach a server by: this host's name when it binds every interface."""
+    return socket.gethostname() if bind in ("0.0.0.0", "::", "[::]", "") else bind
+
+
+def _code_name(context, default: str) -> str:
+    code = context.code()
+    return code.name if isinstance(code, grpc.StatusCode) else default
+
+
+class MetricsInterceptor(grpc.ServerInterceptor):
+    """``amprl_rpc_server_handled_seconds{method, code}`` for every call (a whole stream for streaming
+    methods), outermost, so calls a token check refuses are counted too; health checks are not."""
+
+    def __init__(self, telemetry):
+        self.telemetry = telemetry
+
+    def _observe(self, method: str, code: str, t0: float) -> None:
+        self.telemetry.observe("amprl_rpc_server_handled_seconds", time.perf_counter() - t0, method=method, code=code)
+
+    def intercept_service(self, continuation, handler_call_details):
+        handler = continuation(handler_call_details)
+        if handler is None or handler_call_details.method.startswith(HEALTH_PREFIX):
+            return handler
+        method = handler_call_details.method.rsplit("/", 1)[-1]
+        kw = dict(request_deserializer=handler.request_deserializer, response_serializer=handler.response_serializer)
+        if handler.unary_unary:
+            inner = handler.unary_unary
+
+            def unary(request, context):
+                t0, code = time.perf_counter(), None
+                try:
+                    return inner(request, context)
+                except BaseException:
+                    code = _code_name(context, "UNKNOWN")
+                    raise
+                finally:
+                    self._observe(method, code or _code_name(context, "OK"), t0)
+
+            return grpc.unary_unary_rpc_method_handler(unary, **kw)
+        if handler.stream_stream:
+            inner_stream = handler.stream_stream
+
+            def stream(request_iterator, context):
+                t0, code = time.perf_counter(), None
+                try:
+                    yield from inner_stream(request_iterator, context)
+                except BaseException:
+                    code = _code_name(context, "UNKNOWN" if context.is_active() else "CANCELLED")
+                    raise
+                finally:
+                    self._observe(method, code or _code_name(context, "OK"), t0)
+
+            return grpc.stream_stream_rpc_method_handler(stream, **kw)
+        return handler
+
+
 def message_options(cfg: ClusterConfig) -> list[tuple[str, int]]:
     return [("grpc.max_send_message_length", cfg.max_message_bytes),
             ("grpc.max_receive_message_length", cfg.max_message_bytes)]
@@ -77,9 +135,10 @@ def message_options(cfg: ClusterConfig) -> list[tuple[str, int]]:
 class Server:
     """A gRPC server with grpc.health.v1, optional token auth and TLS, bound to ``host:port``."""
 
-    def __init__(self, cfg: ClusterConfig, port: int, max_workers: int = 16, host: str | None = None):
+    def __init__(self, cfg: ClusterConfig, port: int, max_workers: int = 16, host: str | None = None, telemetry=None):
         token = read_token(cfg)
-        interceptors = [TokenInterceptor(token)] if token else []
+        interceptors = ([MetricsInterceptor(telemetry)] if telemetry is not None else []) + (
+            [TokenInterceptor(token)] if token else [])
         self.grpc = grpc.server(futures.ThreadPoolExecutor(max_workers=max_workers), interceptors=interceptors,
                                 options=message_options(cfg))
         self.health = health.HealthServicer()
@@ -96,7 +155,7 @@ class Server:
             self.port = self.grpc.add_insecure_port(addr)
         if self.port == 0:
             raise AmprlError(f"cannot listen on {addr} (port in use?)")
-        self.address = f"{host or cfg.host}:{self.port}"
+        self.address = f"{advertised_host(host or cfg.host)}:{self.port}"
 
     def start(self, service_names: list[str]) -> None:
         self.grpc.start()

@@ -28,6 +28,7 @@ from amprl.checkpoint import load_checkpoint, save_checkpoint
 from amprl.config import Config
 from amprl.errors import AmprlError
 from amprl.run_folder import DISC_CHECKPOINT as CHECKPOINT
+from amprl.telemetry import Telemetry
 from amprl.v1 import amprl_pb2 as pb
 from amprl.v1 import amprl_pb2_grpc as pb_grpc
 from cluster.rpc import Server, StatusService, channel
@@ -78,7 +79,7 @@ class DiscriminatorLearner:
 
 
 def serve(store: Store, replay_address: str, device: str = "cpu", port: int | None = None,
-          cfg: Config | None = None) -> None:
+          cfg: Config | None = None, metrics_port: int | None = None, host: str | None = None) -> None:
     """Run D rounds until SIGTERM / SIGINT (the run's config comes from Redis, put there by the learner)."""
     saved, run_dir = store.get_config(timeout=120.0)
     cfg = cfg or saved
@@ -92,12 +93,16 @@ def serve(store: Store, replay_address: str, device: str = "cpu", port: int | No
         raise AmprlError("amp.updates_per_iteration is 0: there is nothing for a discriminator service to do")
     t_start, r_start = time.perf_counter(), d.rounds
     rate = lambda: (d.rounds - r_start) * n / max(time.perf_counter() - t_start, 1e-9)  # noqa: E731
-    server = Server(cfg.cluster, cfg.cluster.discriminator_port if port is None else port)
+    tm = Telemetry("discriminator", store.run_id)
+    tm.inc("amprl_disc_rounds_total", 0)
+    metrics = tm.serve(metrics_port, host or cfg.cluster.host) if metrics_port is not None else None
+    server = Server(cfg.cluster, cfg.cluster.discriminator_port if port is None else port, host=host, telemetry=tm)
     pb_grpc.add_StatusServicer_to_server(StatusService("discriminator", lambda: (d.version, d.rounds * n, rate(), run_dir)),
                                          server.grpc)
     server.start(["amprl.v1.Status"])
-    store.register("discriminator", server.address, pid=os.getpid(), incarnation=d.incarnation)
+    store.register("discriminator", server.address, pid=os.getpid(), incarnation=d.incarnation, metrics=metrics)
     store.publish("disc", d.version, d.disc.state_dict(), meta={})
+    tm.set("amprl_disc_version_rounds", d.rounds)
     print(f"discriminator serving on {server.address} (run {store.run_id}, version {d.version})", flush=True)
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
@@ -116,7 +121,11 @@ def serve(store: Store, replay_address: str, device: str = "cpu", port: int | No
             except WireError as e:
                 raise AmprlError(f"replay sent a malformed AMP batch: {e}") from None
             m = d.round(pol)
-            store.publish("disc", d.version, d.disc.state_dict(), meta=m)
+            head = store.publish("disc", d.version, d.disc.state_dict(), meta=m)
+            tm.observe_row(m)
+            tm.inc("amprl_disc_rounds_total")
+            tm.set("amprl_disc_version_rounds", d.rounds)
+            tm.set("amprl_weight_publish_bytes", head["bytes"], kind="disc")
             store.set_status("discriminator", {"version": list(d.version), "rounds": d.rounds, **m})
             if d.rounds % cfg.cluster.checkpoint_every_rounds == 0:
                 save_checkpoint(d.state_dict(), ckpt)

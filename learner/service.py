@@ -33,6 +33,7 @@ from amprl.config import Config, resume_changes
 from amprl.errors import AmprlError
 from amprl.run_folder import (CHECKPOINT, CONFIG, MetricsLogger, RunLock, append_history, check_new_run_folder,
                               clear_run_files, reconcile_metrics, write_text_atomic)
+from amprl.telemetry import DISC_ROW_KEYS, Telemetry
 from amprl.v1 import amprl_pb2 as pb
 from amprl.v1 import amprl_pb2_grpc as pb_grpc
 from cluster.rpc import Server, StatusService, channel
@@ -60,6 +61,8 @@ class Learner:
         self.disc_version: tuple[int, int] | None = None
         self.disc_meta: dict = {}
         self.stale_dropped = 0
+        self.telemetry = Telemetry("learner", store.run_id)
+        self.started = time.time()
 
     @property
     def version(self) -> tuple[int, int]:
@@ -93,7 +96,10 @@ class Learner:
         save_checkpoint(self.state_dict(), self.run_dir / CHECKPOINT)
 
     def publish(self) -> None:
-        self.store.publish("policy", self.version, self.policy.state_dict(), meta={"samples": self.samples})
+        head = self.store.publish("policy", self.version, self.policy.state_dict(), meta={"samples": self.samples})
+        self.telemetry.set("amprl_policy_version_updates", self.version[1])
+        self.telemetry.set("amprl_policy_version_incarnation", self.version[0])
+        self.telemetry.set("amprl_weight_publish_bytes", head["bytes"], kind="policy")
 
     # ------------------------------------------------------------------------------ one iteration
     def refresh_disc(self) -> None:
@@ -117,6 +123,10 @@ class Learner:
             v = (head["incarnation"], head["updates"])
         self.disc.load_state_dict({k: t.to(self.device) for k, t in state.items()})
         self.disc_version = v
+        if v[1] == head["updates"] and head["published_at"] >= self.started:  # its publish time is in the head
+            self.telemetry.observe("amprl_weight_apply_latency_seconds", max(0.0, time.time() - head["published_at"]),
+                                   kind="disc")
+        self.telemetry.set("amprl_disc_version_rounds", v[1])
 
     def iteration_from(self, segments: list[pb.Segment], stale_dropped: int, t_wait: float) -> dict:
         t0 = time.perf_counter()
@@ -143,6 +153,12 @@ class Learner:
                   "policy_lag_mean": float(np.mean(lags)), "policy_lag_max": int(max(lags)),
                   "policy_lag_counts": np.bincount(lags).tolist(), "wall_time": time.time(),
                   "stale_dropped_segments": stale_dropped, "disc_version": list(self.disc_version or (0, 0))})
+        tm = self.telemetry
+        tm.observe_row(m, skip=DISC_ROW_KEYS)  # the D metrics in the row are the discriminator's; it exports them
+        tm.inc("amprl_iterations_total")
+        tm.inc("amprl_trained_samples_total", rollout.num_samples)
+        for lag in lags:
+            tm.observe("amprl_policy_lag_updates", lag)
         return m
 
 
@@ -171,7 +187,7 @@ def open_learner(cfg: Config, run_dir: Path, store: Store, resume: bool, overwri
 
 
 def serve(cfg: Config, run_dir: Path, store: Store, replay_address: str, resume: bool = False, overwrite: bool = False,
-          device: str = "cpu", port: int | None = None) -> str:
+          device: str = "cpu", port: int | None = None, metrics_port: int | None = None, host: str | None = None) -> str:
     """Train until ``train.max_samples`` or SIGINT/SIGTERM; checkpoint and return why it stopped."""
     run_dir = Path(run_dir)
     if not resume:
@@ -183,11 +199,14 @@ def serve(cfg: Config, run_dir: Path, store: Store, replay_address: str, resume:
         learner.publish()
         t_start, s_start = time.perf_counter(), learner.samples
         rate = lambda: (learner.samples - s_start) / max(time.perf_counter() - t_start, 1e-9)  # noqa: E731
-        server = Server(cfg.cluster, cfg.cluster.learner_port if port is None else port)
+        metrics = learner.telemetry.serve(metrics_port, host or cfg.cluster.host) if metrics_port is not None else None
+        server = Server(cfg.cluster, cfg.cluster.learner_port if port is None else port, host=host,
+                        telemetry=learner.telemetry)
         pb_grpc.add_StatusServicer_to_server(
             StatusService("learner", lambda: (learner.version, learner.samples, rate(), run_dir)), server.grpc)
         server.start(["amprl.v1.Status"])
-        store.register("learner", server.address, pid=os.getpid(), incarnation=learner.incarnation, run_dir=str(run_dir))
+        store.register("learner", server.address, pid=os.getpid(), incarnation=learner.incarnation, run_dir=str(run_dir),
+                       metrics=metrics)
         print(f"learner serving on {server.address} (run {store.run_id}, folder {run_dir}, policy version "
               f"{learner.version})", flush=True)
         stop = threading.Event()
@@ -214,6 +233,7 @@ def serve(cfg: Config, run_dir: Path, store: Store, replay_address: str, resume:
                 m = learner.iteration_from(list(resp.segments), resp.stale_dropped, time.perf_counter() - t0)
                 store.set_learner_busy(False)
                 logger.log(m)
+                learner.telemetry.set("amprl_live_actors", len(store.live_actors()))
                 store.set_status("learner", {"version": list(learner.version), "samples": learner.samples,
                                              "iteration": learner.iteration, "samples_per_second": rate(),
                                              "style_reward": m["style_reward"], "episode_length": m["episode_length"]})

@@ -23,6 +23,7 @@ import redis
 from amprl.builder import model_dims
 from amprl.character import load_character
 from amprl.config import Config
+from amprl.telemetry import Telemetry
 from amprl.v1 import amprl_pb2 as pb
 from amprl.v1 import amprl_pb2_grpc as pb_grpc
 from cluster.rpc import Server
@@ -205,13 +206,33 @@ def add_to_server(service: ReplayService, server: grpc.Server) -> None:
     server.add_registered_method_handlers("amprl.v1.Replay", handlers)
 
 
-def serve(cfg: Config, store: Store, port: int | None = None) -> None:
+def telemetry_series(service: ReplayService):
+    """The replay's metrics, read from its tables at scrape time (one set of counters, not two)."""
+    t, c = service.tables, service.tables.c
+    for key in COUNTER_FIELDS:
+        name = "amprl_replay_" + ("sampled_" + key.removeprefix("consumed_") if key.startswith("consumed_") else key)
+        yield name, float(c[key]), {}
+    yield "amprl_replay_lost_transitions_total", float(service.lost_transitions), {}
+    for op in ("insert", "sample"):
+        yield "amprl_replay_blocked_seconds_total", float(t.blocked[op]), {"op": op}
+    yield "amprl_replay_queue_transitions", float(t.queue_transitions), {}
+    yield "amprl_replay_queue_capacity_transitions", float(t.capacity), {}
+    yield "amprl_replay_amp_table_transitions", float(t.amp.size), {}
+    yield "amprl_replay_connected_streams", float(service.streams), {}
+
+
+def serve(cfg: Config, store: Store, port: int | None = None, metrics_port: int | None = None,
+          host: str | None = None) -> None:
     """Run the replay until SIGTERM / SIGINT."""
     service = ReplayService(cfg, store)
-    server = Server(cfg.cluster, cfg.cluster.replay_port if port is None else port, max_workers=cfg.cluster.actors + 16)
+    tm = Telemetry("replay", store.run_id)
+    tm.add_collector(lambda: telemetry_series(service))
+    metrics = tm.serve(metrics_port, host or cfg.cluster.host) if metrics_port is not None else None
+    server = Server(cfg.cluster, cfg.cluster.replay_port if port is None else port, max_workers=cfg.cluster.actors + 16,
+                    host=host, telemetry=tm)
     add_to_server(service, server.grpc)
     server.start(["amprl.v1.Replay"])
-    store.register("replay", server.address, pid=os.getpid(), incarnation=service.incarnation)
+    store.register("replay", server.address, pid=os.getpid(), incarnation=service.incarnation, metrics=metrics)
     print(f"replay serving on {server.address} (run {store.run_id}, incarnation {service.incarnation})", flush=True)
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):

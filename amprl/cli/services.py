@@ -62,6 +62,16 @@ def _opt_token():
     return typer.Option(None, "--token-file", envvar="AMPRL_TOKEN_FILE", help=TOKEN_HELP)
 
 
+def _opt_metrics():
+    return typer.Option(None, "--metrics-port", envvar="AMPRL_METRICS_PORT", min=0, max=65535,
+                        help="Serve Prometheus metrics on this port (0: any free port; default: none).")
+
+
+def _opt_host():
+    return typer.Option(None, "--host", envvar="AMPRL_HOST",
+                        help="Interface the gRPC and metrics servers bind to (default: cluster.host; 0.0.0.0 in containers).")
+
+
 def _opt_tls(which: str):
     return typer.Option(None, f"--tls-{which}", envvar=f"AMPRL_TLS_{which.upper()}", help=TLS_HELP.format(which))
 
@@ -69,6 +79,7 @@ def _opt_tls(which: str):
 def replay_cmd(
     redis_url: str = _opt_redis(), run_id: str = _opt_run_id(),
     port: int = typer.Option(None, "--port", envvar="AMPRL_PORT", help="gRPC port (default: cluster.replay_port)."),
+    metrics_port: int = _opt_metrics(), host: str = _opt_host(),
     token_file: Path = _opt_token(), tls_cert: Path = _opt_tls("cert"), tls_key: Path = _opt_tls("key"),
     tls_ca: Path = _opt_tls("ca"),
 ):
@@ -78,37 +89,47 @@ def replay_cmd(
     _setup_logging()
     store = _store(redis_url, run_id)
     cfg, _ = store.get_config(timeout=120.0)
-    serve(_security(cfg, token_file, tls_cert, tls_key, tls_ca), store, port)
+    serve(_security(cfg, token_file, tls_cert, tls_key, tls_ca), store, port, metrics_port=metrics_port, host=host)
 
 
 def actor_cmd(
     redis_url: str = _opt_redis(), run_id: str = _opt_run_id(), replay: str = _opt_replay(),
     num_envs: int = typer.Option(None, "--num-envs", envvar="AMPRL_NUM_ENVS", help="Envs in this actor (default: cluster.actor_num_envs or env.num_envs / cluster.actors)."),
     seed: int = typer.Option(None, "--seed", envvar="AMPRL_SEED", help="Env and action seed (default: train.seed)."),
+    metrics_port: int = _opt_metrics(), host: str = _opt_host(),
     token_file: Path = _opt_token(), tls_cert: Path = _opt_tls("cert"), tls_key: Path = _opt_tls("key"),
     tls_ca: Path = _opt_tls("ca"),
 ):
     """A stateless actor: MuJoCo rollouts with the newest policy, streamed to the replay."""
     from actor.service import serve
+    from amprl.telemetry import Telemetry
 
     _setup_logging()
     if num_envs is not None and num_envs < 1:
         raise AmprlError(f"--num-envs must be >= 1, got {num_envs}")
     store = _store(redis_url, run_id)
     cfg, _ = store.get_config(timeout=120.0)
-    serve(store, replay, num_envs=num_envs, seed=seed, cfg=_security(cfg, token_file, tls_cert, tls_key, tls_ca))
+    tm = Telemetry("actor", run_id)
+    if metrics_port is not None:
+        tm.serve(metrics_port, host or cfg.cluster.host)
+    serve(store, replay, num_envs=num_envs, seed=seed, cfg=_security(cfg, token_file, tls_cert, tls_key, tls_ca),
+          telemetry=tm)
 
 
 def learner_cmd(
     redis_url: str = _opt_redis(), run_id: str = _opt_run_id(), replay: str = _opt_replay(),
     out: Path = typer.Option(None, "--out", "-o", envvar="AMPRL_RUN_DIR", help="Run folder to create."),
     resume: Path = typer.Option(None, "--resume", help="Run folder to continue from its checkpoint (incarnation + 1)."),
-    config: Path = typer.Option(None, "--config", "-c", help="YAML file of config overrides."),
-    overrides: list[str] = typer.Option(None, "--set", help="One config override section.key=value; repeatable."),
-    max_samples: int = typer.Option(None, "--max-samples", help="Stop after this many env steps."),
+    resume_existing: bool = typer.Option(False, "--resume-existing", envvar="AMPRL_RESUME_EXISTING",
+                                         help="With --out: continue the run there if it has a checkpoint, else start "
+                                              "it (for supervisors that restart the learner)."),
+    config: Path = typer.Option(None, "--config", "-c", envvar="AMPRL_CONFIG", help="YAML file of config overrides."),
+    overrides: list[str] = typer.Option(None, "--set", envvar="AMPRL_SET", help="One config override section.key=value; repeatable (AMPRL_SET: space-separated)."),
+    max_samples: int = typer.Option(None, "--max-samples", envvar="AMPRL_MAX_SAMPLES", help="Stop after this many env steps."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace a run already in --out."),
     device: str = typer.Option("cpu", "--device", envvar="AMPRL_DEVICE", help="cpu or cuda."),
     port: int = typer.Option(None, "--port", envvar="AMPRL_PORT", help="gRPC port (default: cluster.learner_port)."),
+    metrics_port: int = _opt_metrics(), host: str = _opt_host(),
     token_file: Path = _opt_token(), tls_cert: Path = _opt_tls("cert"), tls_key: Path = _opt_tls("key"),
     tls_ca: Path = _opt_tls("ca"),
 ):
@@ -119,6 +140,13 @@ def learner_cmd(
     _setup_logging()
     _check_device(device)
     sets = list(overrides or []) + ([f"train.max_samples={max_samples}"] if max_samples else [])
+    if resume_existing:
+        if out is None or resume is not None:
+            raise AmprlError("--resume-existing goes with --out (not --resume)")
+        from amprl.run_folder import CHECKPOINT
+
+        if (out / CHECKPOINT).exists():
+            resume, out, config = out, None, None  # continue it; its saved config wins over --config
     if resume is not None:
         if out or config:
             raise AmprlError("--resume continues a run with its saved config; only --set and --max-samples go with it")
@@ -131,13 +159,15 @@ def learner_cmd(
         cfg, run_dir = Config.load(config, sets), out
     cfg = _security(cfg, token_file, tls_cert, tls_key, tls_ca)
     store = _store(redis_url, run_id)
-    serve(cfg, run_dir, store, replay, resume=resume is not None, overwrite=overwrite, device=device, port=port)
+    serve(cfg, run_dir, store, replay, resume=resume is not None, overwrite=overwrite, device=device, port=port,
+          metrics_port=metrics_port, host=host)
 
 
 def discriminator_cmd(
     redis_url: str = _opt_redis(), run_id: str = _opt_run_id(), replay: str = _opt_replay(),
     device: str = typer.Option("cpu", "--device", envvar="AMPRL_DEVICE", help="cpu or cuda."),
     port: int = typer.Option(None, "--port", envvar="AMPRL_PORT", help="gRPC port (default: cluster.discriminator_port)."),
+    metrics_port: int = _opt_metrics(), host: str = _opt_host(),
     token_file: Path = _opt_token(), tls_cert: Path = _opt_tls("cert"), tls_key: Path = _opt_tls("key"),
     tls_ca: Path = _opt_tls("ca"),
 ):
@@ -148,7 +178,8 @@ def discriminator_cmd(
     _check_device(device)
     store = _store(redis_url, run_id)
     cfg, _ = store.get_config(timeout=120.0)
-    serve(store, replay, device=device, port=port, cfg=_security(cfg, token_file, tls_cert, tls_key, tls_ca))
+    serve(store, replay, device=device, port=port, cfg=_security(cfg, token_file, tls_cert, tls_key, tls_ca),
+          metrics_port=metrics_port, host=host)
 
 
 def _check_device(device: str) -> None:
@@ -254,8 +285,10 @@ def cluster_status_cmd(
                      f"{i['invalid_messages_total']}, lost {i['lost_transitions_total']}")
         elif "version" in e:
             extra = f"version {e['version']}, {e['samples']:,} samples, {e['samples_per_second']:,.0f}/s"
-        print(f"  {role:14s} {e['health']:10s} {e['address']}  {extra}")
+        metrics = f"  metrics {e['metrics']}" if e.get("metrics") else ""
+        print(f"  {role:14s} {e['health']:10s} {e['address']}  {extra}{metrics}")
     print(f"  live actors    {len(st['actors'])}")
     for aid, a in sorted(st["actors"].items()):
         print(f"    {aid}  {a.get('num_envs')} envs, {a.get('env_steps', 0):,} steps, "
-              f"{a.get('steps_per_second', 0):,.0f}/s, policy {a.get('policy_version')}")
+              f"{a.get('steps_per_second', 0):,.0f}/s, policy {a.get('policy_version')}"
+              + (f", metrics {a['metrics']}" if a.get("metrics") else ""))

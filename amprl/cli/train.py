@@ -22,6 +22,8 @@ def train(
     seed: int = typer.Option(None, help="Random seed, >= 0 (default: train.seed = 0)."),
     resume: Path = typer.Option(None, "--resume", help="Continue the run in this folder exactly where its checkpoint left off."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace the run already in --out (its checkpoint, metrics and TensorBoard events) with a new one."),
+    metrics_port: int = typer.Option(None, "--metrics-port", envvar="AMPRL_METRICS_PORT", min=0, max=65535, help="Serve Prometheus metrics on this port while training (0: any free port; default: none)."),
+    metrics_host: str = typer.Option("127.0.0.1", "--metrics-host", help="Interface the metrics server binds to."),
 ):
     """Train a character with AMP in one process (no servers): rollouts → style reward → PPO + D."""
     from amprl.cli.progress import TrainProgress
@@ -63,10 +65,16 @@ def train(
                   flush=True)
             for k, (old, new) in changes.items():
                 print(f"  changed {k}: {old!r} → {new!r}", flush=True)
+        telemetry = None
+        if metrics_port is not None:
+            from amprl.telemetry import Telemetry
+
+            telemetry = Telemetry("trainer", run_dir.resolve().name)
+            print(f"metrics: http://{telemetry.serve(metrics_port, metrics_host)}/metrics", flush=True)
         logger = MetricsLogger(run_dir, resume_samples=trainer.samples if resume is not None else None)
         progress = TrainProgress(trainer.samples)
         try:
-            reason = run_training(trainer, cfg.train.max_samples, logger, progress)
+            reason = run_training(trainer, cfg.train.max_samples, logger, progress, telemetry)
         finally:
             progress.close()
             logger.close()
