@@ -1,6 +1,6 @@
 """gRPC plumbing shared by every service: servers (health, auth, TLS, message limits) and channels.
 
-Security: with a token (``cluster.token_file``) every call must carry ``authorization: Bearer
+Security: with a token (``cluster.token_file``, or the ``AMPRL_TOKEN`` environment variable) every call must carry ``authorization: Bearer
 <token>`` or it gets UNAUTHENTICATED — except the ``grpc.health.v1`` service, which orchestrators
 probe without credentials. With ``cluster.tls_cert``/``tls_key`` servers speak TLS; with
 ``cluster.tls_ca`` as well they require client certificates signed by that CA (mutual TLS), and
@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import hmac
 import logging
+import os
 import socket
 import time
 from concurrent import futures
@@ -28,9 +29,12 @@ log = logging.getLogger("amprl")
 HEALTH_PREFIX = "/grpc.health.v1.Health/"
 
 
+TOKEN_ENV = "AMPRL_TOKEN"  # the token itself, for env files and Secrets exposed as env (token_file wins)
+
+
 def read_token(cfg: ClusterConfig) -> str | None:
     if cfg.token_file is None:
-        return None
+        return os.environ.get(TOKEN_ENV, "").strip() or None
     try:
         token = Path(cfg.token_file).read_text().strip()
     except OSError as e:

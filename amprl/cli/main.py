@@ -38,6 +38,7 @@ app.command("replay")(services.replay_cmd)
 app.command("actor")(services.actor_cmd)
 app.command("learner")(services.learner_cmd)
 app.command("discriminator")(services.discriminator_cmd)
+app.command("health")(services.health_cmd)
 app.add_typer(services.cluster_app, name="cluster")
 
 

@@ -182,6 +182,33 @@ def discriminator_cmd(
           metrics_port=metrics_port, host=host)
 
 
+def health_cmd(
+    address: str = typer.Argument(..., help="host:port of an amprl gRPC server (replay, learner or discriminator)."),
+    service: str = typer.Option("", "--service", help="Service name to check (default: the whole server)."),
+    timeout: float = typer.Option(3.0, "--timeout", min=0.1, help="Seconds to wait for an answer."),
+    tls_ca: Path = typer.Option(None, "--tls-ca", envvar="AMPRL_TLS_CA", help="PEM CA of a TLS server."),
+):
+    """Exit 0 when the server at ADDRESS answers grpc.health.v1 SERVING, else 1 (for container health checks
+    and probes; health checks need no token)."""
+    import grpc
+    from grpc_health.v1 import health_pb2, health_pb2_grpc
+
+    from amprl.config import ClusterConfig
+    from cluster.rpc import channel
+
+    cfg = ClusterConfig(tls_ca=str(tls_ca) if tls_ca else None)
+    try:
+        r = health_pb2_grpc.HealthStub(channel(cfg, address, token="")).Check(
+            health_pb2.HealthCheckRequest(service=service), timeout=timeout)
+        status = health_pb2.HealthCheckResponse.ServingStatus.Name(r.status)
+    except grpc.RpcError as e:
+        status = f"unreachable ({e.code().name})"
+    if status != "SERVING":
+        typer.echo(f"{address}{'/' + service if service else ''}: {status}", err=True)
+        raise typer.Exit(1)
+    typer.echo(f"{address}: SERVING")
+
+
 def _check_device(device: str) -> None:
     import torch
 
