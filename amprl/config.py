@@ -85,6 +85,8 @@ class PPOConfig(_Strict):
     bound_loss_weight: float = Field(10.0, ge=0, description="penalty on action means outside [-1, 1] [anchors]")
     max_grad_norm: float = Field(1.0, gt=0)
     normalize_advantages: bool = True
+    off_policy_weight_clip: float = Field(1.0, gt=0, description="lagged data (cluster): truncation of the "
+                                          "π_prox/π_behaviour weight of the decoupled PPO objective [V-trace ρ̄]")
 
 
 class AmpConfig(_Strict):
@@ -169,6 +171,7 @@ class Config(_Strict):
 RESUME_MAY_CHANGE = frozenset({
     "ppo.log_std", "ppo.gamma", "ppo.lam", "ppo.clip", "ppo.epochs", "ppo.minibatch_size", "ppo.policy_lr",
     "ppo.value_lr", "ppo.value_loss_weight", "ppo.bound_loss_weight", "ppo.max_grad_norm", "ppo.normalize_advantages",
+    "ppo.off_policy_weight_clip",
     "amp.learning_rate", "amp.updates_per_iteration", "amp.batch_size", "amp.grad_penalty", "amp.logit_reg",
     "amp.weight_decay", "amp.replay_keep_prob", "amp.style_reward_scale", "amp.task_reward_weight",
     "amp.overpower_accuracy",

@@ -23,7 +23,7 @@ import numpy as np
 import torch
 
 from amprl.algo.amp import OverpowerMonitor, score_transitions
-from amprl.algo.ppo import policy_round
+from amprl.algo.ppo import add_proximal_log_probs, policy_round
 from amprl.algo.ppo import ppo_batch as make_ppo_batch
 from amprl.algo.rollout import rollout_metrics
 from amprl.builder import (build_models, build_motion_library, build_policy_optimizers, model_dims,
@@ -136,6 +136,8 @@ class Learner:
         self.refresh_disc()
         r_style, rewards = score_transitions(self.disc, rollout.amp_obs, rollout.task_rewards, self.task_weight, self.cfg.amp)
         batch, values = make_ppo_batch(self.value, rollout, rewards, self.cfg.ppo)
+        T = rollout.task_rewards.shape[0]  # batch is flat [T·N], env (segment) index fastest
+        batch = add_proximal_log_probs(self.policy, batch, torch.tensor(lags, device=self.device).repeat(T))
         m = policy_round(self.policy, self.value, self.policy_opt, self.value_opt, batch, self.cfg.ppo, self.gen)
         self.updates += 1
         self.publish()

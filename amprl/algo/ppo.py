@@ -1,4 +1,14 @@
-"""PPO update: clipped surrogate, value loss, action-bound loss, minibatch epochs, Adam."""
+"""PPO update: clipped surrogate, value loss, action-bound loss, minibatch epochs, Adam.
+
+Lagged data (the distributed service, ``cluster.max_policy_lag`` ≥ 1) uses the *decoupled* PPO
+objective [Hilton, Cobbe, Schulman 2021, "Batch size-invariance for policy optimization"]: the
+ratio is clipped around the **proximal** policy — the learner's policy at the start of this round —
+not around the behaviour policy that collected the data, and each sample's surrogate is weighted
+by π_prox/π_behaviour (truncated at ``ppo.off_policy_weight_clip``, as V-trace's ρ̄). With data
+one update old the behaviour policy is two rounds behind the updated one; with the fixed small
+action σ its ratio left the clip range for ~3/4 of the samples and learning slowed (BENCHMARKS.md).
+On-policy data (lag 0, the embedded trainer) is the standard objective, bit for bit.
+"""
 
 from __future__ import annotations
 
@@ -18,13 +28,28 @@ def action_bound_loss(mu: torch.Tensor) -> torch.Tensor:
     return (torch.relu(mu - 1.0) ** 2 + torch.relu(-1.0 - mu) ** 2).sum(-1).mean()
 
 
+@torch.no_grad()
+def add_proximal_log_probs(policy: GaussianPolicy, batch: dict, lag: torch.Tensor) -> dict:
+    """For lagged samples (``lag`` ``[B]`` > 0), the current policy's log-probs of their actions as
+    ``prox_log_probs`` (the decoupled objective's anchor); fresh samples keep their behaviour ones."""
+    if not bool((lag > 0).any()):
+        return batch
+    prox = policy.log_prob(batch["obs"], batch["actions"])
+    return {**batch, "prox_log_probs": torch.where(lag > 0, prox, batch["log_probs"])}
+
+
 def ppo_update(policy: GaussianPolicy, value: ValueNet, policy_opt, value_opt, batch: dict, cfg,
                generator: torch.Generator) -> dict:
-    """``batch``: flat tensors obs, actions, log_probs, advantages, returns (``[B, ...]``)."""
+    """``batch``: flat tensors obs, actions, log_probs, advantages, returns (``[B, ...]``), and for
+    lagged data ``prox_log_probs`` (:func:`add_proximal_log_probs`)."""
     B = batch["obs"].shape[0]
     adv = batch["advantages"]
     if cfg.normalize_advantages:
         adv = (adv - adv.mean()) / (adv.std() + 1e-8)
+    prox = batch.get("prox_log_probs")
+    anchor = batch["log_probs"] if prox is None else prox
+    if prox is not None:  # π_prox / π_behaviour, truncated
+        adv = adv * torch.exp(prox - batch["log_probs"]).clamp(max=cfg.off_policy_weight_clip)
     sums = {"policy_loss": 0.0, "value_loss": 0.0, "bound_loss": 0.0, "clip_fraction": 0.0, "approx_kl": 0.0}
     n = 0
     for _ in range(cfg.epochs):
@@ -34,7 +59,7 @@ def ppo_update(policy: GaussianPolicy, value: ValueNet, policy_opt, value_opt, b
             obs, act = batch["obs"][idx], batch["actions"][idx]
             mu = policy.mean(obs)
             logp = gaussian_log_prob(mu, policy.log_std, act)
-            ratio = torch.exp(logp - batch["log_probs"][idx])
+            ratio = torch.exp(logp - anchor[idx])
             policy_loss = clipped_surrogate_loss(ratio, adv[idx], cfg.clip)
             bound_loss = action_bound_loss(mu)
             v = value(obs)
