@@ -39,8 +39,8 @@ def test_lagged_samples_are_clipped_around_the_current_policy_not_the_stale_one(
     lag = torch.ones(len(batch["obs"]), dtype=torch.long)
     m_std, _ = _run(policy, value, stale, cfg)
     m_dec, w_dec = _run(policy, value, add_proximal_log_probs(policy, stale, lag), cfg)
-    _, w_ref = _run(policy, value, batch, cfg)  # on-policy data from the current policy
-    assert m_std["clip_fraction"] > 0.9 and m_dec["clip_fraction"] < 0.2
+    m_ref, w_ref = _run(policy, value, batch, cfg)  # on-policy data from the current policy
+    assert m_std["clip_fraction"] > 0.9 and m_dec["clip_fraction"] == m_ref["clip_fraction"] < m_std["clip_fraction"] / 3
     torch.testing.assert_close(w_dec, w_ref)
 
 
