@@ -276,7 +276,7 @@ def learning(a) -> dict:
     out = {"samples": a.samples, "clip": clip.name, "actors": a.actors[0], "seeds": a.seeds, "runs": {}}
     for seed in a.seeds:
         sets = ["--set", f'motion.clips=["{clip}"]', "--set", f"train.seed={seed}", *[x for s in a.set for x in ("--set", s)]]
-        for name in ("embedded", "cluster"):
+        for name in a.only or ("embedded", "cluster"):
             run = tmp / f"{name}-seed{seed}"
             t0 = time.time()
             cmd = ([*CLI, "train", "--out", str(run)] if name == "embedded" else
@@ -294,7 +294,7 @@ def learning(a) -> dict:
                 res["disc_version_behind_iteration"] = [m["iteration"] - 1 - m["disc_version"][1] for m in rows(run)]
             out["runs"][f"{name}-seed{seed}"] = res
             (tmp / "learning.json").write_text(json.dumps(out, indent=1))
-    for name in ("embedded", "cluster"):
+    for name in a.only or ("embedded", "cluster"):
         got = [v for k, v in out["runs"].items() if k.startswith(name)]
         out[f"{name}_mean"] = {k: round(float(np.mean([g[k] for g in got])), 4) for k in got[0]
                                if isinstance(got[0][k], (int, float)) and not isinstance(got[0][k], bool)}
@@ -313,6 +313,7 @@ def main() -> int:
     ap.add_argument("--n", type=int, default=200, help="latency: publishes")
     ap.add_argument("--seeds", type=int, nargs="+", default=[1234], help="learning: one embedded + one cluster run per seed")
     ap.add_argument("--episodes", type=int, default=16, help="learning: amprl eval episodes per run")
+    ap.add_argument("--only", nargs="+", choices=["embedded", "cluster"], help="learning: run only these drivers")
     ap.add_argument("--redis-url", default=os.environ.get("AMPRL_TEST_REDIS_URL", "redis://127.0.0.1:6379/0"))
     a = ap.parse_args()
     res = {"throughput": throughput, "ingest": ingest, "latency": latency, "learning": learning}[a.what](a)
