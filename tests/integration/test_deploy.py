@@ -92,3 +92,100 @@ def cli_envvars() -> dict[str, set[str]]:
     for name, cmd in group.commands.items():
         out[name] = {e for p in cmd.params for e in ([p.envvar] if isinstance(p.envvar, str) else (p.envvar or []))}
     return out
+
+
+# ---------------------------------------------------------------------------------------- Kubernetes
+K8S = REPO / "deploy" / "k8s"
+OVERLAYS = ["cpu", "gpu"]
+ROLE_PORTS = {"replay": 50051, "learner": 50052, "discriminator": 50053}
+
+
+def kustomize(overlay: str) -> list[dict]:
+    import yaml
+
+    exe = shutil.which("kubectl")
+    if exe is None:
+        pytest.skip("kubectl (with kustomize v5) is not installed")
+    r = subprocess.run([exe, "kustomize", str(K8S / "overlays" / overlay)], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    return [d for d in yaml.safe_load_all(r.stdout) if d]
+
+
+def deployments(docs: list[dict]) -> dict[str, dict]:
+    return {d["metadata"]["name"]: d for d in docs if d["kind"] == "Deployment"}
+
+
+@pytest.mark.parametrize("overlay", OVERLAYS)
+def test_every_rendered_kubernetes_object_validates_against_the_schemas(overlay):
+    import kubernetes_validate
+
+    docs = kustomize(overlay)
+    kinds = {d["kind"] for d in docs}
+    assert {"Deployment", "Service", "ConfigMap", "PersistentVolumeClaim", "NetworkPolicy",
+            "HorizontalPodAutoscaler", "Namespace"} <= kinds
+    for d in docs:
+        kubernetes_validate.validate(d, "1.37.0", strict=True)
+    broken = next(d for d in docs if d["kind"] == "Deployment")  # the validator is not a no-op
+    broken = json.loads(json.dumps(broken))
+    broken["spec"]["replicas"] = "four"
+    with pytest.raises(kubernetes_validate.ValidationError):
+        kubernetes_validate.validate(broken, "1.37.0", strict=True)
+
+
+@pytest.mark.parametrize("overlay", OVERLAYS)
+def test_manifests_match_the_compose_file_and_the_cli(overlay):
+    """Same image, commands, ports and env names as docker-compose.yml, every env name read by the
+    command it configures, probes on the gRPC ports, the token from a Secret, metrics annotated."""
+    from tests.integration.compose_local import resolved
+
+    docs = kustomize(overlay)
+    deps = deployments(docs)
+    envvars = cli_envvars()
+    env_cm = next(d for d in docs if d["kind"] == "ConfigMap" and d["metadata"]["name"] == "amprl-env")["data"]
+    compose = resolved()["services"] if shutil.which("docker-compose") else None
+    assert set(deps) == {"redis", "learner", "replay", "discriminator", "actor"}
+    for name in ("learner", "replay", "discriminator", "actor"):
+        pod = deps[name]["spec"]["template"]
+        c = pod["spec"]["containers"][0]
+        cmd = c["args"][0]
+        assert cmd == name and cmd in envvars, c["args"]
+        env = {**env_cm, **{e["name"]: e.get("value") for e in c.get("env", [])}}
+        unknown = {k for k in env if k not in envvars[cmd] and k not in GLOBAL_ENV}
+        assert not unknown, f"{name}: `amprl {cmd}` reads no {sorted(unknown)}"
+        assert c["image"].split("/")[-1].split(":")[0] == "amprl"
+        ann = pod["metadata"]["annotations"]
+        assert ann["prometheus.io/scrape"] == "true" and ann["prometheus.io/port"] == env["AMPRL_METRICS_PORT"] == "9100"
+        assert pod["spec"]["securityContext"]["runAsNonRoot"] is True
+        assert any(v.get("secret", {}).get("secretName") == "amprl-token" for v in pod["spec"]["volumes"])
+        assert env["AMPRL_TOKEN_FILE"].startswith(next(m["mountPath"] for m in c["volumeMounts"] if m["name"] == "token"))
+        assert c["resources"]["requests"] and c["resources"]["limits"]
+        if name in ROLE_PORTS:
+            port = ROLE_PORTS[name]
+            assert int(env["AMPRL_PORT"]) == port
+            assert c["readinessProbe"]["grpc"]["port"] == port and c["livenessProbe"]["grpc"]["port"] == port
+            svc = next(d for d in docs if d["kind"] == "Service" and d["metadata"]["name"] == name)
+            assert {p["port"] for p in svc["spec"]["ports"]} == {port, 9100}
+        if compose is not None:  # the same command line and environment names as compose
+            cs = compose[name]
+            assert cs["command"][0] == cmd
+            assert [a for a in cs["command"] if a.startswith("--")] == [a for a in c["args"] if a.startswith("--")]
+            if name in ROLE_PORTS:
+                assert int(cs["environment"]["AMPRL_PORT"]) == int(env["AMPRL_PORT"])
+            for k, v in cs["environment"].items():
+                if k in GLOBAL_ENV:
+                    continue
+                assert k in env, f"{name}: compose sets {k}, the manifest does not"
+                if k not in ("AMPRL_RUN_ID",):  # (the run id names the deployment)
+                    assert str(env[k]) == str(v), (name, k, env[k], v)
+    gpu = {n: deps[n]["spec"]["template"]["spec"]["containers"][0] for n in ("learner", "discriminator")}
+    for n, c in gpu.items():
+        has_gpu = "nvidia.com/gpu" in c["resources"]["limits"]
+        assert has_gpu == (overlay == "gpu"), n
+        assert ({e["name"]: e.get("value") for e in c.get("env", [])}.get("AMPRL_DEVICE") == "cuda") == (overlay == "gpu")
+    assert "nvidia.com/gpu" not in deps["actor"]["spec"]["template"]["spec"]["containers"][0]["resources"]["limits"]
+    # only the roles that need them reach the replay and Redis
+    pols = {d["metadata"]["name"]: d for d in docs if d["kind"] == "NetworkPolicy"}
+    replay_from = pols["replay-from-roles"]["spec"]["ingress"][0]["from"][0]["podSelector"]["matchExpressions"][0]["values"]
+    assert sorted(replay_from) == ["actor", "discriminator", "learner"]
+    assert pols["amprl-default-deny-ingress"]["spec"]["policyTypes"] == ["Ingress"]
+    assert "ingress" not in pols["amprl-default-deny-ingress"]["spec"]
