@@ -64,7 +64,7 @@ class Cluster:
     """The processes of one local cluster, started and stopped in order."""
 
     def __init__(self, cfg: Config, run_dir: Path, overrides: list[str], config_file: Path | None, resume: bool,
-                 overwrite: bool, redis_url: str | None, actors: int, device: str = "cpu", echo=print):
+                 overwrite: bool, redis_url: str | None, actors: int, device: str = "cpu", echo=print, spawner=None):
         self.cfg, self.run_dir, self.resume, self.echo = cfg, run_dir, resume, echo
         self.overrides, self.config_file, self.overwrite, self.device = overrides, config_file, overwrite, device
         self.actors = actors
@@ -77,6 +77,8 @@ class Cluster:
         self.host = c.host
         self.ports = {role: (getattr(c, f"{role}_port") or free_port(c.host)) for role in ("replay", "learner", "discriminator")}
         self.replay_address = f"{c.host}:{self.ports['replay']}"
+        self.spawner = spawner  # None: local processes; else cluster.ray_launcher.RaySpawner
+        self.hosts: dict[str, str] = {}  # where each role listens
 
     def _run_id(self) -> str:
         saved = self.run_dir / RUN_ID_FILE
@@ -99,11 +101,21 @@ class Cluster:
         os.replace(tmp, self.run_dir / TARGETS_FILE)
         return groups[0]["targets"]
 
-    def _spawn(self, name: str, cmd: list[str]) -> subprocess.Popen:
-        out = open(self.log_dir / f"{name}.log", "a")
-        p = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
-                             env={**os.environ, "PYTHONUNBUFFERED": "1"})
+    def _place(self, name: str):
+        """(Ray runner or None, the host the role will listen on)."""
+        return (None, self.host) if self.spawner is None else self.spawner.place(name)
+
+    def _spawn(self, name: str, cmd: list[str], placed=None) -> subprocess.Popen:
+        runner, host = placed or self._place(name)
+        if runner is None:
+            out = open(self.log_dir / f"{name}.log", "a")
+            p = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
+                                 env={**os.environ, "PYTHONUNBUFFERED": "1"})
+        else:  # on a Ray node: bind that node's address
+            p = self.spawner.start(runner, host, [*cmd, "--host", host], str(self.log_dir / f"{name}.log"),
+                                   {"PYTHONUNBUFFERED": "1"})
         self.procs[name] = p
+        self.hosts[name] = host
         return p
 
     def up(self) -> None:
@@ -131,9 +143,12 @@ class Cluster:
         else:  # (an old run was already cleared above when overwriting)
             learner += [*(["--config", str(self.config_file)] if self.config_file else []),
                         *[a for s in self.overrides for a in ("--set", s)]]
+        replay = self._place("replay")  # first: the learner and the others are told its address
+        self.replay_address = f"{replay[1]}:{self.ports['replay']}"
+        learner[learner.index("--replay") + 1] = self.replay_address
         self._spawn("learner", self._cmd("learner", *learner))
         self._wait("learner", self.ports["learner"])
-        self._spawn("replay", self._cmd("replay", "--port", str(self.ports["replay"])))
+        self._spawn("replay", self._cmd("replay", "--port", str(self.ports["replay"])), placed=replay)
         self._wait("replay", self.ports["replay"])
         if self.cfg.amp.updates_per_iteration > 0:
             self._spawn("discriminator", self._cmd("discriminator", "--replay", self.replay_address, "--port",
@@ -145,7 +160,8 @@ class Cluster:
         self.echo(f"  redis          {redact(self.redis_url)}")
         for role in ("learner", "replay", "discriminator"):
             if role in self.procs:
-                self.echo(f"  {role:14s} {self.host}:{self.ports[role]}  (pid {self.procs[role].pid})")
+                self.echo(f"  {role:14s} {self.hosts[role]}:{self.ports[role]}  (pid {self.procs[role].pid}"
+                          f"{', on Ray' if self.spawner else ''})")
         self.echo(f"  actors         {self.actors} × {self.cfg.cluster.actor_num_envs or max(1, self.cfg.env.num_envs // self.actors)} envs")
         self.echo(f"  logs           {self.log_dir}")
         self.echo(f"  metrics        {self.run_dir / TARGETS_FILE}  (Prometheus file_sd; deploy/prometheus/local.yml)")
@@ -156,7 +172,7 @@ class Cluster:
 
     def _wait(self, role: str, port: int, timeout: float = 120.0) -> None:
         deadline = time.monotonic() + timeout
-        ch = channel(self.cfg.cluster, f"{self.host}:{port}")
+        ch = channel(self.cfg.cluster, f"{self.hosts.get(role, self.host)}:{port}")
         while time.monotonic() < deadline:
             if self.procs[role].poll() is not None:
                 raise AmprlError(f"{role} exited with code {self.procs[role].returncode} at start: "

@@ -20,6 +20,7 @@ import typer  # noqa: E402
 from amprl.cli import motions  # noqa: E402
 from amprl.cli import run_tools  # noqa: E402
 from amprl.cli import services  # noqa: E402
+from amprl.cli import sweep as sweep_cmd  # noqa: E402
 from amprl.cli import train as train_cmd  # noqa: E402
 from amprl.errors import AmprlError  # noqa: E402
 
@@ -39,6 +40,7 @@ app.command("actor")(services.actor_cmd)
 app.command("learner")(services.learner_cmd)
 app.command("discriminator")(services.discriminator_cmd)
 app.command("health")(services.health_cmd)
+app.command("sweep")(sweep_cmd.sweep_cmd)
 app.add_typer(services.cluster_app, name="cluster")
 
 

@@ -229,6 +229,7 @@ def cluster_up(
     overrides: list[str] = typer.Option(None, "--set", help="One config override section.key=value; repeatable."),
     redis_url: str = typer.Option(None, "--redis-url", envvar="AMPRL_REDIS_URL", help="Use this Redis (default: cluster.redis_url, else a redis-server child on a free port)."),
     device: str = typer.Option("cpu", "--device", help="Learner and discriminator device: cpu or cuda."),
+    ray_address: str = typer.Option(None, "--ray", help="Place the roles on this Ray cluster (host:port of its head) instead of local processes."),
 ):
     """Start redis (if needed), learner, replay, discriminator and actors as local processes; stop at --max-samples or Ctrl-C."""
     import signal
@@ -254,8 +255,13 @@ def cluster_up(
         cfg = Config.load(run_dir / "config.yaml", sets)
     else:
         cfg = Config.load(config, sets)
+    spawner = None
+    if ray_address:
+        from cluster.ray_launcher import RaySpawner
+
+        spawner = RaySpawner(ray_address, device)
     cl = Cluster(cfg, run_dir, sets, config, resume, overwrite, redis_url or cfg.cluster.redis_url, cfg.cluster.actors,
-                 device)
+                 device, spawner=spawner)
 
     def on_term(*_):  # SIGTERM (e.g. from a supervisor) stops the cluster as cleanly as Ctrl-C
         raise KeyboardInterrupt
@@ -266,6 +272,8 @@ def cluster_up(
         code = cl.wait_learner()
     finally:
         cl.down()
+        if spawner is not None:
+            spawner.close()
     print(f"cluster stopped (learner exit code {code}); run folder {run_dir}")
     print(f"  evaluate with: amprl eval {run_dir}    continue with: amprl cluster up --resume --out {run_dir}")
     if code not in (0, None):

@@ -189,3 +189,37 @@ def test_manifests_match_the_compose_file_and_the_cli(overlay):
     assert sorted(replay_from) == ["actor", "discriminator", "learner"]
     assert pols["amprl-default-deny-ingress"]["spec"]["policyTypes"] == ["Ingress"]
     assert "ingress" not in pols["amprl-default-deny-ingress"]["spec"]
+
+
+def test_the_kuberay_job_runs_amprl_sweep_on_the_shipped_sweep_file():
+    """RayJob is a CRD (not in the bundled schemas): its shape is checked here; the ConfigMap is
+    validated, and the sweep file it carries loads as a valid sweep of valid trial configs."""
+    import kubernetes_validate
+    import yaml
+
+    from amprl.sweep import load_sweep
+
+    if shutil.which("kubectl") is None:
+        pytest.skip("kubectl not installed")
+    r = subprocess.run(["kubectl", "kustomize", str(K8S / "ray")], capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    docs = [d for d in yaml.safe_load_all(r.stdout) if d]
+    job = next(d for d in docs if d["kind"] == "RayJob")
+    cm = next(d for d in docs if d["kind"] == "ConfigMap")
+    kubernetes_validate.validate(cm, "1.37.0", strict=True)
+    assert job["apiVersion"] == "ray.io/v1"
+    entry = job["spec"]["entrypoint"].split()
+    assert entry[:2] == ["amprl", "sweep"] and entry[2] == "/etc/amprl/" + next(iter(cm["data"]))
+    assert "sweep" in cli_envvars()  # a real command
+    spec = job["spec"]["rayClusterSpec"]
+    import ray
+
+    assert spec["rayVersion"] == ray.__version__  # the image's Ray
+    pods = [spec["headGroupSpec"]["template"]] + [g["template"] for g in spec["workerGroupSpecs"]]
+    for pod in pods:
+        c = pod["spec"]["containers"][0]
+        assert c["image"].split("/")[-1].split(":")[0] == "amprl" and c["resources"]["limits"]
+        assert {m["mountPath"] for m in c["volumeMounts"]} == {"/runs", "/etc/amprl"}
+    sweep_file = K8S / "ray" / "sweep.yaml"
+    s = load_sweep(sweep_file)
+    assert len(s.points()) * s.repeats == 12
