@@ -1,0 +1,178 @@
+"""Six-clip learning benchmark: the default config trained on each fixture clip for a fixed sample
+budget, evaluated along the way and next to the untrained policy on the same clip.
+
+    python bench/learning_suite.py [--samples 1462272] [--clips walk jog run spinkick backflip roll]
+                                   [--jobs 2] [--points 4] [--out bench/results/suite] [--set KEY=VALUE ...]
+
+* per clip: `amprl train` in `OUT/<clip>` in ``--points`` pieces (each piece resumes the last with
+  ``--resume --max-samples``), `amprl eval` after each piece (the pose-error-vs-samples curve), and
+  the untrained policy (a run saved before its first iteration) evaluated the same way;
+* runs go in parallel, ``--jobs`` at a time, each pinned to one core with one torch thread
+  (the result does not depend on wall-clock speed: the budget is in samples);
+* a stopped suite continues where it was (pieces already trained are not redone);
+* writes ``OUT/suite.json``, ``OUT/table.md`` and ``OUT/pose_error.png`` and prints the table.
+
+Columns: episode length, fall rate, DTW pose error, eval style reward, D accuracy on reference and
+on policy samples (mean of the last 10 training iterations), the clip's worst joint-limit violation.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import queue
+import subprocess
+import sys
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+CLI = [sys.executable, "-m", "amprl.cli.main"]
+CLIPS = ["walk", "jog", "run", "spinkick", "backflip", "roll"]
+
+
+def fixture(clip: str) -> Path:
+    root = Path(os.environ.get("AMPRL_FIXTURES", REPO.parent / "shared" / "fixtures"))
+    return root / "deepmimic" / "motions" / f"humanoid3d_{clip}.txt"
+
+
+def cli(args: list[str], core: int | None, log: Path) -> str:
+    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
+    pin = (lambda: os.sched_setaffinity(0, {core})) if core is not None else None
+    with open(log, "a") as f:
+        r = subprocess.run([*CLI, *args], env=env, preexec_fn=pin, stdout=subprocess.PIPE, stderr=f, text=True)
+    if r.returncode != 0:
+        raise RuntimeError(f"amprl {' '.join(args[:3])} … failed ({r.returncode}); see {log}")
+    return r.stdout
+
+
+def evaluate(run: Path, episodes: int, core: int | None, log: Path) -> dict:
+    return json.loads(cli(["eval", str(run), "--json", "--episodes", str(episodes)], core, log))
+
+
+def untrained(clip: str, out: Path, sets: list[str]) -> Path:
+    """A run folder holding the freshly initialised policy (saved before any iteration)."""
+    from amprl.config import Config
+    from amprl.run_folder import CHECKPOINT
+    from amprl.train import new_run
+
+    run = out / f"{clip}-untrained"
+    if not (run / CHECKPOINT).exists():
+        cfg = Config.load(overrides=[f'motion.clips=["{fixture(clip)}"]', "train.torch_threads=1", *sets])
+        with new_run(cfg, run, overwrite=run.exists()) as trainer:
+            trainer.save()
+    return run
+
+
+def suite_clip(clip: str, a, cores: queue.Queue) -> dict:
+    core = cores.get()  # one free core for this clip's processes
+    try:
+        return _suite_clip(clip, a, core)
+    finally:
+        cores.put(core)
+
+
+def _suite_clip(clip: str, a, core: int) -> dict:
+    from amprl.checkpoint import load_checkpoint
+    from amprl.cli.motions import inspect_report
+
+    out = Path(a.out)
+    log = out / f"{clip}.log"
+    run = out / clip
+    sets = [x for s in a.set for x in ("--set", s)]
+    curve_file = out / f"{clip}.curve.json"
+    curve = json.loads(curve_file.read_text()) if curve_file.exists() else []
+    base = untrained(clip, out, a.set)
+    before = evaluate(base, a.episodes, core, log)
+    targets = [int(round(a.samples * (k + 1) / a.points)) for k in range(a.points)]
+    for target in targets:
+        done = int(load_checkpoint(run / "checkpoint.pt")["counters"]["samples"]) if (run / "checkpoint.pt").exists() else 0
+        if done >= target and any(p["target"] == target for p in curve):
+            continue
+        if (run / "checkpoint.pt").exists():
+            cli(["train", "--resume", str(run), "--max-samples", str(target)], core, log)
+        else:
+            cli(["train", "--motion", str(fixture(clip)), "--out", str(run), "--overwrite", "--max-samples", str(target),
+                 "--set", "train.torch_threads=1", *sets], core, log)
+        ev = evaluate(run, a.episodes, core, log)
+        samples = int(load_checkpoint(run / "checkpoint.pt")["counters"]["samples"])
+        curve = [p for p in curve if p["target"] != target] + [{"target": target, "samples": samples, **ev}]
+        curve_file.write_text(json.dumps(curve, indent=1))
+    rows = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if x.strip()][-10:]
+    violation = inspect_report(str(fixture(clip)))["joint_limit_violations_deg"]
+    return {"clip": clip, "untrained": before, "trained": curve[-1], "curve": sorted(curve, key=lambda p: p["samples"]),
+            "disc_ref_accuracy": float(np.mean([r["disc_ref_accuracy"] for r in rows])),
+            "disc_policy_accuracy": float(np.mean([r["disc_policy_accuracy"] for r in rows])),
+            "joint_limit_violation_deg": float(max(violation.values()) if violation else 0.0)}
+
+
+def table(results: list[dict]) -> str:
+    lines = ["| clip | limit violation (°) | episode length untrained → trained | fall rate | pose error (m) untrained → trained | change | eval style reward | D acc. ref / policy | goal met |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for r in results:
+        u, t = r["untrained"], r["trained"]
+        change = (t["pose_error_m"] - u["pose_error_m"]) / u["pose_error_m"]
+        goal = change <= -0.25 and t["episode_length"] >= 3 * u["episode_length"] and (
+            r["clip"] != "walk" or t["pose_error_m"] <= 0.10)
+        lines.append(f"| {r['clip']} | {r['joint_limit_violation_deg']:.1f} | {u['episode_length']:.0f} → {t['episode_length']:.0f} | "
+                     f"{u['fall_rate']:.2f} → {t['fall_rate']:.2f} | {u['pose_error_m']:.3f} → {t['pose_error_m']:.3f} | "
+                     f"{100 * change:+.0f} % | {t['style_reward']:.3f} | {r['disc_ref_accuracy']:.2f} / "
+                     f"{r['disc_policy_accuracy']:.2f} | {'yes' if goal else 'no'} |")
+    return "\n".join(lines)
+
+
+def plot(results: list[dict], path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    for r in results:
+        xs = [0] + [p["samples"] / 1e6 for p in r["curve"]]
+        ax[0].plot(xs, [r["untrained"]["pose_error_m"]] + [p["pose_error_m"] for p in r["curve"]], "o-", label=r["clip"])
+        ax[1].plot(xs, [r["untrained"]["episode_length"]] + [p["episode_length"] for p in r["curve"]], "o-", label=r["clip"])
+    ax[0].set_ylabel("DTW pose error (m)")
+    ax[1].set_ylabel("episode length (steps)")
+    for x in ax:
+        x.set_xlabel("samples (M)")
+        x.grid(alpha=0.3)
+    ax[0].legend()
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--samples", type=int, default=1_462_272, help="sample budget per clip")
+    ap.add_argument("--clips", nargs="+", default=CLIPS, choices=CLIPS)
+    ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="clips trained at once (one core each)")
+    ap.add_argument("--points", type=int, default=4, help="evaluations along the way (the curve)")
+    ap.add_argument("--episodes", type=int, default=16, help="amprl eval episodes per evaluation")
+    ap.add_argument("--out", default=str(REPO / "bench" / "results" / "suite"))
+    ap.add_argument("--set", action="append", default=[], help="config override for every run (KEY=VALUE)")
+    a = ap.parse_args()
+    out = Path(a.out)
+    out.mkdir(parents=True, exist_ok=True)
+    cores: queue.Queue = queue.Queue()
+    for c in sorted(os.sched_getaffinity(0))[: a.jobs]:
+        cores.put(c)
+    with ThreadPoolExecutor(a.jobs) as pool:
+        futures = [pool.submit(suite_clip, c, a, cores) for c in a.clips]
+        results = [f.result() for f in futures]
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True, text=True).stdout.strip()
+    doc = {"samples": a.samples, "sets": a.set, "commit": commit, "command": " ".join(sys.argv), "results": results}
+    (out / "suite.json").write_text(json.dumps(doc, indent=1))
+    md = table(results)
+    (out / "table.md").write_text(md + "\n")
+    plot(results, out / "pose_error.png")
+    print(md)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
