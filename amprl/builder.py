@@ -38,7 +38,10 @@ class ModelDims:
 
 def build_motion_library(cfg: Config, character: Character | None = None) -> MotionLibrary:
     character = character or load_character()
-    return MotionLibrary(load_specs(cfg.motion.clips, character), cfg.motion.weights, character)
+    motions = load_specs(cfg.motion.clips, character)
+    if cfg.motion.reference_poses == "reachable":
+        motions = [m.within_joint_ranges(character) for m in motions]
+    return MotionLibrary(motions, cfg.motion.weights, character)
 
 
 def build_env(cfg: Config, seed: int | None = None, num_envs: int | None = None,

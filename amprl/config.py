@@ -68,6 +68,10 @@ class TaskConfig(_Strict):
 class MotionConfig(_Strict):
     clips: list[str] = Field(default_factory=lambda: ["builtin:walk"], description="files, folders or names (builtin:walk, deepmimic:walk)")
     weights: list[float] | None = Field(None, description="sampling weight per clip (default: equal)")
+    reference_poses: Literal["as_recorded", "reachable"] = Field(
+        "as_recorded", description="reachable: clamp every clip's joint angles into the character's ranges once, "
+        "in the motion library, so reset states and the discriminator's reference features are poses the "
+        "character can take (velocities recomputed); as_recorded: only reset clamps [BENCHMARKS: reachable reference]")
 
 
 class PPOConfig(_Strict):
