@@ -25,7 +25,7 @@ from pydantic import BaseModel, ConfigDict, Field, field_validator
 from amprl.config import Config
 from amprl.errors import AmprlError
 
-REPORTED = ("style_reward", "task_reward", "episode_length", "pose_error_m", "eval_episode_length", "fall_rate")
+REPORTED = ("style_reward", "task_reward", "episode_length", "pose_error_m", "task_return", "eval_episode_length", "fall_rate")
 
 
 class SweepConfig(BaseModel):
@@ -33,7 +33,7 @@ class SweepConfig(BaseModel):
 
     name: str = Field("sweep", description="experiment name (folder under the output directory)")
     samples: int = Field(200_000, ge=1, description="env steps per trial (train.max_samples)")
-    metric: Literal["style_reward", "task_reward", "episode_length", "pose_error_m"] = Field(
+    metric: Literal["style_reward", "task_reward", "episode_length", "pose_error_m", "task_return"] = Field(
         "pose_error_m", description="what ranks the trials (final values)")
     mode: Literal["min", "max"] | None = Field(None, description="default: min for pose_error_m, else max")
     base: dict[str, Any] = Field(default_factory=dict, description="config overrides of every trial (dotted keys)")
@@ -135,8 +135,9 @@ def run_trial(sets: list[str], run_dir: Path, samples: int, driver: str, actors:
     from amprl.checkpoint import load_checkpoint
 
     done = int(load_checkpoint(run_dir / CHECKPOINT)["counters"]["samples"])
-    return {**last, "pose_error_m": ev["pose_error_m"], "eval_episode_length": ev["episode_length"],
-            "fall_rate": ev["fall_rate"], "samples": done, "run_dir": str(run_dir)}
+    return {**last, "pose_error_m": ev["pose_error_m"], "task_return": ev["task_return"],
+            "eval_episode_length": ev["episode_length"], "fall_rate": ev["fall_rate"], "samples": done,
+            "run_dir": str(run_dir)}
 
 
 def _trainable(config: dict) -> None:

@@ -33,6 +33,16 @@ RUN_ID_FILE = "cluster.json"
 TARGETS_FILE = "prometheus_targets.json"  # Prometheus file_sd: every role's /metrics address
 
 
+def die_with_parent() -> None:
+    """In a child (``preexec_fn``): SIGTERM it when the process that started it dies, even by SIGKILL, so
+    no role outlives its launcher (Linux ``PR_SET_PDEATHSIG``; elsewhere a no-op). The roles run in
+    their own sessions, so a terminal's Ctrl-C reaches only the launcher, which stops them in order."""
+    if sys.platform.startswith("linux"):
+        import ctypes
+
+        ctypes.CDLL("libc.so.6", use_errno=True).prctl(1, signal.SIGTERM)  # 1 = PR_SET_PDEATHSIG
+
+
 def free_port(host: str = "127.0.0.1") -> int:
     with socket.socket() as s:
         s.bind((host, 0))
@@ -47,7 +57,8 @@ def start_redis(log_dir: Path) -> tuple[subprocess.Popen, str]:
     port = free_port()
     proc = subprocess.Popen([exe, "--port", str(port), "--bind", "127.0.0.1", "--save", "", "--appendonly", "no"],
                             stdout=open(log_dir / "redis.log", "w"), stderr=subprocess.STDOUT,
-                            start_new_session=True)  # a Ctrl-C must not stop Redis before the learner checkpoints
+                            start_new_session=True,  # a Ctrl-C must not stop Redis before the learner checkpoints
+                            preexec_fn=die_with_parent)
     url = f"redis://127.0.0.1:{port}/0"
     deadline = time.monotonic() + 10
     while time.monotonic() < deadline:
@@ -110,7 +121,7 @@ class Cluster:
         if runner is None:
             out = open(self.log_dir / f"{name}.log", "a")
             p = subprocess.Popen(cmd, stdout=out, stderr=subprocess.STDOUT, start_new_session=True,
-                                 env={**os.environ, "PYTHONUNBUFFERED": "1"})
+                                 preexec_fn=die_with_parent, env={**os.environ, "PYTHONUNBUFFERED": "1"})
         else:  # on a Ray node: bind that node's address
             p = self.spawner.start(runner, host, [*cmd, "--host", host], str(self.log_dir / f"{name}.log"),
                                    {"PYTHONUNBUFFERED": "1"})

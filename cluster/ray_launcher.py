@@ -38,8 +38,11 @@ def _runner_class():
         def start(self, cmd: list[str], log_path: str, env: dict) -> int:
             os.makedirs(os.path.dirname(log_path), exist_ok=True)
             cmd = [sys.executable, *cmd[1:]]  # this node's Python (same image / environment as the head's)
+            from cluster.launcher import die_with_parent
+
+            # the role dies with this actor, and Ray ends the actor when the launcher (its owner) goes
             self.proc = subprocess.Popen(cmd, stdout=open(log_path, "a"), stderr=subprocess.STDOUT,
-                                         env={**os.environ, **env}, start_new_session=True)
+                                         env={**os.environ, **env}, start_new_session=True, preexec_fn=die_with_parent)
             return self.proc.pid
 
         def poll(self) -> int | None:

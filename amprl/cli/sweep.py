@@ -28,7 +28,7 @@ def sweep_cmd(
     rows = run_sweep(sweep, out, address=address, resume=resume)
     table = Table(title=f"sweep {sweep.name}")
     heads = {"style_reward": "style", "task_reward": "task", "episode_length": "ep.len", "pose_error_m": "pose err (m)",
-             "eval_episode_length": "eval ep.len", "fall_rate": "fall"}
+             "eval_episode_length": "eval ep.len", "fall_rate": "fall", "task_return": "task return"}
     for col in ("trial", *REPORTED, "samples"):
         table.add_column(heads.get(col, col), justify="left" if col == "trial" else "right", no_wrap=col == "trial")
     fmt = lambda v: "—" if v is None else (f"{v:,}" if isinstance(v, int) else f"{v:.4g}")  # noqa: E731

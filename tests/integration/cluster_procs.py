@@ -21,6 +21,19 @@ TINY = ["env.num_envs=8", "train.steps_per_iteration=32", "ppo.hidden=[64,64]", 
         "amp.replay_size=5000", "train.torch_threads=1"]
 
 
+def interrupt(p: subprocess.Popen, timeout: float = 180.0) -> tuple[str, str]:
+    """Ctrl-C a `cluster up` / `train` process and collect its output. If it has not stopped within
+    ``timeout`` it is SIGKILLed (a `cluster up`'s roles then get SIGTERM: they die with their
+    launcher), so a failing test leaves nothing running."""
+    p.send_signal(signal.SIGINT)
+    try:
+        return p.communicate(timeout=timeout)
+    except subprocess.TimeoutExpired:
+        p.kill()
+        out, err = p.communicate()
+        raise AssertionError(f"did not stop within {timeout:.0f} s of Ctrl-C (killed):\n{(out or '')[-2000:]}\n{(err or '')[-2000:]}")
+
+
 def free_port() -> int:
     with socket.socket() as s:
         s.bind(("127.0.0.1", 0))

@@ -3,16 +3,17 @@
 from __future__ import annotations
 
 import json
-import signal
+import os
 import subprocess
 import sys
 import time
+from pathlib import Path
 
 import pytest
 import torch
 
 from tests.conftest import REPO
-from tests.integration.cluster_procs import TINY, Procs
+from tests.integration.cluster_procs import TINY, Procs, interrupt
 
 SETS = [a for s in TINY for a in ("--set", s)]
 ANY_PORT = ["--set", "cluster.replay_port=0", "--set", "cluster.learner_port=0", "--set", "cluster.discriminator_port=0"]
@@ -43,8 +44,7 @@ def test_cluster_up_with_two_actors_trains_reports_status_stops_on_ctrl_c_and_it
         st = json.loads(amprl("cluster", "status", "--run", run, "--json").stdout)
         text = amprl("cluster", "status", "--run", run).stdout
     finally:
-        p.send_signal(signal.SIGINT)  # Ctrl-C: the learner finishes its iteration and checkpoints
-        out, err = p.communicate(timeout=180)
+        out, err = interrupt(p)  # Ctrl-C: the learner finishes its iteration and checkpoints
     assert {r: e["health"] for r, e in st["roles"].items()} == {
         "learner": "SERVING", "replay": "SERVING", "discriminator": "SERVING"}, st
     assert len(st["actors"]) == 2 and all(a["num_envs"] == 4 for a in st["actors"].values())
@@ -164,3 +164,43 @@ def test_killed_actors_replay_learner_and_discriminator_recover_without_double_c
         assert info.inserted_segments_total >= info.consumed_segments_total + info.queue_segments
     finally:
         c.close()
+
+
+def _alive(pid: int) -> bool:
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    try:  # a zombie is dead
+        return Path(f"/proc/{pid}/stat").read_text().rsplit(")", 1)[1].split()[0] != "Z"
+    except OSError:
+        return False
+
+
+def test_sigkill_of_cluster_up_takes_every_role_down_and_the_learner_checkpoints(tmp_path):
+    """Roles run in their own sessions (a terminal's Ctrl-C reaches only the launcher), so without
+    care they would outlive a SIGKILLed launcher; they get SIGTERM when it dies and stop cleanly."""
+    from cluster.store import Store
+
+    run = tmp_path / "run"
+    p = subprocess.Popen([sys.executable, "-m", "amprl.cli.main", "cluster", "up", "--actors", "1", "--max-samples",
+                          "100000000", "--out", str(run), *SETS, *ANY_PORT], cwd=REPO, stdout=subprocess.PIPE,
+                         stderr=subprocess.PIPE, text=True)
+    try:
+        deadline = time.monotonic() + 180
+        while not ((run / "metrics.jsonl").exists() and len(rows(run)) >= 2):
+            assert p.poll() is None and time.monotonic() < deadline, p.communicate()
+            time.sleep(0.2)
+        info = json.loads((run / "cluster.json").read_text())
+        store = Store(info["redis_url"], info["run_id"])  # (the launcher's own redis-server: no password)
+        pids = [r["pid"] for r in store.roles().values()] + [a["pid"] for a in store.live_actors().values()]
+        assert len(pids) == 4 and all(_alive(x) for x in pids)
+    finally:
+        p.kill()  # SIGKILL: no chance to stop anything itself
+        p.communicate()
+    deadline = time.monotonic() + 90
+    while any(_alive(x) for x in pids) and time.monotonic() < deadline:
+        time.sleep(0.2)
+    assert not [x for x in pids if _alive(x)], "roles outlived their SIGKILLed launcher"
+    assert (run / "checkpoint.pt").exists() and (run / "discriminator.pt").exists()  # SIGTERM: clean stops
+    assert "learner stopped" in (run / "logs" / "learner.log").read_text()

@@ -7,7 +7,6 @@ import json
 import os
 import re
 import shutil
-import signal
 import subprocess
 import sys
 import time
@@ -19,7 +18,7 @@ import pytest
 
 from amprl.telemetry import METRICS
 from tests.conftest import REPO
-from tests.integration.cluster_procs import TINY, free_port
+from tests.integration.cluster_procs import TINY, free_port, interrupt
 
 SETS = [a for s in TINY for a in ("--set", s)]
 ANY_PORT = ["--set", "cluster.replay_port=0", "--set", "cluster.learner_port=0", "--set", "cluster.discriminator_port=0"]
@@ -139,8 +138,7 @@ def test_a_scraped_local_cluster_passes_promtool_and_feeds_every_dashboard_panel
 
             save_reward_panels(prom, run_id, Path(os.environ["AMPRL_PANELS_PNG"]))
     finally:
-        p.send_signal(signal.SIGINT)
-        out, err = p.communicate(timeout=180)
+        out, err = interrupt(p)
     assert p.returncode == 0, err
 
 
@@ -164,8 +162,7 @@ def test_the_embedded_trainer_exports_the_same_learning_metrics_on_metrics_port(
             assert time.monotonic() < deadline, text
             time.sleep(0.2)
     finally:
-        p.send_signal(signal.SIGINT)
-        p.communicate(timeout=120)
+        interrupt(p, timeout=120)
     if shutil.which("promtool"):
         r = promtool("check", "metrics", stdin=text)
         assert r.returncode == 0 and not r.stdout.strip(), r.stdout
