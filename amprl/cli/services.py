@@ -267,6 +267,9 @@ def cluster_up(
         raise KeyboardInterrupt
 
     signal.signal(signal.SIGTERM, on_term)
+    # Ctrl-C stops the cluster in order even where SIGINT arrived ignored (a shell's background job
+    # without job control starts its children so, and Python then keeps ignoring it)
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     try:
         cl.up()
         code = cl.wait_learner()

@@ -21,6 +21,12 @@ TINY = ["env.num_envs=8", "train.steps_per_iteration=32", "ppo.hidden=[64,64]", 
         "amp.replay_size=5000", "train.torch_threads=1"]
 
 
+def sigint_ignored() -> None:
+    """``preexec_fn``: start a child the way a shell starts a background job without job control
+    (SIGINT ignored), so that Ctrl-C handling is tested from there too."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def interrupt(p: subprocess.Popen, timeout: float = 180.0) -> tuple[str, str]:
     """Ctrl-C a `cluster up` / `train` process and collect its output. If it has not stopped within
     ``timeout`` it is SIGKILLed (a `cluster up`'s roles then get SIGTERM: they die with their

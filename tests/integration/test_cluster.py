@@ -13,7 +13,7 @@ import pytest
 import torch
 
 from tests.conftest import REPO
-from tests.integration.cluster_procs import TINY, Procs, interrupt
+from tests.integration.cluster_procs import TINY, Procs, interrupt, sigint_ignored
 
 SETS = [a for s in TINY for a in ("--set", s)]
 ANY_PORT = ["--set", "cluster.replay_port=0", "--set", "cluster.learner_port=0", "--set", "cluster.discriminator_port=0"]
@@ -35,7 +35,7 @@ def test_cluster_up_with_two_actors_trains_reports_status_stops_on_ctrl_c_and_it
     run = tmp_path / "run"
     p = subprocess.Popen([sys.executable, "-m", "amprl.cli.main", "cluster", "up", "--actors", "2", "--max-samples",
                           "10000000", "--out", str(run), *SETS, *ANY_PORT], cwd=REPO, stdout=subprocess.PIPE,
-                         stderr=subprocess.PIPE, text=True)
+                         stderr=subprocess.PIPE, text=True, preexec_fn=sigint_ignored)  # Ctrl-C must still work
     try:
         deadline = time.monotonic() + 180
         while time.monotonic() < deadline and not ((run / "metrics.jsonl").exists() and len(rows(run)) >= 3):
