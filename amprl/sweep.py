@@ -20,7 +20,7 @@ from pathlib import Path
 from typing import Any, Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, field_validator
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator
 
 from amprl.config import Config
 from amprl.errors import AmprlError
@@ -78,11 +78,14 @@ def load_sweep(path: Path) -> SweepConfig:
         raise AmprlError(f"{path}: cannot read the sweep file ({e.strerror})") from None
     except yaml.YAMLError as e:
         raise AmprlError(f"{path}: not valid YAML ({str(e).splitlines()[0]})") from None
+    if not isinstance(raw, dict):
+        raise AmprlError(f"{path}: a sweep file is a mapping (name, samples, metric, base, grid, …)")
     try:
         sweep = SweepConfig.model_validate(raw)
-    except Exception as e:
-        first = str(e).splitlines()
-        raise AmprlError(f"{path}: {first[1] if len(first) > 1 else first[0]}: {first[2].strip() if len(first) > 2 else ''}") from None
+    except ValidationError as e:
+        err = e.errors()[0]
+        where = ".".join(str(x) for x in err["loc"]) or "(top level)"
+        raise AmprlError(f"{path}: {where}: {err['msg']} (got {err.get('input')!r})") from None
     for point in sweep.points():  # every trial's config must be valid before anything starts
         try:
             Config.load(overrides=sweep.overrides(point, 0))
