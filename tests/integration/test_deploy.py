@@ -16,17 +16,21 @@ from tests.conftest import REPO
 from tests.integration.cluster_procs import REDIS_URL, TINY
 from tests.integration.compose_local import COMPOSE, LocalCompose
 
-needs_compose = pytest.mark.skipif(shutil.which("docker-compose") is None,
-                                   reason="Debian's docker-compose is not installed; .ci/run installs it")
 
 
-@needs_compose
+def need(tool: str, install: str) -> str:
+    """The tool's path; a missing tool fails the test (it is an install step, not an option)."""
+    exe = shutil.which(tool)
+    assert exe, f"{tool} is not on PATH: {install} (.ci/run does this)"
+    return exe
+
+
 def test_compose_file_is_valid_for_a_real_compose_implementation():
-    r = subprocess.run(["docker-compose", "-f", str(COMPOSE), "config", "-q"], capture_output=True, text=True, cwd=REPO)
+    r = subprocess.run([need("docker-compose", "apt-get install docker-compose"), "-f", str(COMPOSE), "config", "-q"],
+                       capture_output=True, text=True, cwd=REPO)
     assert r.returncode == 0, r.stderr
 
 
-@needs_compose
 def test_compose_services_run_as_local_processes_train_and_a_restarted_learner_resumes(tmp_path):
     from cluster.store import Store
 
@@ -65,8 +69,6 @@ def test_every_compose_env_name_is_an_option_of_the_command_it_configures():
     """An env var the CLI does not read would be silently ignored in a container."""
     from tests.integration.compose_local import resolved
 
-    if shutil.which("docker-compose") is None:
-        pytest.skip("docker-compose not installed")
     spec = resolved()
     envvars = cli_envvars()
     for name, s in spec["services"].items():
@@ -103,9 +105,7 @@ ROLE_PORTS = {"replay": 50051, "learner": 50052, "discriminator": 50053}
 def kustomize(overlay: str) -> list[dict]:
     import yaml
 
-    exe = shutil.which("kubectl")
-    if exe is None:
-        pytest.skip("kubectl (with kustomize v5) is not installed")
+    exe = need("kubectl", "install kubectl with kustomize v5")
     r = subprocess.run([exe, "kustomize", str(K8S / "overlays" / overlay)], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     return [d for d in yaml.safe_load_all(r.stdout) if d]
@@ -142,7 +142,7 @@ def test_manifests_match_the_compose_file_and_the_cli(overlay):
     deps = deployments(docs)
     envvars = cli_envvars()
     env_cm = next(d for d in docs if d["kind"] == "ConfigMap" and d["metadata"]["name"] == "amprl-env")["data"]
-    compose = resolved()["services"] if shutil.which("docker-compose") else None
+    compose = resolved()["services"]
     assert set(deps) == {"redis", "learner", "replay", "discriminator", "actor"}
     for name in ("learner", "replay", "discriminator", "actor"):
         pod = deps[name]["spec"]["template"]
@@ -165,18 +165,18 @@ def test_manifests_match_the_compose_file_and_the_cli(overlay):
             assert c["readinessProbe"]["grpc"]["port"] == port and c["livenessProbe"]["grpc"]["port"] == port
             svc = next(d for d in docs if d["kind"] == "Service" and d["metadata"]["name"] == name)
             assert {p["port"] for p in svc["spec"]["ports"]} == {port, 9100}
-        if compose is not None:  # the same command line and environment names as compose
-            cs = compose[name]
-            assert cs["command"][0] == cmd
-            assert [a for a in cs["command"] if a.startswith("--")] == [a for a in c["args"] if a.startswith("--")]
-            if name in ROLE_PORTS:
-                assert int(cs["environment"]["AMPRL_PORT"]) == int(env["AMPRL_PORT"])
-            for k, v in cs["environment"].items():
-                if k in GLOBAL_ENV:
-                    continue
-                assert k in env, f"{name}: compose sets {k}, the manifest does not"
-                if k not in ("AMPRL_RUN_ID",):  # (the run id names the deployment)
-                    assert str(env[k]) == str(v), (name, k, env[k], v)
+        # the same command line and environment names as compose
+        cs = compose[name]
+        assert cs["command"][0] == cmd
+        assert [a for a in cs["command"] if a.startswith("--")] == [a for a in c["args"] if a.startswith("--")]
+        if name in ROLE_PORTS:
+            assert int(cs["environment"]["AMPRL_PORT"]) == int(env["AMPRL_PORT"])
+        for k, v in cs["environment"].items():
+            if k in GLOBAL_ENV:
+                continue
+            assert k in env, f"{name}: compose sets {k}, the manifest does not"
+            if k not in ("AMPRL_RUN_ID",):  # (the run id names the deployment)
+                assert str(env[k]) == str(v), (name, k, env[k], v)
     gpu = {n: deps[n]["spec"]["template"]["spec"]["containers"][0] for n in ("learner", "discriminator")}
     for n, c in gpu.items():
         has_gpu = "nvidia.com/gpu" in c["resources"]["limits"]
@@ -199,9 +199,7 @@ def test_the_kuberay_job_runs_amprl_sweep_on_the_shipped_sweep_file():
 
     from amprl.sweep import load_sweep
 
-    if shutil.which("kubectl") is None:
-        pytest.skip("kubectl not installed")
-    r = subprocess.run(["kubectl", "kustomize", str(K8S / "ray")], capture_output=True, text=True)
+    r = subprocess.run([need("kubectl", "install kubectl with kustomize v5"), "kustomize", str(K8S / "ray")], capture_output=True, text=True)
     assert r.returncode == 0, r.stderr
     docs = [d for d in yaml.safe_load_all(r.stdout) if d]
     job = next(d for d in docs if d["kind"] == "RayJob")

@@ -23,8 +23,13 @@ from tests.integration.cluster_procs import TINY, free_port, interrupt
 SETS = [a for s in TINY for a in ("--set", s)]
 ANY_PORT = ["--set", "cluster.replay_port=0", "--set", "cluster.learner_port=0", "--set", "cluster.discriminator_port=0"]
 PROM = REPO / "deploy" / "prometheus"
-needs_prometheus = pytest.mark.skipif(shutil.which("prometheus") is None or shutil.which("promtool") is None,
-                                      reason="Debian's prometheus (prometheus + promtool) is not installed; .ci/run installs it")
+
+
+def need(tool: str) -> str:
+    """The tool's path; a missing tool fails the test (an install step, not an option)."""
+    exe = shutil.which(tool)
+    assert exe, f"{tool} is not on PATH: apt-get install prometheus (.ci/run does this)"
+    return exe
 
 
 def get(url: str, timeout: float = 5.0) -> str:
@@ -33,7 +38,7 @@ def get(url: str, timeout: float = 5.0) -> str:
 
 
 def promtool(*args, stdin: str | None = None) -> subprocess.CompletedProcess:
-    return subprocess.run(["promtool", *args], input=stdin, capture_output=True, text=True, timeout=60)
+    return subprocess.run([need("promtool"), *args], input=stdin, capture_output=True, text=True, timeout=60)
 
 
 def exported_names(text: str) -> set[str]:
@@ -70,7 +75,7 @@ def prometheus(tmp_path):
     shutil.copytree(PROM, conf, ignore=shutil.ignore_patterns("targets"))
     (conf / "targets").mkdir()
     port = free_port()
-    p = subprocess.Popen(["prometheus", f"--config.file={conf / 'local.yml'}", f"--storage.tsdb.path={tmp_path / 'tsdb'}",
+    p = subprocess.Popen([need("prometheus"), f"--config.file={conf / 'local.yml'}", f"--storage.tsdb.path={tmp_path / 'tsdb'}",
                           f"--web.listen-address=127.0.0.1:{port}"], stdout=subprocess.DEVNULL,
                          stderr=open(tmp_path / "prometheus.log", "w"))
     url = f"http://127.0.0.1:{port}"
@@ -87,7 +92,6 @@ def prometheus(tmp_path):
     p.wait(timeout=30)
 
 
-@needs_prometheus
 def test_a_scraped_local_cluster_passes_promtool_and_feeds_every_dashboard_panel(tmp_path, prometheus):
     prom, targets_dir = prometheus
     run = tmp_path / "run"
@@ -163,9 +167,8 @@ def test_the_embedded_trainer_exports_the_same_learning_metrics_on_metrics_port(
             time.sleep(0.2)
     finally:
         interrupt(p, timeout=120)
-    if shutil.which("promtool"):
-        r = promtool("check", "metrics", stdin=text)
-        assert r.returncode == 0 and not r.stdout.strip(), r.stdout
+    r = promtool("check", "metrics", stdin=text)
+    assert r.returncode == 0 and not r.stdout.strip(), r.stdout
     names = exported_names(text)
     for name in ("amprl_style_reward", "amprl_task_reward", "amprl_total_reward", "amprl_episode_length_steps",
                  "amprl_disc_reference_accuracy_ratio", "amprl_ppo_approx_kl", "amprl_env_steps_total",
@@ -178,7 +181,6 @@ def test_the_embedded_trainer_exports_the_same_learning_metrics_on_metrics_port(
     assert style in (rows[k - 1]["style_reward"], rows[k]["style_reward"] if len(rows) > k else None)
 
 
-@needs_prometheus
 def test_alert_rules_fire_on_an_overpowering_discriminator_and_a_stalled_learner_and_configs_check():
     r = promtool("test", "rules", str(REPO / "tests" / "prometheus" / "amprl.rules.test.yml"))
     assert r.returncode == 0 and "SUCCESS" in r.stdout, r.stdout + r.stderr

@@ -17,7 +17,6 @@ import yaml
 from tests.conftest import REPO
 from tests.integration.cluster_procs import TINY, free_port
 
-pytest.importorskip("ray")
 RAY = Path(sys.executable).parent / "ray"
 # shared/STACK.md: a local head needs auth off; two nodes on one machine need the multi-node switch
 ENV = {**os.environ, "RAY_AUTH_MODE": "disabled", "RAY_ENABLE_WINDOWS_OR_OSX_CLUSTER": "1", "PYTHONUNBUFFERED": "1"}
