@@ -35,7 +35,7 @@ from amprl.telemetry import Telemetry
 from amprl.v1 import amprl_pb2 as pb
 from amprl.v1 import amprl_pb2_grpc as pb_grpc
 from cluster.rpc import channel
-from cluster.store import Store
+from cluster.store import REDIS_DOWN, Store
 from cluster.wire import rollout_segments, segment_to_proto
 
 log = logging.getLogger("amprl")
@@ -159,6 +159,7 @@ def serve(store: Store, replay_address: str, num_envs: int | None = None, seed: 
     """Collect and stream until SIGTERM / SIGINT (or ``max_rollouts``); ``cfg``: the run's (from Redis)."""
     cfg = cfg or store.get_config(timeout=120.0)[0]
     c = cfg.cluster
+    store.ride_out(c.redis_outage_seconds)
     actor_id = f"{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:6]}"
     n = num_envs or c.actor_num_envs or max(1, cfg.env.num_envs // c.actors)
     seed = cfg.train.seed if seed is None else seed
@@ -185,10 +186,13 @@ def serve(store: Store, replay_address: str, num_envs: int | None = None, seed: 
 
     def beat():
         while not stop.wait(c.heartbeat_seconds):
-            store.heartbeat(actor_id, c.heartbeat_ttl_seconds, pid=os.getpid(), host=socket.gethostname(),
-                            num_envs=n, env_steps=steps, policy_version=list(version or (0, 0)),
-                            steps_per_second=steps / max(time.perf_counter() - t0, 1e-9), acked=sender.acked,
-                            reconnects=sender.reconnects, rejected=sender.rejected, metrics=tm.address)
+            try:
+                store.heartbeat(actor_id, c.heartbeat_ttl_seconds, pid=os.getpid(), host=socket.gethostname(),
+                                num_envs=n, env_steps=steps, policy_version=list(version or (0, 0)),
+                                steps_per_second=steps / max(time.perf_counter() - t0, 1e-9), acked=sender.acked,
+                                reconnects=sender.reconnects, rejected=sender.rejected, metrics=tm.address)
+            except REDIS_DOWN as e:  # (the main loop meets the same outage and decides; keep beating meanwhile)
+                log.warning("actor %s: heartbeat not written: Redis unreachable (%s)", actor_id, e)
 
     store.heartbeat(actor_id, c.heartbeat_ttl_seconds, pid=os.getpid(), num_envs=n, env_steps=0, metrics=tm.address)
     threading.Thread(target=beat, name="heartbeat", daemon=True).start()
@@ -245,6 +249,9 @@ def serve(store: Store, replay_address: str, num_envs: int | None = None, seed: 
                 seq = sender.send(msg)
             last_seqs.append(seq)
             progress = time.monotonic()
+    except REDIS_DOWN as e:  # past the retries: a clean stop when asked to stop (Redis may go first), else an error
+        if not stop.is_set():
+            raise store.lost(e) from None
     finally:
         stop.set()
         deadline = time.monotonic() + 5.0

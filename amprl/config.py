@@ -140,6 +140,8 @@ class ClusterConfig(_Strict):
     sample_timeout_seconds: float = Field(60.0, gt=0, description="deadline of SamplePPO / SampleAMP calls")
     heartbeat_seconds: float = Field(2.0, gt=0, description="actors refresh their heartbeat key this often")
     heartbeat_ttl_seconds: float = Field(10.0, gt=0, description="an actor without a heartbeat this long is not live")
+    redis_outage_seconds: float = Field(10.0, ge=0, description="every role retries a Redis call about this long "
+                                        "(a Redis restart) before it gives up with an error naming Redis")
     token_file: str | None = Field(None, description="file holding the bearer token every RPC must carry (None: no auth)")
     tls_cert: str | None = Field(None, description="PEM certificate of the servers (TLS on when set, with tls_key)")
     tls_key: str | None = Field(None, description="PEM private key of tls_cert")

@@ -17,11 +17,17 @@ import time
 
 import redis
 import torch
+from redis.backoff import ExponentialBackoff
+from redis.retry import Retry
 from safetensors.torch import load as st_load
 from safetensors.torch import save as st_save
 
-from amprl.config import Config
+from amprl.config import ClusterConfig, Config
 from amprl.errors import AmprlError
+
+# What a Redis outage raises once the retries are spent (roles stop cleanly on it when asked to stop)
+REDIS_DOWN = (redis.exceptions.ConnectionError, redis.exceptions.TimeoutError)
+_BACKOFF_CAP_SECONDS = 1.0
 
 
 class Store:
@@ -30,13 +36,25 @@ class Store:
             raise AmprlError(f"run id '{run_id}': must be non-empty and contain no ':'")
         self.url, self.run_id, self.blob_ttl = url, run_id, blob_ttl
         try:
-            self.r = redis.Redis.from_url(url, socket_timeout=10, socket_connect_timeout=5, health_check_interval=30)
-            self.r.ping()
+            self.r = redis.Redis.from_url(url, socket_timeout=10, socket_connect_timeout=5, health_check_interval=30,
+                                          retry=Retry(ExponentialBackoff(), 0), retry_on_error=list(REDIS_DOWN))
+            self.r.ping()  # (no retries: a wrong URL is reported at once)
         except redis.exceptions.AuthenticationError:
             raise AmprlError(f"Redis at {redact(url)}: authentication failed (password in the URL?)") from None
         except (redis.exceptions.ConnectionError, ValueError) as e:
             raise AmprlError(f"Redis at {redact(url)}: cannot connect ({e})") from None
         self.prefix = f"amprl:{run_id}:"
+        self.ride_out(ClusterConfig.model_fields["redis_outage_seconds"].default)
+
+    def ride_out(self, outage_seconds: float) -> None:
+        """Retry every call through a Redis outage (a restart) of about this long before raising."""
+        # a refused connection fails at once, so ~one retry per backoff cap covers one second of outage
+        self.r.set_retry(Retry(ExponentialBackoff(cap=_BACKOFF_CAP_SECONDS, base=0.05),
+                               retries=int(outage_seconds / _BACKOFF_CAP_SECONDS) + 4 if outage_seconds > 0 else 0))
+
+    def lost(self, e: Exception) -> AmprlError:
+        """The one-line error a role stops with when Redis stays unreachable past its retries."""
+        return AmprlError(f"Redis at {redact(self.url)}: connection lost and not back after the retries ({e})")
 
     def key(self, *parts) -> str:
         return self.prefix + ":".join(str(p) for p in parts)

@@ -32,7 +32,7 @@ from amprl.telemetry import Telemetry
 from amprl.v1 import amprl_pb2 as pb
 from amprl.v1 import amprl_pb2_grpc as pb_grpc
 from cluster.rpc import Server, StatusService, channel
-from cluster.store import Store
+from cluster.store import REDIS_DOWN, Store
 from cluster.wire import WireError, tensor_from_proto
 
 log = logging.getLogger("amprl")
@@ -83,6 +83,7 @@ def serve(store: Store, replay_address: str, device: str = "cpu", port: int | No
     """Run D rounds until SIGTERM / SIGINT (the run's config comes from Redis, put there by the learner)."""
     saved, run_dir = store.get_config(timeout=120.0)
     cfg = cfg or saved
+    store.ride_out(cfg.cluster.redis_outage_seconds)
     run_dir = Path(run_dir)
     d = DiscriminatorLearner(cfg, device)
     ckpt = run_dir / CHECKPOINT
@@ -129,6 +130,9 @@ def serve(store: Store, replay_address: str, device: str = "cpu", port: int | No
             store.set_status("discriminator", {"version": list(d.version), "rounds": d.rounds, **m})
             if d.rounds % cfg.cluster.checkpoint_every_rounds == 0:
                 save_checkpoint(d.state_dict(), ckpt)
+    except REDIS_DOWN as e:  # past the retries: a clean stop when asked to stop (Redis may go first), else an error
+        if not stop.is_set():
+            raise store.lost(e) from None
     finally:
         save_checkpoint(d.state_dict(), ckpt)
         server.stop()

@@ -37,7 +37,7 @@ from amprl.telemetry import DISC_ROW_KEYS, Telemetry
 from amprl.v1 import amprl_pb2 as pb
 from amprl.v1 import amprl_pb2_grpc as pb_grpc
 from cluster.rpc import Server, StatusService, channel
-from cluster.store import Store
+from cluster.store import REDIS_DOWN, Store
 from cluster.wire import segment_from_proto, segments_to_rollout, version_proto
 
 log = logging.getLogger("amprl")
@@ -195,6 +195,7 @@ def serve(cfg: Config, run_dir: Path, store: Store, replay_address: str, resume:
     if not resume:
         check_new_run_folder(run_dir, overwrite)
     run_dir.mkdir(parents=True, exist_ok=True)
+    store.ride_out(cfg.cluster.redis_outage_seconds)
     with RunLock(run_dir):
         learner = open_learner(cfg, run_dir, store, resume, overwrite, device)
         store.put_config(cfg, str(run_dir))
@@ -244,6 +245,10 @@ def serve(cfg: Config, run_dir: Path, store: Store, replay_address: str, resume:
                       flush=True)
                 if learner.iteration % cfg.train.checkpoint_every == 0:
                     learner.save()
+        except REDIS_DOWN as e:  # past the retries: a clean stop when asked to stop (Redis may go first), else an error
+            if not stop.is_set():
+                raise store.lost(e) from None
+            reason = "interrupted"
         finally:
             learner.save()
             logger.close()

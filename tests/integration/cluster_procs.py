@@ -49,8 +49,8 @@ def free_port() -> int:
 class Procs:
     """The roles of one test cluster; everything is killed and its Redis keys removed at close."""
 
-    def __init__(self, tmp: Path, sets: list[str] = (), env: dict | None = None):
-        self.tmp, self.run_id = tmp, f"test-{uuid.uuid4().hex[:10]}"
+    def __init__(self, tmp: Path, sets: list[str] = (), env: dict | None = None, redis_url: str = REDIS_URL):
+        self.tmp, self.run_id, self.redis_url = tmp, f"test-{uuid.uuid4().hex[:10]}", redis_url
         self.run_dir = tmp / "run"
         self.ports = {r: free_port() for r in ("replay", "learner", "discriminator")}
         self.replay = f"127.0.0.1:{self.ports['replay']}"
@@ -61,11 +61,11 @@ class Procs:
         self.logs.mkdir(exist_ok=True)
         from cluster.store import Store
 
-        self.store = Store(REDIS_URL, self.run_id)
+        self.store = Store(redis_url, self.run_id)
 
     def start(self, name: str, *args) -> subprocess.Popen:
         role = name.split("-")[0]
-        cmd = [sys.executable, "-m", "amprl.cli.main", role, "--redis-url", REDIS_URL, "--run-id", self.run_id, *args]
+        cmd = [sys.executable, "-m", "amprl.cli.main", role, "--redis-url", self.redis_url, "--run-id", self.run_id, *args]
         p = subprocess.Popen(cmd, cwd=REPO, env=self.env, stdout=open(self.logs / f"{name}.log", "a"),
                              stderr=subprocess.STDOUT)
         self.procs[name] = p
@@ -133,4 +133,5 @@ class Procs:
                 p.send_signal(signal.SIGKILL)
         for p in self.procs.values():
             p.wait()
-        self.store.clear_run()
+        if self.redis_url == REDIS_URL:  # (a test's own redis-server goes with its keys)
+            self.store.clear_run()
