@@ -84,6 +84,8 @@ def build_policy_optimizers(cfg: Config, policy: GaussianPolicy, value: ValueNet
 
 
 def build_disc_optimizer(cfg: Config, disc: Discriminator):
+    if cfg.amp.optimizer == "sgd":
+        return torch.optim.SGD(disc.net.parameters(), lr=cfg.amp.learning_rate, momentum=cfg.amp.momentum)
     return torch.optim.Adam(disc.net.parameters(), lr=cfg.amp.learning_rate)
 
 
@@ -128,11 +130,16 @@ def load_run_config(run_dir: str | Path) -> tuple[Config, dict]:
 
 
 def load_trained_run(run_dir: str | Path, num_envs: int = 1, seed: int | None = None,
-                     episode_steps: int | None = None) -> TrainedRun:
-    """Load a run folder → build its env and networks → load the trained weights (eval, render, export)."""
+                     episode_steps: int | None = None, reference_poses: str | None = None) -> TrainedRun:
+    """Load a run folder → build its env and networks → load the trained weights (eval, render, export).
+
+    ``reference_poses``: build the clips as_recorded / reachable instead of as the run did (the reset
+    states and the reference a run is scored against; the networks do not depend on it)."""
     cfg, state = load_run_config(run_dir)
     if episode_steps is not None:
         cfg.env.episode_steps = episode_steps
+    if reference_poses is not None:
+        cfg.motion = cfg.motion.model_copy(update={"reference_poses": reference_poses})
     env = build_env(cfg, seed=seed, num_envs=num_envs)
     policy, value, disc = build_models(cfg, model_dims(cfg, env.character), env.motion_lib)
     policy.load_state_dict(state["policy"])

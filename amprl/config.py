@@ -96,7 +96,10 @@ class PPOConfig(_Strict):
 class AmpConfig(_Strict):
     loss: Literal["lsgan", "bce"] = Field("lsgan", description="lsgan = the paper's Eq. 8; bce = most anchors")
     hidden: list[int] = Field(default_factory=lambda: [1024, 512], description="discriminator MLP [paper]")
-    learning_rate: float = Field(1e-5, gt=0, description="D Adam step size [paper 1e-5] — the main lever if D overpowers the policy")
+    learning_rate: float = Field(1e-5, gt=0, description="D step size [paper 1e-5] — the main lever if D overpowers the policy")
+    optimizer: Literal["adam", "sgd"] = Field("adam", description="D optimiser: adam, or sgd with amp.momentum [paper: "
+                                              "SGD, momentum 0.9]")
+    momentum: float = Field(0.9, ge=0, lt=1, description="momentum of amp.optimizer=sgd [paper 0.9]")
     updates_per_iteration: int = Field(4, ge=0, description="D minibatch steps per iteration [code: 2 per batch]")
     batch_size: int = Field(256, ge=1, description="K reference + K policy samples per D step [paper]")
     grad_penalty: float = Field(10.0, ge=0, description="w_gp [paper]")

@@ -12,7 +12,8 @@ budget, evaluated along the way and next to the untrained policy on the same cli
 * a stopped suite continues where it was (pieces already trained are not redone);
 * writes ``OUT/suite.json``, ``OUT/table.md`` and ``OUT/pose_error.png`` and prints the table.
 
-Columns: episode length, fall rate, DTW pose error, eval style reward, D accuracy on reference and
+Columns: episode length, fall rate, DTW pose error (always against the clip as recorded, whatever the
+run's ``motion.reference_poses``), eval style reward, D accuracy on reference and
 on policy samples (mean of the last 10 training iterations), the clip's worst joint-limit violation.
 """
 
@@ -51,7 +52,9 @@ def cli(args: list[str], core: int | None, log: Path) -> str:
 
 
 def evaluate(run: Path, episodes: int, core: int | None, log: Path) -> dict:
-    return json.loads(cli(["eval", str(run), "--json", "--episodes", str(episodes)], core, log))
+    """Always against the clip as recorded, so runs with either ``motion.reference_poses`` compare."""
+    return json.loads(cli(["eval", str(run), "--json", "--episodes", str(episodes), "--reference-poses", "as_recorded"],
+                          core, log))
 
 
 def untrained(clip: str, out: Path, sets: list[str]) -> Path:

@@ -4,11 +4,15 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import get_args
 
 import typer
 
 from amprl.cli.outputs import FORCE_HELP, check_output_file, plot_formats
+from amprl.config import MotionConfig
 from amprl.errors import AmprlError
+
+REFERENCE_POSES = get_args(MotionConfig.model_fields["reference_poses"].annotation)
 
 def eval_cmd(
     run: Path = typer.Argument(..., help="Run folder (holds config.yaml and checkpoint.pt)."),
@@ -16,15 +20,20 @@ def eval_cmd(
     episodes: int = typer.Option(16, help="Number of evaluation episodes."),
     steps: int = typer.Option(None, help="Episode time limit in control steps (default: the run's; the paper uses 20 s = 600)."),
     seed: int = typer.Option(1234, help="Seed for the reference-state starts."),
+    reference_poses: str = typer.Option(None, "--reference-poses", help="Score against the clips as_recorded or "
+                                        "reachable (clamped into the joint ranges) instead of the run's "
+                                        "motion.reference_poses: to compare runs trained with different settings."),
 ):
     """Deterministic rollouts: episode length, fall rate, task return, style reward, DTW pose error."""
     from amprl.eval import evaluate
 
+    if reference_poses is not None and reference_poses not in REFERENCE_POSES:
+        raise AmprlError(f"--reference-poses must be one of {', '.join(REFERENCE_POSES)}, got '{reference_poses}'")
     if episodes < 1:
         raise AmprlError(f"--episodes must be >= 1, got {episodes}")
     if steps is not None and steps < 1:
         raise AmprlError(f"--steps must be >= 1, got {steps}")
-    res = evaluate(run, episodes=episodes, max_steps=steps, seed=seed)
+    res = evaluate(run, episodes=episodes, max_steps=steps, seed=seed, reference_poses=reference_poses)
     if as_json:
         print(json.dumps(res))
     else:

@@ -36,3 +36,29 @@ def test_a_clip_inside_the_ranges_is_left_exactly_as_it_was():
     a, b = lib(WALK, "as_recorded"), lib(WALK, "reachable")
     np.testing.assert_array_equal(a.motions[0].qpos, b.motions[0].qpos)
     np.testing.assert_array_equal(a.motions[0].qvel, b.motions[0].qvel)
+
+
+def test_eval_can_score_a_reachable_run_against_the_clip_as_recorded(tmp_path):
+    """Runs trained with different reference-pose settings are compared on one reference: the override
+    gives exactly what the same weights give in a run folder configured that way."""
+    import shutil
+
+    import yaml
+
+    from amprl.eval import evaluate
+    from amprl.train import new_run
+
+    cfg = Config.load(overrides=[f'motion.clips=["{ROLL}"]', "motion.reference_poses=reachable", "env.num_envs=2",
+                                 "ppo.hidden=[32,32]", "amp.hidden=[32]", "env.episode_steps=40"])
+    run = tmp_path / "reachable"
+    with new_run(cfg, run) as trainer:
+        trainer.save()
+    twin = tmp_path / "as_recorded"
+    shutil.copytree(run, twin)
+    c = yaml.safe_load((twin / "config.yaml").read_text())
+    c["motion"]["reference_poses"] = "as_recorded"
+    (twin / "config.yaml").write_text(yaml.safe_dump(c))
+    own = evaluate(run, episodes=2)
+    scored = evaluate(run, episodes=2, reference_poses="as_recorded")
+    assert scored == evaluate(twin, episodes=2)
+    assert scored["pose_error_m"] != own["pose_error_m"]  # roll's out-of-range joints make the references differ
