@@ -34,6 +34,8 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 CLI = [sys.executable, "-m", "amprl.cli.main"]
 CLIPS = ["walk", "jog", "run", "spinkick", "backflip", "roll"]
+# AMP's pose error on these clips [paper, Table 3: 3 seeds x 32 episodes, 100-300M samples each]
+PAPER_POSE_ERROR_M = {"walk": 0.030, "jog": 0.056, "run": 0.075, "spinkick": 0.058, "backflip": 0.150, "roll": 0.088}
 
 
 def fixture(clip: str) -> Path:
@@ -137,9 +139,11 @@ def plot(results: list[dict], path: Path) -> None:
     fig, ax = plt.subplots(1, 2, figsize=(11, 4))
     for r in results:
         xs = [0] + [p["samples"] / 1e6 for p in r["curve"]]
-        ax[0].plot(xs, [r["untrained"]["pose_error_m"]] + [p["pose_error_m"] for p in r["curve"]], "o-", label=r["clip"])
+        line, = ax[0].plot(xs, [r["untrained"]["pose_error_m"]] + [p["pose_error_m"] for p in r["curve"]], "o-",
+                           label=r["clip"])
+        ax[0].axhline(PAPER_POSE_ERROR_M[r["clip"]], color=line.get_color(), ls="--", lw=1)
         ax[1].plot(xs, [r["untrained"]["episode_length"]] + [p["episode_length"] for p in r["curve"]], "o-", label=r["clip"])
-    ax[0].set_ylabel("DTW pose error (m)")
+    ax[0].set_ylabel("DTW pose error (m); dashed: the paper's (Table 3)")
     ax[1].set_ylabel("episode length (steps)")
     for x in ax:
         x.set_xlabel("samples (M)")
@@ -154,6 +158,8 @@ def main() -> int:
     ap.add_argument("--samples", type=int, default=1_462_272, help="sample budget per clip")
     ap.add_argument("--clips", nargs="+", default=CLIPS, choices=CLIPS)
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="clips trained at once (one core each)")
+    ap.add_argument("--cores", type=int, nargs="+", help="the cores to run on (default: the first --jobs this "
+                    "process may use); two suites at once take different cores")
     ap.add_argument("--points", type=int, default=4, help="evaluations along the way (the curve)")
     ap.add_argument("--episodes", type=int, default=16, help="amprl eval episodes per evaluation")
     ap.add_argument("--out", default=str(REPO / "bench" / "results" / "suite"))
@@ -162,7 +168,10 @@ def main() -> int:
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
     cores: queue.Queue = queue.Queue()
-    for c in sorted(os.sched_getaffinity(0))[: a.jobs]:
+    allowed = sorted(os.sched_getaffinity(0))
+    if a.cores and not set(a.cores) <= set(allowed):
+        ap.error(f"--cores {a.cores}: this process may use only {allowed}")
+    for c in (a.cores or allowed)[: a.jobs]:
         cores.put(c)
     with ThreadPoolExecutor(a.jobs) as pool:
         futures = [pool.submit(suite_clip, c, a, cores) for c in a.clips]
