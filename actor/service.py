@@ -8,6 +8,9 @@ Redis and streams (s, s') segments to the replay.
   while the learner is mid-update — is at most ``cluster.max_policy_lag``, and at most
   ``max_policy_lag + 1`` rollouts use one policy version. So its data is not older than the lag when
   the learner takes it (nothing collected just to be dropped); with lag 0 it is strictly on-policy.
+  One exception keeps a batch from starving when the actors meant to fill it die: when the learner is
+  still idle at this actor's version two rollout-times after its last send, it collects another with
+  the same version (consumed with that batch, at the same lag).
 * Sending: a background thread keeps one Insert stream open, at most ``insert_window`` messages
   unacknowledged; on any failure it reconnects with exponential backoff and resends the
   unacknowledged messages with their original ``seq_no`` (the replay drops what it already has).
@@ -200,7 +203,8 @@ def serve(store: Store, replay_address: str, num_envs: int | None = None, seed: 
     obs, _ = env.reset(seed=seed)
     rollouts = 0
     last_seqs: collections.deque[int] = collections.deque()  # last seq_no of each rollout not yet consumed
-    progress = time.monotonic()
+    progress = last_sent = time.monotonic()
+    rollout_seconds = 0.0
     try:
         while not stop.is_set() and (max_rollouts is None or rollouts < max_rollouts):
             if last_seqs:
@@ -230,7 +234,14 @@ def serve(store: Store, replay_address: str, num_envs: int | None = None, seed: 
                     tm.set("amprl_policy_version_incarnation", version[0])
             # the lag this rollout would have when the learner takes it: one update per rollout of ours still
             # queued, plus one if the learner is updating on a batch right now
-            if version is None or used > c.max_policy_lag or len(last_seqs) + busy > c.max_policy_lag:
+            over_budget = used > c.max_policy_lag or len(last_seqs) + busy > c.max_policy_lag
+            # ...unless the batch is starving: the learner is idle at our version (or Redis lost the pointer) two
+            # rollout-times after our last send, so its batch still lacks data (the actor meant to fill it died
+            # or is slow). Another rollout with this version is then consumed with that batch, at the same lag.
+            starving = (over_budget and version is not None and not busy
+                        and (head is None or (head["incarnation"], head["updates"]) == version)
+                        and time.monotonic() - last_sent > max(2.0 * rollout_seconds, 0.5))
+            if version is None or (over_budget and not starving):
                 t_wait = time.perf_counter()
                 if version is None or used > c.max_policy_lag:
                     sub.get_message(timeout=0.5)  # wait for a new version (pub/sub), then poll again
@@ -239,7 +250,9 @@ def serve(store: Store, replay_address: str, num_envs: int | None = None, seed: 
                 tm.inc("amprl_actor_lag_wait_seconds_total", time.perf_counter() - t_wait)
                 continue
             log.debug("actor %s: rollout with policy %s (%d queued, learner busy %s)", actor_id, version, len(last_seqs), busy)
+            t_rollout = time.monotonic()
             rollout, obs = collect_rollout(env, policy, obs, cfg.train.steps_per_iteration, gen, version)
+            rollout_seconds = time.monotonic() - t_rollout
             used += 1
             rollouts += 1
             steps += rollout.num_samples
@@ -248,7 +261,7 @@ def serve(store: Store, replay_address: str, num_envs: int | None = None, seed: 
             for msg in pack(segs, c.message_bytes):
                 seq = sender.send(msg)
             last_seqs.append(seq)
-            progress = time.monotonic()
+            progress = last_sent = time.monotonic()
     except REDIS_DOWN as e:  # past the retries: a clean stop when asked to stop (Redis may go first), else an error
         if not stop.is_set():
             raise store.lost(e) from None

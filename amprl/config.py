@@ -133,8 +133,10 @@ class ClusterConfig(_Strict):
     actor_num_envs: int | None = Field(None, ge=1, description="envs per actor (default: env.num_envs / actors)")
     queue_capacity_batches: int = Field(3, ge=1, description="PPO queue capacity, in learner batches "
                                         "(steps_per_iteration × num_envs transitions each); inserts block when full")
-    max_policy_lag: int = Field(1, ge=0, description="segments collected by a policy more than this many learner "
-                                "updates old are dropped and counted [Sample Factory]; 0: strictly on-policy")
+    max_policy_lag: int = Field(0, ge=0, description="segments collected by a policy more than this many learner "
+                                "updates old are dropped and counted [Sample Factory]; 0: strictly on-policy, as "
+                                "`amprl train` [measured, BENCHMARKS.md: lag 1 learned worse per sample]; 1 lets one "
+                                "actor collect while the learner updates")
     amp_rounds_behind: int = Field(4, ge=1, description="inserts block when the discriminator is this many D rounds "
                                    "behind the embedded sample-to-insert ratio (it can never run ahead of it)")
     insert_window: int = Field(4, ge=1, description="messages an actor may have in flight unacknowledged (credits)")
@@ -151,8 +153,9 @@ class ClusterConfig(_Strict):
     tls_ca: str | None = Field(None, description="PEM CA: clients verify servers with it; servers then also require "
                                "client certificates signed by it (mutual TLS)")
     checkpoint_every_rounds: int = Field(50, ge=1, description="discriminator: D rounds between its checkpoints")
-    learner_threads: int = Field(1, ge=1, description="torch threads of the learner (actors use 1; on a small box "
-                                 "more threads than cores make every process slower)")
+    learner_threads: int = Field(2, ge=1, description="torch threads of the learner (actors use 1) [measured, "
+                                 "BENCHMARKS.md: with lag 0 actors wait during the update, and 2 threads took 2 "
+                                 "actors from 0.90x to 1.33x embedded on 2 cores]")
     discriminator_threads: int = Field(1, ge=1, description="torch threads of the discriminator")
 
 
