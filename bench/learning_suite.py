@@ -91,10 +91,12 @@ def _suite_clip(clip: str, a, core: int) -> dict:
     sets = [x for s in a.set for x in ("--set", s)]
     curve_file = out / f"{clip}.curve.json"
     curve = json.loads(curve_file.read_text()) if curve_file.exists() else []
+    if a.report and not curve:
+        return None  # not started
     base = untrained(clip, out, a.set)
     before = evaluate(base, a.episodes, core, log)
     targets = [int(round(a.samples * (k + 1) / a.points)) for k in range(a.points)]
-    for target in targets:
+    for target in targets if not a.report else []:
         done = int(load_checkpoint(run / "checkpoint.pt")["counters"]["samples"]) if (run / "checkpoint.pt").exists() else 0
         if done >= target and any(p["target"] == target for p in curve):
             continue
@@ -107,9 +109,11 @@ def _suite_clip(clip: str, a, core: int) -> dict:
         samples = int(load_checkpoint(run / "checkpoint.pt")["counters"]["samples"])
         curve = [p for p in curve if p["target"] != target] + [{"target": target, "samples": samples, **ev}]
         curve_file.write_text(json.dumps(curve, indent=1))
-    rows = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if x.strip()][-10:]
+    rows = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if x.strip()]
+    rows = [r for r in rows if r["samples"] <= curve[-1]["samples"]][-10:]  # (--report: a piece may be under way)
     violation = inspect_report(str(fixture(clip)))["joint_limit_violations_deg"]
-    return {"clip": clip, "untrained": before, "trained": curve[-1], "curve": sorted(curve, key=lambda p: p["samples"]),
+    curve = sorted(curve, key=lambda p: p["samples"])
+    return {"clip": clip, "budget": a.samples, "untrained": before, "trained": curve[-1], "curve": sorted(curve, key=lambda p: p["samples"]),
             "disc_ref_accuracy": float(np.mean([r["disc_ref_accuracy"] for r in rows])),
             "disc_policy_accuracy": float(np.mean([r["disc_policy_accuracy"] for r in rows])),
             "joint_limit_violation_deg": float(max(violation.values()) if violation else 0.0)}
@@ -120,10 +124,11 @@ def table(results: list[dict]) -> str:
              "|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         u, t = r["untrained"], r["trained"]
+        clip = r["clip"] if t["samples"] >= r.get("budget", 0) else f"{r['clip']} (at {t['samples']:,} samples)"
         change = (t["pose_error_m"] - u["pose_error_m"]) / u["pose_error_m"]
         goal = change <= -0.25 and t["episode_length"] >= 3 * u["episode_length"] and (
             r["clip"] != "walk" or t["pose_error_m"] <= 0.10)
-        lines.append(f"| {r['clip']} | {r['joint_limit_violation_deg']:.1f} | {u['episode_length']:.0f} → {t['episode_length']:.0f} | "
+        lines.append(f"| {clip} | {r['joint_limit_violation_deg']:.1f} | {u['episode_length']:.0f} → {t['episode_length']:.0f} | "
                      f"{u['fall_rate']:.2f} → {t['fall_rate']:.2f} | {u['pose_error_m']:.3f} → {t['pose_error_m']:.3f} | "
                      f"{100 * change:+.0f} % | {t['style_reward']:.3f} | {r['disc_ref_accuracy']:.2f} / "
                      f"{r['disc_policy_accuracy']:.2f} | {'yes' if goal else 'no'} |")
@@ -164,6 +169,8 @@ def main() -> int:
     ap.add_argument("--episodes", type=int, default=16, help="amprl eval episodes per evaluation")
     ap.add_argument("--out", default=str(REPO / "bench" / "results" / "suite"))
     ap.add_argument("--set", action="append", default=[], help="config override for every run (KEY=VALUE)")
+    ap.add_argument("--report", action="store_true", help="train nothing: the table and plot of what OUT holds "
+                    "(clips short of the budget are marked; a suite may be running)")
     a = ap.parse_args()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -175,13 +182,14 @@ def main() -> int:
         cores.put(c)
     with ThreadPoolExecutor(a.jobs) as pool:
         futures = [pool.submit(suite_clip, c, a, cores) for c in a.clips]
-        results = [f.result() for f in futures]
+        results = [r for r in (f.result() for f in futures) if r is not None]
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True, text=True).stdout.strip()
     doc = {"samples": a.samples, "sets": a.set, "commit": commit, "command": " ".join(sys.argv), "results": results}
-    (out / "suite.json").write_text(json.dumps(doc, indent=1))
+    tag = ".partial" if a.report else ""  # (a report never overwrites a finished suite's files)
+    (out / f"suite{tag}.json").write_text(json.dumps(doc, indent=1))
     md = table(results)
-    (out / "table.md").write_text(md + "\n")
-    plot(results, out / "pose_error.png")
+    (out / f"table{tag}.md").write_text(md + "\n")
+    plot(results, out / f"pose_error{tag}.png")
     print(md)
     return 0
 
