@@ -206,65 +206,63 @@ def serve(store: Store, replay_address: str, num_envs: int | None = None, seed: 
     progress = last_sent = time.monotonic()
     rollout_seconds = 0.0
     try:
-        while not stop.is_set() and (max_rollouts is None or rollouts < max_rollouts):
-            if last_seqs:
-                consumed = store.consumed_seq(actor_id)
-                while last_seqs and last_seqs[0] <= consumed:
-                    last_seqs.popleft()
-                    progress = time.monotonic()
-                if last_seqs and time.monotonic() - progress > c.sample_timeout_seconds / 4:
-                    log.warning("actor %s: rollout up to seq_no %d not taken by the learner for %.0f s (lost with a "
-                                "replay restart?); no longer waiting for it", actor_id, last_seqs[0],
-                                time.monotonic() - progress)
-                    last_seqs.popleft()
-                    progress = time.monotonic()
-            # Read "busy" before the weights: the learner clears it only after publishing, so a False here
-            # means the version fetched next is the newest one this batch will produce.
-            busy = store.learner_busy()
-            head = store.latest("policy")  # the small pointer; the blob only when the version is new
-            if head is not None and (head["incarnation"], head["updates"]) != version:
-                got = store.latest_weights("policy")
-                if got is not None:
-                    head, state = got
-                    policy.load_state_dict(state)
-                    version, used = (head["incarnation"], head["updates"]), 0
-                    if head["published_at"] >= started:  # (not versions published before this actor existed)
-                        tm.observe("amprl_weight_apply_latency_seconds", time.time() - head["published_at"], kind="policy")
-                    tm.set("amprl_policy_version_updates", version[1])
-                    tm.set("amprl_policy_version_incarnation", version[0])
-            # the lag this rollout would have when the learner takes it: one update per rollout of ours still
-            # queued, plus one if the learner is updating on a batch right now
-            over_budget = used > c.max_policy_lag or len(last_seqs) + busy > c.max_policy_lag
-            # ...unless the batch is starving: the learner is idle at our version (or Redis lost the pointer) two
-            # rollout-times after our last send, so its batch still lacks data (the actor meant to fill it died
-            # or is slow). Another rollout with this version is then consumed with that batch, at the same lag.
-            starving = (over_budget and version is not None and not busy
-                        and (head is None or (head["incarnation"], head["updates"]) == version)
-                        and time.monotonic() - last_sent > max(2.0 * rollout_seconds, 0.5))
-            if version is None or (over_budget and not starving):
-                t_wait = time.perf_counter()
-                if version is None or used > c.max_policy_lag:
-                    sub.get_message(timeout=0.5)  # wait for a new version (pub/sub), then poll again
-                else:
-                    time.sleep(0.01)
-                tm.inc("amprl_actor_lag_wait_seconds_total", time.perf_counter() - t_wait)
-                continue
-            log.debug("actor %s: rollout with policy %s (%d queued, learner busy %s)", actor_id, version, len(last_seqs), busy)
-            t_rollout = time.monotonic()
-            rollout, obs = collect_rollout(env, policy, obs, cfg.train.steps_per_iteration, gen, version)
-            rollout_seconds = time.monotonic() - t_rollout
-            used += 1
-            rollouts += 1
-            steps += rollout.num_samples
-            tm.inc("amprl_env_steps_total", rollout.num_samples)
-            segs = [segment_to_proto(s) for s in rollout_segments(rollout, actor_id)]
-            for msg in pack(segs, c.message_bytes):
-                seq = sender.send(msg)
-            last_seqs.append(seq)
-            progress = last_sent = time.monotonic()
-    except REDIS_DOWN as e:  # past the retries: a clean stop when asked to stop (Redis may go first), else an error
-        if not stop.is_set():
-            raise store.lost(e) from None
+        with store.outage_ends(stop):  # (inside the try: its finally sets stop)
+            while not stop.is_set() and (max_rollouts is None or rollouts < max_rollouts):
+                if last_seqs:
+                    consumed = store.consumed_seq(actor_id)
+                    while last_seqs and last_seqs[0] <= consumed:
+                        last_seqs.popleft()
+                        progress = time.monotonic()
+                    if last_seqs and time.monotonic() - progress > c.sample_timeout_seconds / 4:
+                        log.warning("actor %s: rollout up to seq_no %d not taken by the learner for %.0f s (lost with a "
+                                    "replay restart?); no longer waiting for it", actor_id, last_seqs[0],
+                                    time.monotonic() - progress)
+                        last_seqs.popleft()
+                        progress = time.monotonic()
+                # Read "busy" before the weights: the learner clears it only after publishing, so a False here
+                # means the version fetched next is the newest one this batch will produce.
+                busy = store.learner_busy()
+                head = store.latest("policy")  # the small pointer; the blob only when the version is new
+                if head is not None and (head["incarnation"], head["updates"]) != version:
+                    got = store.latest_weights("policy")
+                    if got is not None:
+                        head, state = got
+                        policy.load_state_dict(state)
+                        version, used = (head["incarnation"], head["updates"]), 0
+                        if head["published_at"] >= started:  # (not versions published before this actor existed)
+                            tm.observe("amprl_weight_apply_latency_seconds", time.time() - head["published_at"], kind="policy")
+                        tm.set("amprl_policy_version_updates", version[1])
+                        tm.set("amprl_policy_version_incarnation", version[0])
+                # the lag this rollout would have when the learner takes it: one update per rollout of ours still
+                # queued, plus one if the learner is updating on a batch right now
+                over_budget = used > c.max_policy_lag or len(last_seqs) + busy > c.max_policy_lag
+                # ...unless the batch is starving: the learner is idle at our version (or Redis lost the pointer) two
+                # rollout-times after our last send, so its batch still lacks data (the actor meant to fill it died
+                # or is slow). Another rollout with this version is then consumed with that batch, at the same lag.
+                starving = (over_budget and version is not None and not busy
+                            and (head is None or (head["incarnation"], head["updates"]) == version)
+                            and time.monotonic() - last_sent > max(2.0 * rollout_seconds, 0.5))
+                if version is None or (over_budget and not starving):
+                    t_wait = time.perf_counter()
+                    if version is None or used > c.max_policy_lag:
+                        sub.get_message(timeout=0.5)  # wait for a new version (pub/sub), then poll again
+                    else:
+                        time.sleep(0.01)
+                    tm.inc("amprl_actor_lag_wait_seconds_total", time.perf_counter() - t_wait)
+                    continue
+                log.debug("actor %s: rollout with policy %s (%d queued, learner busy %s)", actor_id, version, len(last_seqs), busy)
+                t_rollout = time.monotonic()
+                rollout, obs = collect_rollout(env, policy, obs, cfg.train.steps_per_iteration, gen, version)
+                rollout_seconds = time.monotonic() - t_rollout
+                used += 1
+                rollouts += 1
+                steps += rollout.num_samples
+                tm.inc("amprl_env_steps_total", rollout.num_samples)
+                segs = [segment_to_proto(s) for s in rollout_segments(rollout, actor_id)]
+                for msg in pack(segs, c.message_bytes):
+                    seq = sender.send(msg)
+                last_seqs.append(seq)
+                progress = last_sent = time.monotonic()
     finally:
         stop.set()
         deadline = time.monotonic() + 5.0

@@ -11,6 +11,7 @@ Nothing is pickled: blobs are safetensors (tensors + string metadata), everythin
 
 from __future__ import annotations
 
+import contextlib
 import json
 import socket
 import time
@@ -55,6 +56,16 @@ class Store:
     def lost(self, e: Exception) -> AmprlError:
         """The one-line error a role stops with when Redis stays unreachable past its retries."""
         return AmprlError(f"Redis at {redact(self.url)}: connection lost and not back after the retries ({e})")
+
+    @contextlib.contextmanager
+    def outage_ends(self, stop):
+        """Around a role's main loop: a Redis outage past the retries ends the block quietly when the role
+        was asked to stop (``stop`` set: Redis may go down first), else with :meth:`lost`'s one line."""
+        try:
+            yield
+        except REDIS_DOWN as e:
+            if not stop.is_set():
+                raise self.lost(e) from None
 
     def key(self, *parts) -> str:
         return self.prefix + ":".join(str(p) for p in parts)

@@ -32,7 +32,7 @@ from amprl.telemetry import Telemetry
 from amprl.v1 import amprl_pb2 as pb
 from amprl.v1 import amprl_pb2_grpc as pb_grpc
 from cluster.rpc import Server, StatusService, channel
-from cluster.store import REDIS_DOWN, Store
+from cluster.store import Store
 from cluster.wire import WireError, tensor_from_proto
 
 log = logging.getLogger("amprl")
@@ -109,31 +109,29 @@ def serve(store: Store, replay_address: str, device: str = "cpu", port: int | No
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
     replay = pb_grpc.ReplayStub(channel(cfg.cluster, replay_address))
-    try:
-        while not stop.is_set():
-            try:
-                resp = replay.SampleAMP(pb.SampleAMPRequest(num_samples=n), timeout=5.0)
-            except grpc.RpcError as e:
-                if e.code() in (grpc.StatusCode.DEADLINE_EXCEEDED, grpc.StatusCode.UNAVAILABLE):
-                    continue
-                raise AmprlError(f"replay at {replay_address}: {e.code().name}: {e.details()}") from None
-            try:
-                pol = torch.from_numpy(tensor_from_proto(resp.amp_obs, "amp_obs", "float32", (n, d.dims.amp_obs_dim)).copy())
-            except WireError as e:
-                raise AmprlError(f"replay sent a malformed AMP batch: {e}") from None
-            m = d.round(pol)
-            head = store.publish("disc", d.version, d.disc.state_dict(), meta=m)
-            tm.observe_row(m)
-            tm.inc("amprl_disc_rounds_total")
-            tm.set("amprl_disc_version_rounds", d.rounds)
-            tm.set("amprl_weight_publish_bytes", head["bytes"], kind="disc")
-            store.set_status("discriminator", {"version": list(d.version), "rounds": d.rounds, **m})
-            if d.rounds % cfg.cluster.checkpoint_every_rounds == 0:
-                save_checkpoint(d.state_dict(), ckpt)
-    except REDIS_DOWN as e:  # past the retries: a clean stop when asked to stop (Redis may go first), else an error
-        if not stop.is_set():
-            raise store.lost(e) from None
-    finally:
-        save_checkpoint(d.state_dict(), ckpt)
-        server.stop()
+    with store.outage_ends(stop):
+        try:
+            while not stop.is_set():
+                try:
+                    resp = replay.SampleAMP(pb.SampleAMPRequest(num_samples=n), timeout=5.0)
+                except grpc.RpcError as e:
+                    if e.code() in (grpc.StatusCode.DEADLINE_EXCEEDED, grpc.StatusCode.UNAVAILABLE):
+                        continue
+                    raise AmprlError(f"replay at {replay_address}: {e.code().name}: {e.details()}") from None
+                try:
+                    pol = torch.from_numpy(tensor_from_proto(resp.amp_obs, "amp_obs", "float32", (n, d.dims.amp_obs_dim)).copy())
+                except WireError as e:
+                    raise AmprlError(f"replay sent a malformed AMP batch: {e}") from None
+                m = d.round(pol)
+                head = store.publish("disc", d.version, d.disc.state_dict(), meta=m)
+                tm.observe_row(m)
+                tm.inc("amprl_disc_rounds_total")
+                tm.set("amprl_disc_version_rounds", d.rounds)
+                tm.set("amprl_weight_publish_bytes", head["bytes"], kind="disc")
+                store.set_status("discriminator", {"version": list(d.version), "rounds": d.rounds, **m})
+                if d.rounds % cfg.cluster.checkpoint_every_rounds == 0:
+                    save_checkpoint(d.state_dict(), ckpt)
+        finally:
+            save_checkpoint(d.state_dict(), ckpt)
+            server.stop()
     print(f"discriminator stopped after {d.rounds} rounds; checkpoint {ckpt}", flush=True)

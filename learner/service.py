@@ -37,7 +37,7 @@ from amprl.telemetry import DISC_ROW_KEYS, Telemetry
 from amprl.v1 import amprl_pb2 as pb
 from amprl.v1 import amprl_pb2_grpc as pb_grpc
 from cluster.rpc import Server, StatusService, channel
-from cluster.store import REDIS_DOWN, Store
+from cluster.store import Store
 from cluster.wire import segment_from_proto, segments_to_rollout, version_proto
 
 log = logging.getLogger("amprl")
@@ -218,41 +218,35 @@ def serve(cfg: Config, run_dir: Path, store: Store, replay_address: str, resume:
         replay = pb_grpc.ReplayStub(channel(cfg.cluster, replay_address))
         logger = MetricsLogger(run_dir, resume_samples=learner.samples if resume else None)
         batch = cfg.train.steps_per_iteration * cfg.env.num_envs
-        reason = "max_samples"
         try:
-            while learner.samples < cfg.train.max_samples:
-                if stop.is_set():
-                    reason = "interrupted"
-                    break
-                t0 = time.perf_counter()
-                try:
-                    resp = replay.SamplePPO(pb.SamplePPORequest(min_transitions=batch, learner_version=version_proto(
-                        learner.version), max_policy_lag=cfg.cluster.max_policy_lag), timeout=5.0)
-                except grpc.RpcError as e:
-                    if e.code() in (grpc.StatusCode.DEADLINE_EXCEEDED, grpc.StatusCode.UNAVAILABLE):
-                        continue  # no data yet / replay restarting: ask again (checks the stop flag)
-                    raise AmprlError(f"replay at {replay_address}: {e.code().name}: {e.details()}") from None
-                store.set_learner_busy(True)
-                m = learner.iteration_from(list(resp.segments), resp.stale_dropped, time.perf_counter() - t0)
-                store.set_learner_busy(False)
-                logger.log(m)
-                learner.telemetry.set("amprl_live_actors", len(store.live_actors()))
-                store.set_status("learner", {"version": list(learner.version), "samples": learner.samples,
-                                             "iteration": learner.iteration, "samples_per_second": rate(),
-                                             "style_reward": m["style_reward"], "episode_length": m["episode_length"]})
-                print(f"it {m['iteration']:5d}  samples {m['samples']:>10,}  style {m['style_reward']:.3f}  "
-                      f"task {m['task_reward']:.3f}  ep.len {m['episode_length']:6.1f}  lag {m['policy_lag_mean']:.2f}",
-                      flush=True)
-                if learner.iteration % cfg.train.checkpoint_every == 0:
-                    learner.save()
-        except REDIS_DOWN as e:  # past the retries: a clean stop when asked to stop (Redis may go first), else an error
-            if not stop.is_set():
-                raise store.lost(e) from None
-            reason = "interrupted"
+            with store.outage_ends(stop):
+                while learner.samples < cfg.train.max_samples and not stop.is_set():
+                    t0 = time.perf_counter()
+                    try:
+                        resp = replay.SamplePPO(pb.SamplePPORequest(min_transitions=batch, learner_version=version_proto(
+                            learner.version), max_policy_lag=cfg.cluster.max_policy_lag), timeout=5.0)
+                    except grpc.RpcError as e:
+                        if e.code() in (grpc.StatusCode.DEADLINE_EXCEEDED, grpc.StatusCode.UNAVAILABLE):
+                            continue  # no data yet / replay restarting: ask again (checks the stop flag)
+                        raise AmprlError(f"replay at {replay_address}: {e.code().name}: {e.details()}") from None
+                    store.set_learner_busy(True)
+                    m = learner.iteration_from(list(resp.segments), resp.stale_dropped, time.perf_counter() - t0)
+                    store.set_learner_busy(False)
+                    logger.log(m)
+                    learner.telemetry.set("amprl_live_actors", len(store.live_actors()))
+                    store.set_status("learner", {"version": list(learner.version), "samples": learner.samples,
+                                                 "iteration": learner.iteration, "samples_per_second": rate(),
+                                                 "style_reward": m["style_reward"], "episode_length": m["episode_length"]})
+                    print(f"it {m['iteration']:5d}  samples {m['samples']:>10,}  style {m['style_reward']:.3f}  "
+                          f"task {m['task_reward']:.3f}  ep.len {m['episode_length']:6.1f}  lag {m['policy_lag_mean']:.2f}",
+                          flush=True)
+                    if learner.iteration % cfg.train.checkpoint_every == 0:
+                        learner.save()
         finally:
             learner.save()
             logger.close()
             server.stop()
+        reason = "max_samples" if learner.samples >= cfg.train.max_samples else "interrupted"
         print(f"learner {'stopped' if reason == 'interrupted' else 'done'}: {learner.samples:,} samples, "
               f"{learner.iteration} iterations; checkpoint {run_dir / CHECKPOINT}", flush=True)
         return reason
