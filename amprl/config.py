@@ -107,6 +107,8 @@ class AmpConfig(_Strict):
     weight_decay: float = Field(1e-4, ge=0, description="on all D weights [code: 5e-4 with SGD]")
     replay_size: int = Field(200_000, ge=1, description="policy-feature replay for D [anchors]")
     replay_keep_prob: float = Field(0.01, gt=0, le=1, description="once full, chance a new sample replaces an old one")
+    current_batch_fraction: float = Field(0.0, ge=0, le=1, description="share of each D round's policy samples "
+                                          "drawn from the newest batch instead of the replay [IsaacGym AMP: 0.5]")
     style_reward_scale: float = Field(1.0, gt=0)
     task_reward_weight: float | None = Field(None, ge=0, le=1, description="w_G (default: the task's; 0.5 tasks, 0 style); w_S = 1 − w_G")
     overpower_accuracy: float = Field(0.99, gt=0.5, le=1, description="warn when D accuracy stays above this")
@@ -185,7 +187,7 @@ RESUME_MAY_CHANGE = frozenset({
     "ppo.value_lr", "ppo.value_loss_weight", "ppo.bound_loss_weight", "ppo.max_grad_norm", "ppo.normalize_advantages",
     "ppo.off_policy_weight_clip",
     "amp.learning_rate", "amp.updates_per_iteration", "amp.batch_size", "amp.grad_penalty", "amp.logit_reg",
-    "amp.weight_decay", "amp.replay_keep_prob", "amp.style_reward_scale", "amp.task_reward_weight",
+    "amp.weight_decay", "amp.replay_keep_prob", "amp.current_batch_fraction", "amp.style_reward_scale", "amp.task_reward_weight",
     "amp.overpower_accuracy",
     "train.steps_per_iteration", "train.max_samples", "train.checkpoint_every", "train.torch_threads",
     "env.episode_steps",

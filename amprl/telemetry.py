@@ -41,6 +41,8 @@ METRICS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "amprl_disc_loss": ("gauge", "Discriminator loss of the last D round (LSGAN + penalties)", ()),
     "amprl_disc_reference_accuracy_ratio": ("gauge", "Fraction of reference samples D scores as reference (D > 0)", ()),
     "amprl_disc_policy_accuracy_ratio": ("gauge", "Fraction of policy samples D scores as policy (D < 0)", ()),
+    "amprl_unseen_policy_accuracy_ratio": ("gauge", "Fraction of the newest batch's policy transitions, not yet "
+                                           "trained on, that the scoring D classifies as policy (D < 0)", ()),
     "amprl_disc_grad_penalty": ("gauge", "Mean squared gradient norm of D on reference samples (the penalty's term)", ()),
     "amprl_disc_rounds_total": ("counter", "Discriminator update rounds completed", ()),
     # weight versions
@@ -91,6 +93,7 @@ ROW_GAUGES = {
     "clip_fraction": "amprl_ppo_clip_fraction_ratio", "disc_loss": "amprl_disc_loss",
     "disc_ref_accuracy": "amprl_disc_reference_accuracy_ratio",
     "disc_policy_accuracy": "amprl_disc_policy_accuracy_ratio", "disc_grad_penalty": "amprl_disc_grad_penalty",
+    "unseen_policy_accuracy": "amprl_unseen_policy_accuracy_ratio",
 }
 DISC_ROW_KEYS = frozenset(k for k in ROW_GAUGES if k.startswith("disc_"))
 

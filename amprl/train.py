@@ -45,7 +45,8 @@ class Trainer:
         self.policy, self.value, self.disc = build_models(cfg, self.dims, self.env.motion_lib)
         self.policy_opt, self.value_opt = build_policy_optimizers(cfg, self.policy, self.value)
         self.disc_opt = build_disc_optimizer(cfg, self.disc)
-        self.replay = PolicyFeatureReplay(cfg.amp.replay_size, self.dims.amp_obs_dim, cfg.amp.replay_keep_prob)
+        self.replay = PolicyFeatureReplay(cfg.amp.replay_size, self.dims.amp_obs_dim, cfg.amp.replay_keep_prob,
+                                          recent_capacity=cfg.train.steps_per_iteration * cfg.env.num_envs)
         self.rng = np.random.default_rng(cfg.train.seed + 1)
         self.gen = torch.Generator().manual_seed(cfg.train.seed + 2)  # action noise (an actor's stream)
         self.ppo_gen = torch.Generator().manual_seed(cfg.train.seed + 3)  # minibatch order (the learner's stream)
@@ -69,8 +70,9 @@ class Trainer:
                                             self.gen, self.policy_version)
         return rollout
 
-    def score(self, rollout: Rollout) -> tuple[torch.Tensor, torch.Tensor]:
-        """(style reward, total reward) ``[T, N]`` of a rollout under the current discriminator."""
+    def score(self, rollout: Rollout) -> tuple[torch.Tensor, torch.Tensor, float]:
+        """(style reward, total reward) ``[T, N]`` of a rollout under the current discriminator, and
+        that D's accuracy on these (unseen) policy transitions."""
         return score_transitions(self.disc, rollout.amp_obs, rollout.task_rewards, self.task_weight, self.cfg.amp)
 
     def update_disc(self, rollout: Rollout) -> dict:
@@ -80,7 +82,7 @@ class Trainer:
         if n == 0:
             return {}
         ref = sample_reference(self.env.motion_lib, n, self.cfg.env.num_amp_obs_steps, self.env.dt, self.rng)
-        m = discriminator_round(self.disc, self.disc_opt, ref, self.replay.sample(n, self.rng), a)
+        m = discriminator_round(self.disc, self.disc_opt, ref, self.replay.sample(n, self.rng, a.current_batch_fraction), a)
         m["disc_overpowering"] = float(self.monitor.update(m["disc_ref_accuracy"], m["disc_policy_accuracy"]))
         return m
 
@@ -98,13 +100,14 @@ class Trainer:
         t0 = time.perf_counter()
         rollout = self.collect()
         t1 = time.perf_counter()
-        r_style, rewards = self.score(rollout)
+        r_style, rewards, unseen_acc = self.score(rollout)
         m = self.update_disc(rollout)
         m.update(self.update_policy(rollout, rewards))
         t2 = time.perf_counter()
         self.iteration += 1
         self.samples += rollout.num_samples
         m.update({"iteration": self.iteration, "samples": self.samples, **rollout_metrics(rollout, r_style, rewards),
+                  "unseen_policy_accuracy": unseen_acc,
                   "collect_seconds": t1 - t0, "update_seconds": t2 - t1,
                   "samples_per_second": rollout.num_samples / (t2 - t0), "wall_time": time.time()})
         return m

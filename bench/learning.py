@@ -35,7 +35,7 @@ def learner_throughput(trainer, repeats: int = 3) -> dict:
     from amprl.algo.ppo import ppo_update
 
     rollout = trainer.collect()
-    _, rewards = trainer.score(rollout)
+    _, rewards, _ = trainer.score(rollout)
     batch, _ = trainer.ppo_batch(rollout, rewards)
     B = batch["obs"].shape[0]
     cfg = trainer.cfg.ppo

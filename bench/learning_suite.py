@@ -14,7 +14,8 @@ budget, evaluated along the way and next to the untrained policy on the same cli
 
 Columns: episode length, fall rate, DTW pose error (always against the clip as recorded, whatever the
 run's ``motion.reference_poses``), eval style reward, D accuracy on reference and
-on policy samples (mean of the last 10 training iterations), the clip's worst joint-limit violation.
+on policy samples from its replay and on the unseen batch it scores (means of the last 10 training
+iterations), the clip's worst joint-limit violation.
 """
 
 from __future__ import annotations
@@ -116,22 +117,26 @@ def _suite_clip(clip: str, a, core: int) -> dict:
     return {"clip": clip, "budget": a.samples, "untrained": before, "trained": curve[-1], "curve": sorted(curve, key=lambda p: p["samples"]),
             "disc_ref_accuracy": float(np.mean([r["disc_ref_accuracy"] for r in rows])),
             "disc_policy_accuracy": float(np.mean([r["disc_policy_accuracy"] for r in rows])),
+            # D's accuracy on the batch it scores (not yet trained on); rows from before it was logged lack it
+            "unseen_policy_accuracy": float(np.mean([r["unseen_policy_accuracy"] for r in rows]))
+            if rows and all("unseen_policy_accuracy" in r for r in rows) else None,
             "joint_limit_violation_deg": float(max(violation.values()) if violation else 0.0)}
 
 
 def table(results: list[dict]) -> str:
-    lines = ["| clip | limit violation (°) | episode length untrained → trained | fall rate | pose error (m) untrained → trained | change | eval style reward | D acc. ref / policy | goal met |",
+    lines = ["| clip | limit violation (°) | episode length untrained → trained | fall rate | pose error (m) untrained → trained | change | eval style reward | D acc. ref / policy / unseen policy | goal met |",
              "|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         u, t = r["untrained"], r["trained"]
         clip = r["clip"] if t["samples"] >= r.get("budget", 0) else f"{r['clip']} (at {t['samples']:,} samples)"
         change = (t["pose_error_m"] - u["pose_error_m"]) / u["pose_error_m"]
+        unseen = "—" if r.get("unseen_policy_accuracy") is None else f"{r['unseen_policy_accuracy']:.2f}"
         goal = change <= -0.25 and t["episode_length"] >= 3 * u["episode_length"] and (
             r["clip"] != "walk" or t["pose_error_m"] <= 0.10)
         lines.append(f"| {clip} | {r['joint_limit_violation_deg']:.1f} | {u['episode_length']:.0f} → {t['episode_length']:.0f} | "
                      f"{u['fall_rate']:.2f} → {t['fall_rate']:.2f} | {u['pose_error_m']:.3f} → {t['pose_error_m']:.3f} | "
                      f"{100 * change:+.0f} % | {t['style_reward']:.3f} | {r['disc_ref_accuracy']:.2f} / "
-                     f"{r['disc_policy_accuracy']:.2f} | {'yes' if goal else 'no'} |")
+                     f"{r['disc_policy_accuracy']:.2f} / {unseen} | {'yes' if goal else 'no'} |")
     return "\n".join(lines)
 
 

@@ -134,7 +134,7 @@ class Learner:
         rollout = segments_to_rollout(segs).to(self.device)
         lags = [self.updates - s.policy_version[1] for s in segs]
         self.refresh_disc()
-        r_style, rewards = score_transitions(self.disc, rollout.amp_obs, rollout.task_rewards, self.task_weight, self.cfg.amp)
+        r_style, rewards, unseen_acc = score_transitions(self.disc, rollout.amp_obs, rollout.task_rewards, self.task_weight, self.cfg.amp)
         batch, values = make_ppo_batch(self.value, rollout, rewards, self.cfg.ppo)
         T = rollout.task_rewards.shape[0]  # batch is flat [T·N], env (segment) index fastest
         batch = add_proximal_log_probs(self.policy, batch, torch.tensor(lags, device=self.device).repeat(T))
@@ -150,6 +150,7 @@ class Learner:
             d["disc_overpowering"] = float(self.monitor.update(d["disc_ref_accuracy"], d["disc_policy_accuracy"]))
         m.update(d)
         m.update({"iteration": self.iteration, "samples": self.samples, **rollout_metrics(rollout, r_style, rewards),
+                  "unseen_policy_accuracy": unseen_acc,
                   "value_mean": values.mean().item(), "collect_seconds": t_wait, "update_seconds": t1 - t0,
                   "samples_per_second": rollout.num_samples / max(t1 - t0 + t_wait, 1e-9),
                   "policy_lag_mean": float(np.mean(lags)), "policy_lag_max": int(max(lags)),

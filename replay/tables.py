@@ -7,7 +7,8 @@ behind the learner's version (or from a policy a restarted learner lost) are dro
 
 **AMP table**: the policy AMP features of every inserted segment, kept with
 :class:`amprl.algo.amp.PolicyFeatureReplay`'s semantics (all kept until full, then each new one
-replaces a random old one with ``keep_prob``), sampled uniformly with replacement by the
+replaces a random old one with ``keep_prob``; the newest batch's worth kept in order, from which
+``amp.current_batch_fraction`` of each D sample is drawn), sampled uniformly with replacement by the
 discriminator. A **rate limiter** holds D to the embedded trainer's ratio of D samples to inserted
 transitions: a sample waits while it would put D ahead of that ratio, and inserts wait while D is
 more than ``rounds_behind`` rounds behind it.
@@ -49,11 +50,14 @@ class QueuedSegment:
 
 class ReplayTables:
     def __init__(self, capacity_transitions: int, amp_dim: int, amp_capacity: int, amp_keep_prob: float,
-                 samples_per_insert: float, round_size: int, rounds_behind: int, seed: int = 0):
+                 samples_per_insert: float, round_size: int, rounds_behind: int, seed: int = 0,
+                 amp_recent: tuple[int, float] = (0, 0.0)):
         self.capacity = capacity_transitions
         self.queue: collections.deque[QueuedSegment] = collections.deque()
         self.queue_transitions = 0
-        self.amp = PolicyFeatureReplay(amp_capacity, amp_dim, amp_keep_prob)
+        # amp_recent: (transitions of the newest batch kept in order, share of each D sample drawn from them)
+        self.amp = PolicyFeatureReplay(amp_capacity, amp_dim, amp_keep_prob, recent_capacity=amp_recent[0])
+        self.amp_recent_fraction = amp_recent[1]
         self.rng = np.random.default_rng(seed)
         self.spi, self.round_size, self.rounds_behind = samples_per_insert, round_size, rounds_behind
         self.cond = threading.Condition()
@@ -172,7 +176,7 @@ class ReplayTables:
                 self.cond.wait(min(left, 0.25))
             if self.closed:
                 return None
-            x = self.amp.sample(n, self.rng).numpy()
+            x = self.amp.sample(n, self.rng, self.amp_recent_fraction).numpy()
             self.c["amp_samples_total"] += n
             self.blocked["sample"] += time.monotonic() - t0
             self.cond.notify_all()

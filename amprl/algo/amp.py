@@ -59,7 +59,11 @@ def disc_loss(disc: Discriminator, ref_amp_obs: torch.Tensor, pol_amp_obs: torch
 
 @torch.no_grad()
 def style_reward(disc: Discriminator, amp_obs: torch.Tensor, cfg) -> torch.Tensor:
-    d = disc(amp_obs)
+    return style_reward_of_output(disc(amp_obs), cfg)
+
+
+def style_reward_of_output(d: torch.Tensor, cfg) -> torch.Tensor:
+    """The style reward of D's raw outputs ``d``."""
     if cfg.loss == "lsgan":
         r = torch.clamp(1 - 0.25 * (d - 1) ** 2, min=0.0)
     else:
@@ -68,11 +72,17 @@ def style_reward(disc: Discriminator, amp_obs: torch.Tensor, cfg) -> torch.Tenso
     return r * cfg.style_reward_scale
 
 
+@torch.no_grad()
 def score_transitions(disc: Discriminator, amp_obs: torch.Tensor, task_rewards: torch.Tensor, task_weight: float,
-                      cfg) -> tuple[torch.Tensor, torch.Tensor]:
-    """(style reward, reward PPO sees), both shaped like ``task_rewards``; ``amp_obs`` ``[..., amp_obs_dim]``."""
-    r_s = style_reward(disc, amp_obs.reshape(-1, amp_obs.shape[-1]), cfg).reshape(task_rewards.shape)
-    return r_s, mix_rewards(task_rewards, r_s, task_weight)
+                      cfg) -> tuple[torch.Tensor, torch.Tensor, float]:
+    """(style reward, reward PPO sees), both shaped like ``task_rewards``, and the fraction of these
+    transitions D classifies as policy (D < 0). ``amp_obs`` ``[..., amp_obs_dim]``.
+
+    The scoring D has not trained on this batch yet, so that fraction is its accuracy on unseen
+    policy samples — unlike ``disc_policy_accuracy``, measured on the replay samples it trains on."""
+    d = disc(amp_obs.reshape(-1, amp_obs.shape[-1]))
+    r_s = style_reward_of_output(d, cfg).reshape(task_rewards.shape)
+    return r_s, mix_rewards(task_rewards, r_s, task_weight), (d < 0).float().mean().item()
 
 
 def sample_reference(lib, n: int, num_amp_obs_steps: int, dt: float, rng: np.random.Generator) -> torch.Tensor:
@@ -98,12 +108,17 @@ class PolicyFeatureReplay:
 
     Guarantees: until full, every inserted sample is kept (FIFO order irrelevant); once full,
     each new sample replaces a uniformly random old one with probability ``keep_prob`` (so old
-    policies stay represented). Sampling is uniform with replacement over what is stored."""
+    policies stay represented). Besides it, the last ``recent_capacity`` inserted samples are all
+    kept in order (the newest batch). :meth:`sample` draws ``recent_fraction`` of its samples
+    uniformly from those and the rest uniformly from the buffer, with replacement, shuffled."""
 
-    def __init__(self, capacity: int, dim: int, keep_prob: float):
+    def __init__(self, capacity: int, dim: int, keep_prob: float, recent_capacity: int = 0):
         self.capacity, self.keep_prob = capacity, keep_prob
         self.data = torch.zeros((capacity, dim), dtype=torch.float32)
         self.size = 0
+        self.recent = torch.zeros((recent_capacity, dim), dtype=torch.float32)
+        self.recent_size = 0  # filled slots of the ring
+        self.recent_head = 0  # next slot to write
 
     def insert(self, x: torch.Tensor, rng: np.random.Generator) -> None:
         x = x.reshape(-1, self.data.shape[1])
@@ -115,18 +130,48 @@ class PolicyFeatureReplay:
             keep = rng.random(len(rest)) < self.keep_prob
             idx = rng.integers(0, self.capacity, size=int(keep.sum()))
             self.data[torch.from_numpy(idx)] = rest[torch.from_numpy(keep)]
+        cap = len(self.recent)
+        if cap:
+            tail = x[-cap:]
+            slots = (self.recent_head + torch.arange(len(tail))) % cap
+            self.recent[slots] = tail
+            self.recent_head = int((self.recent_head + len(tail)) % cap)
+            self.recent_size = min(cap, self.recent_size + len(tail))
 
-    def sample(self, n: int, rng: np.random.Generator) -> torch.Tensor:
+    def sample(self, n: int, rng: np.random.Generator, recent_fraction: float = 0.0) -> torch.Tensor:
         if self.size == 0:
             raise RuntimeError("replay buffer is empty")
-        return self.data[torch.from_numpy(rng.integers(0, self.size, size=n))]
+        k = int(round(n * recent_fraction)) if self.recent_size else 0
+        if k == 0:
+            return self.data[torch.from_numpy(rng.integers(0, self.size, size=n))]
+        old = self.data[torch.from_numpy(rng.integers(0, self.size, size=n - k))]
+        new = self.recent[torch.from_numpy(rng.integers(0, self.recent_size, size=k))]
+        return torch.cat([old, new])[torch.from_numpy(rng.permutation(n))]
 
     def state_dict(self) -> dict:
-        return {"data": self.data[: self.size].clone(), "size": self.size}
+        return {"data": self.data[: self.size].clone(), "size": self.size,
+                "recent": self.newest(self.recent_size).clone()}
+
+    def newest(self, n: int) -> torch.Tensor:
+        """The last ``n`` (≤ ``recent_size``) inserted samples, oldest first."""
+        cap = len(self.recent)
+        idx = (self.recent_head - n + torch.arange(n)) % max(cap, 1)
+        return self.recent[idx]
 
     def load_state_dict(self, s: dict) -> None:
         self.size = int(s["size"])
         self.data[: self.size] = s["data"]
+        recent = s.get("recent", self.recent[:0])  # checkpoints from before the ring: it starts empty
+        self.recent_size = self.recent_head = 0
+        if len(recent) and len(self.recent):
+            self._load_recent(recent)
+
+    def _load_recent(self, x: torch.Tensor) -> None:
+        cap = len(self.recent)
+        tail = x[-cap:]
+        self.recent[: len(tail)] = tail
+        self.recent_size = len(tail)
+        self.recent_head = len(tail) % cap
 
 
 class OverpowerMonitor:

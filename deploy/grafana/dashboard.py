@@ -64,7 +64,8 @@ ROWS = [
     ("Discriminator health", [
         ("D accuracy (warning at 0.99)", "percentunit", [
             ("reference {{run_id}}", f"amprl_disc_reference_accuracy_ratio{DISC}"),
-            ("policy {{run_id}}", f"amprl_disc_policy_accuracy_ratio{DISC}")], {"threshold": 0.99, "max": 1.0}),
+            ("policy {{run_id}}", f"amprl_disc_policy_accuracy_ratio{DISC}"),
+            ("unseen policy {{run_id}}", f"amprl_unseen_policy_accuracy_ratio{LEARN}")], {"threshold": 0.99, "max": 1.0}),
         ("D loss", "none", [("{{run_id}}", f"amprl_disc_loss{DISC}")], {}),
         ("D gradient penalty", "none", [("{{run_id}}", f"amprl_disc_grad_penalty{DISC}")], {}),
     ]),

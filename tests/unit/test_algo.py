@@ -144,6 +144,40 @@ def test_replay_keeps_everything_until_full_then_replaces_with_keep_prob():
     assert small.sample(64, rng).shape == (64, 1)
 
 
+def test_replay_draws_the_current_batch_fraction_from_the_newest_inserts():
+    rng = np.random.default_rng(0)
+    buf = PolicyFeatureReplay(1000, 1, keep_prob=1e-12, recent_capacity=50)  # the buffer keeps only 0s
+    buf.insert(torch.zeros(1000, 1), rng)  # full of old samples (0)
+    buf.insert(torch.ones(30, 1), rng)  # two batches that wrap the ring: 30 + 40 > 50
+    buf.insert(torch.full((40, 1), 2.0), rng)
+    assert buf.newest(50)[:, 0].tolist() == [1.0] * 10 + [2.0] * 40  # the last 50, oldest first
+    x = buf.sample(4000, rng, recent_fraction=0.5)[:, 0]
+    assert (x > 0).sum().item() == 2000  # exactly half from the ring
+    assert (x[:2000] > 0).float().mean().item() == pytest.approx(0.5, abs=0.05)  # shuffled, not stacked
+    assert abs((x == 2).sum().item() - 1600) < 100  # uniform over the ring: 40 of its 50 are 2s
+    assert (buf.sample(4000, rng)[:, 0] == 0).all()  # fraction 0: the buffer alone, as before
+    restored = PolicyFeatureReplay(1000, 1, keep_prob=0.01, recent_capacity=50)
+    restored.load_state_dict(buf.state_dict())
+    assert torch.equal(restored.newest(50), buf.newest(50)) and torch.equal(restored.data, buf.data)
+    smaller = PolicyFeatureReplay(1000, 1, keep_prob=0.01, recent_capacity=20)  # resumed with a smaller batch
+    smaller.load_state_dict(buf.state_dict())
+    assert smaller.newest(20)[:, 0].tolist() == [2.0] * 20
+    old_ckpt = {"data": buf.data.clone(), "size": 1000}  # written before the ring existed
+    restored.load_state_dict(old_ckpt)
+    assert restored.recent_size == 0 and (restored.sample(100, rng, 0.5)[:, 0] >= 0).all()
+
+
+def test_unseen_policy_accuracy_is_the_share_of_scored_transitions_with_negative_output():
+    from amprl.algo.amp import score_transitions
+
+    d = FixedD(1, [1.0], 0.0)  # D(z) = z, identity normaliser
+    amp_obs = torch.tensor([[-2.0], [-0.5], [0.5], [-3.0]]).reshape(2, 2, 1)
+    r_s, total, acc = score_transitions(d, amp_obs, torch.zeros(2, 2), 0.0, AmpConfig())
+    assert acc == 0.75
+    assert r_s.shape == (2, 2) and torch.allclose(total, r_s)
+    assert r_s[1, 0].item() == pytest.approx(1 - 0.25 * 0.5**2)
+
+
 def test_discriminator_separates_reference_from_random_policy(character):
     from amprl.env.env import CharacterEnv
     from amprl.motion.library import MotionLibrary

@@ -87,6 +87,18 @@ def test_rate_limiter_keeps_the_discriminator_at_the_embedded_ratio():
     assert put(t, [seg(env_index=3)], 4, timeout=1)
 
 
+def test_amp_table_draws_the_current_batch_fraction_from_the_newest_batch():
+    t = ReplayTables(1000, 4, 100, 0.5, 1.0, 8, 100, amp_recent=(8, 1.0))  # ring = 8 transitions, all D samples
+    for i in range(5):
+        put(t, [seg(env_index=i, fill=float(i))], i + 1)
+    x = t.sample_amp(16, timeout=1)
+    assert set(np.unique(x).tolist()) == {3.0, 4.0}  # only the last two segments (8 transitions)
+    half = ReplayTables(1000, 4, 100, 0.5, 1.0, 8, 100, amp_recent=(4, 0.5))
+    for i in range(5):
+        put(half, [seg(env_index=i, fill=float(i))], i + 1)
+    assert (half.sample_amp(20, timeout=1) == 4.0).all(axis=1).sum() >= 10  # half from the newest batch
+
+
 def test_tensor_codec_round_trips_and_rejects_what_it_cannot_be():
     a = np.arange(12, dtype=np.float32).reshape(3, 4)
     assert np.array_equal(tensor_from_proto(tensor_to_proto(a), "x", "float32", (3, None)), a)

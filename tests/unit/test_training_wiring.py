@@ -54,7 +54,7 @@ def test_style_task_trains_on_the_style_reward_alone(tmp_path):
     tr = tiny_trainer(tmp_path)
     assert tr.task_weight == 0.0
     rollout = tr.collect()
-    r_s, total = tr.score(rollout)
+    r_s, total, _ = tr.score(rollout)
     assert r_s.abs().sum() > 0
     torch.testing.assert_close(total, r_s)  # swapped weights would give the (zero) task reward
 
@@ -62,7 +62,7 @@ def test_style_task_trains_on_the_style_reward_alone(tmp_path):
 def test_task_reward_weight_from_the_config_mixes_task_and_style(tmp_path):
     tr = tiny_trainer(tmp_path, "task.name=heading", "amp.task_reward_weight=0.3")
     rollout = tr.collect()
-    r_s, total = tr.score(rollout)
+    r_s, total, _ = tr.score(rollout)
     assert rollout.task_rewards.abs().sum() > 0
     torch.testing.assert_close(total, 0.3 * rollout.task_rewards + 0.7 * r_s)
     assert tiny_trainer(tmp_path, "task.name=heading").task_weight == 0.5  # the task's own default
@@ -125,3 +125,27 @@ def test_rollout_log_probs_are_those_of_the_sampled_actions(tmp_path):
     torch.testing.assert_close(ro.log_probs, expect, atol=0, rtol=2e-5)
     assert (ro.log_probs - at_mean).abs().max() > 0.5  # sampled actions, not the mean
     assert np.all(np.isfinite(ro.actions.numpy()))
+
+
+def test_current_batch_fraction_one_trains_d_on_this_iterations_rollout_only(tmp_path, monkeypatch):
+    """With amp.current_batch_fraction=1 every policy sample of a D round is a transition of the rollout
+    just collected (the buffer holds older ones too from the second iteration on); the row reports the
+    scoring D's accuracy on that rollout."""
+    import amprl.train as train
+
+    tr = tiny_trainer(tmp_path, "amp.current_batch_fraction=1.0")
+    seen = []
+    real = train.discriminator_round
+    monkeypatch.setattr(train, "discriminator_round", lambda d, o, ref, pol, a: seen.append(pol.clone()) or real(d, o, ref, pol, a))
+    rollouts = []
+    real_collect = tr.collect
+    monkeypatch.setattr(tr, "collect", lambda: rollouts.append(real_collect()) or rollouts[-1])
+    for _ in range(2):
+        m = tr.train_iteration()
+        assert 0.0 <= m["unseen_policy_accuracy"] <= 1.0
+    assert tr.replay.size == 2 * 4 * 8
+    for pol, rollout in zip(seen, rollouts):
+        feats = rollout.amp_obs.reshape(-1, rollout.amp_obs.shape[-1])
+        assert all((feats == row).all(-1).any() for row in pol)
+    older = rollouts[0].amp_obs.reshape(-1, rollouts[0].amp_obs.shape[-1])
+    assert not any((older == row).all(-1).any() for row in seen[1])
