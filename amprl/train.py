@@ -222,24 +222,29 @@ def resumed_run(run_dir: Path, overrides: list[str] | None = None):
 
 
 class StopFlag:
-    """First Ctrl-C: finish the current iteration, checkpoint, stop. Second: stop at once."""
+    """First Ctrl-C or SIGTERM (``kill``, ``docker stop``, a Kubernetes pod's end): finish the current
+    iteration, checkpoint, stop; ``how`` names the signal. A second one: stop at once."""
+
+    SIGNALS = {signal.SIGINT: "Ctrl-C", signal.SIGTERM: "SIGTERM"}
 
     def __init__(self):
         self.stop = False
-        self._old = None
+        self.how: str | None = None
+        self._old: dict = {}
 
     def __enter__(self):
         def handler(signum, frame):
             if self.stop:
                 raise KeyboardInterrupt
-            self.stop = True
-            log.warning("Ctrl-C: finishing this iteration, then saving a checkpoint (Ctrl-C again to abort)")
+            self.stop, self.how = True, self.SIGNALS[signum]
+            log.warning("%s: finishing this iteration, then saving a checkpoint (Ctrl-C again to abort)", self.how)
 
-        self._old = signal.signal(signal.SIGINT, handler)
+        self._old = {s: signal.signal(s, handler) for s in self.SIGNALS}
         return self
 
     def __exit__(self, *exc):
-        signal.signal(signal.SIGINT, self._old)
+        for s, old in self._old.items():
+            signal.signal(s, old)
         return False
 
 
@@ -258,7 +263,8 @@ def export_iteration(telemetry, trainer: Trainer, row: dict) -> None:
 
 
 def run_training(trainer: Trainer, max_samples: int, logger, progress, telemetry=None) -> str:
-    """Iterate until ``max_samples``; checkpoint every ``checkpoint_every`` iterations and at the end."""
+    """Iterate until ``max_samples``; checkpoint every ``checkpoint_every`` iterations and at the end.
+    Returns ``"max_samples"``, or the signal that stopped it (``"Ctrl-C"``, ``"SIGTERM"``)."""
     cfg = trainer.cfg.train
     reason = "max_samples"
     with StopFlag() as flag:
@@ -271,7 +277,7 @@ def run_training(trainer: Trainer, max_samples: int, logger, progress, telemetry
             if trainer.iteration % cfg.checkpoint_every == 0:
                 trainer.save()
             if flag.stop:
-                reason = "interrupted"
+                reason = flag.how
                 break
     trainer.save()
     return reason

@@ -78,10 +78,10 @@ def train(
         finally:
             progress.close()
             logger.close()
-    print(f"{'stopped (Ctrl-C)' if reason == 'interrupted' else 'done'}: {trainer.samples:,} samples, "
+    print(f"{'done' if reason == 'max_samples' else f'stopped ({reason})'}: {trainer.samples:,} samples, "
           f"{trainer.iteration} iterations", flush=True)
     print(f"  checkpoint   {run_dir / CHECKPOINT}\n  config       {run_dir / CONFIG}\n"
           f"  metrics      {run_dir / METRICS}\n  history      {run_dir / HISTORY}\n"
           f"  tensorboard  {run_dir / TB}  (tensorboard --logdir {run_dir / TB})")
-    if reason == "interrupted":
+    if reason != "max_samples":
         print(f"  continue with: amprl train --resume {run_dir}")

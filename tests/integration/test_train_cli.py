@@ -83,7 +83,9 @@ def test_resume_continues_exactly(tmp_path):
         assert torch.equal(ea, sb[opt]["state"][0]["exp_avg"])
 
 
-def test_ctrl_c_stops_cleanly_and_keeps_the_work(tmp_path):
+@pytest.mark.parametrize("sig, how", [(signal.SIGINT, "Ctrl-C"), (signal.SIGTERM, "SIGTERM")])
+def test_ctrl_c_or_sigterm_stops_cleanly_and_keeps_the_work(tmp_path, sig, how):
+    """SIGTERM is how kill, docker stop and Kubernetes end a process: it keeps the work like Ctrl-C."""
     d = tmp_path / "long"
     p = subprocess.Popen([sys.executable, "-m", "amprl.cli.main", "train", "--out", str(d), "--max-samples", "10000000", *SMALL],
                          cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
@@ -92,10 +94,10 @@ def test_ctrl_c_stops_cleanly_and_keeps_the_work(tmp_path):
         if (d / "metrics.jsonl").exists() and len((d / "metrics.jsonl").read_text().splitlines()) >= 2:
             break
         time.sleep(0.2)
-    p.send_signal(signal.SIGINT)
+    p.send_signal(sig)
     out, err = p.communicate(timeout=120)
     assert p.returncode == 0, err
-    assert "stopped (Ctrl-C)" in out and f"amprl train --resume {d}" in out
+    assert f"stopped ({how})" in out and f"amprl train --resume {d}" in out
     rows = (d / "metrics.jsonl").read_text().splitlines()
     state = torch.load(d / "checkpoint.pt", weights_only=True)
     assert state["counters"]["samples"] == 256 * len(rows)  # every finished iteration is in the checkpoint
