@@ -8,6 +8,11 @@
   body origins ("joints", root included) of ‖(x_j − x_root) − (x̂_j − x̂_root)‖ in metres, averaged
   along a dynamic-time-warping alignment (Eq. 10 as the DTW cost) of the episode with the reference
   clip played from the time the episode was initialised from, for as long as the episode lasted.
+* ``pose_error_horizon_m``: the same error over a fixed window, the first ``horizon_steps`` control
+  steps of every episode, whether or not it fell: after a fall the character goes on being simulated
+  (the policy still acting, the episode's other numbers no longer counting) and its pose on the
+  ground is compared like any other. Policies that fall at different times are then scored over the
+  same stretch, which ``pose_error_m`` (over each episode's own length) does not do.
 """
 
 from __future__ import annotations
@@ -62,7 +67,7 @@ def reference_body_positions(env, motion_id: int, t0: float, num_frames: int) ->
 
 @torch.no_grad()
 def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = None, seed: int = 1234,
-             policy_override=None, reference_poses: str | None = None) -> dict:
+             policy_override=None, reference_poses: str | None = None, horizon: int = 60) -> dict:
     """Run ``episodes`` deterministic episodes (RSI starts) of the run's policy; see module docstring.
 
     ``policy_override``: a function obs → actions used instead of the run's policy (baselines).
@@ -74,7 +79,8 @@ def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = No
     act = policy_actor(run.policy, deterministic=True)
     if policy_override is not None:
         act = lambda o: (policy_override(o), None)  # noqa: E731
-    lengths, falls, task_returns, styles, pose_errors = [], [], [], [], []
+    horizon = min(horizon, env.cfg.episode_steps)
+    lengths, falls, task_returns, styles, pose_errors, horizon_errors = [], [], [], [], [], []
     done_total = 0
     batch = 0
     while done_total < episodes:
@@ -97,7 +103,7 @@ def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = No
             ended_at[newly] = t + 1
             term_flag[newly] = term[newly]
             active &= ~newly
-            if not active.any():
+            if not active.any() and t + 1 >= horizon:
                 break
         traj = np.stack(traj, axis=1)  # [N, T+1, B, 3]
         for i in range(n):
@@ -113,6 +119,9 @@ def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = No
                 sim_rel = root_relative(traj[i, : L + 1])
                 ref_rel = root_relative(reference_body_positions(env, mid, float(start[1][i]), L + 1))
                 pose_errors.append(dtw_mean_cost(pose_error_matrix(sim_rel, ref_rel)))
+                sim_h = root_relative(traj[i, : horizon + 1])
+                ref_h = root_relative(reference_body_positions(env, mid, float(start[1][i]), horizon + 1))
+                horizon_errors.append(dtw_mean_cost(pose_error_matrix(sim_h, ref_h)))
             done_total += 1
     return {
         "episode_length": float(np.mean(lengths)),
@@ -120,4 +129,6 @@ def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = No
         "task_return": float(np.mean(task_returns)),
         "style_reward": float(np.mean(styles)),
         "pose_error_m": float(np.mean(pose_errors)) if pose_errors else float("nan"),
+        "pose_error_horizon_m": float(np.mean(horizon_errors)) if horizon_errors else float("nan"),
+        "horizon_steps": horizon,
     }

@@ -13,7 +13,9 @@ budget, evaluated along the way and next to the untrained policy on the same cli
 * writes ``OUT/suite.json``, ``OUT/table.md`` and ``OUT/pose_error.png`` and prints the table.
 
 Columns: episode length, fall rate, DTW pose error (always against the clip as recorded, whatever the
-run's ``motion.reference_poses``), eval style reward, D accuracy on reference and
+run's ``motion.reference_poses``), the same error over the first 2 s of every episode with the
+frames after a fall included (``pose_error_horizon_m``: policies that fall at different times compared
+over one window), eval style reward, D accuracy on reference and
 on policy samples from its replay and on the unseen batch it scores (means of the last 10 training
 iterations), the clip's worst joint-limit violation.
 """
@@ -124,18 +126,20 @@ def _suite_clip(clip: str, a, core: int) -> dict:
 
 
 def table(results: list[dict]) -> str:
-    lines = ["| clip | limit violation (°) | episode length untrained → trained | fall rate | pose error (m) untrained → trained | change | eval style reward | D acc. ref / policy / unseen policy | goal met |",
-             "|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| clip | limit violation (°) | episode length untrained → trained | fall rate | pose error (m) untrained → trained | change | pose error over 2 s (m) | eval style reward | D acc. ref / policy / unseen policy | goal met |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         u, t = r["untrained"], r["trained"]
         clip = r["clip"] if t["samples"] >= r.get("budget", 0) else f"{r['clip']} (at {t['samples']:,} samples)"
         change = (t["pose_error_m"] - u["pose_error_m"]) / u["pose_error_m"]
+        fixed = (f"{u['pose_error_horizon_m']:.3f} → {t['pose_error_horizon_m']:.3f}"  # evals from before it existed lack it
+                 if "pose_error_horizon_m" in u and "pose_error_horizon_m" in t else "—")
         unseen = "—" if r.get("unseen_policy_accuracy") is None else f"{r['unseen_policy_accuracy']:.2f}"
         goal = change <= -0.25 and t["episode_length"] >= 3 * u["episode_length"] and (
             r["clip"] != "walk" or t["pose_error_m"] <= 0.10)
         lines.append(f"| {clip} | {r['joint_limit_violation_deg']:.1f} | {u['episode_length']:.0f} → {t['episode_length']:.0f} | "
                      f"{u['fall_rate']:.2f} → {t['fall_rate']:.2f} | {u['pose_error_m']:.3f} → {t['pose_error_m']:.3f} | "
-                     f"{100 * change:+.0f} % | {t['style_reward']:.3f} | {r['disc_ref_accuracy']:.2f} / "
+                     f"{100 * change:+.0f} % | {fixed} | {t['style_reward']:.3f} | {r['disc_ref_accuracy']:.2f} / "
                      f"{r['disc_policy_accuracy']:.2f} / {unseen} | {'yes' if goal else 'no'} |")
     return "\n".join(lines)
 

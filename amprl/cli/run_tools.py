@@ -16,10 +16,13 @@ REFERENCE_POSES = get_args(MotionConfig.model_fields["reference_poses"].annotati
 
 def eval_cmd(
     run: Path = typer.Argument(..., help="Run folder (holds config.yaml and checkpoint.pt)."),
-    as_json: bool = typer.Option(False, "--json", help="Print one JSON object (episode_length, fall_rate, task_return, style_reward, pose_error_m)."),
+    as_json: bool = typer.Option(False, "--json", help="Print one JSON object (episode_length, fall_rate, task_return, style_reward, pose_error_m, "
+                                 "pose_error_horizon_m, horizon_steps)."),
     episodes: int = typer.Option(16, help="Number of evaluation episodes."),
     steps: int = typer.Option(None, help="Episode time limit in control steps (default: the run's; the paper uses 20 s = 600)."),
     seed: int = typer.Option(1234, help="Seed for the reference-state starts."),
+    horizon: int = typer.Option(60, help="Control steps of pose_error_horizon_m: the pose error over this fixed "
+                                "window of every episode, falls included (60 = 2 s)."),
     reference_poses: str = typer.Option(None, "--reference-poses", help="Score against the clips as_recorded or "
                                         "reachable (clamped into the joint ranges) instead of the run's "
                                         "motion.reference_poses: to compare runs trained with different settings."),
@@ -33,7 +36,9 @@ def eval_cmd(
         raise AmprlError(f"--episodes must be >= 1, got {episodes}")
     if steps is not None and steps < 1:
         raise AmprlError(f"--steps must be >= 1, got {steps}")
-    res = evaluate(run, episodes=episodes, max_steps=steps, seed=seed, reference_poses=reference_poses)
+    if horizon < 1:
+        raise AmprlError(f"--horizon must be >= 1, got {horizon}")
+    res = evaluate(run, episodes=episodes, max_steps=steps, seed=seed, reference_poses=reference_poses, horizon=horizon)
     if as_json:
         print(json.dumps(res))
     else:

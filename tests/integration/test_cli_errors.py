@@ -46,6 +46,7 @@ CASES = [
     ("resume-no-checkpoint", "train --resume {tmp}/started", "no checkpoint"),
     ("eval-steps-zero", "eval {run} --steps 0", "--steps"),
     ("eval-episodes-zero", "eval {run} --episodes 0", "--episodes"),
+    ("eval-horizon-zero", "eval {run} --horizon 0", "--horizon"),
     ("eval-reference-poses", "eval {run} --reference-poses clamped", "--reference-poses"),
     ("eval-not-a-run", "eval {tmp}/nowhere", "not a run folder"),
     ("render-onto-a-folder", "render {run} -o {tmp}", "is a folder"),

@@ -15,7 +15,8 @@ from tests.conftest import REPO
 
 SMALL = ["--set", "env.num_envs=8", "--set", "train.steps_per_iteration=32", "--set", "ppo.hidden=[64,64]",
          "--set", "amp.hidden=[64,64]", "--set", "amp.replay_size=5000", "--set", "train.checkpoint_every=2"]
-EVAL_KEYS = {"episode_length", "fall_rate", "task_return", "style_reward", "pose_error_m"}
+EVAL_KEYS = {"episode_length", "fall_rate", "task_return", "style_reward", "pose_error_m", "pose_error_horizon_m",
+             "horizon_steps"}
 
 
 @pytest.fixture(scope="module")
@@ -46,7 +47,8 @@ def test_eval_json(run):
     assert set(res) == EVAL_KEYS
     assert 1 <= res["episode_length"] <= 300 and 0 <= res["fall_rate"] <= 1
     assert res["task_return"] == 0.0  # style task
-    assert 0 <= res["style_reward"] <= 1 and 0 < res["pose_error_m"] < 1
+    assert 0 <= res["style_reward"] <= 1 and 0 < res["pose_error_m"] < 1 and 0 < res["pose_error_horizon_m"] < 1
+    assert res["horizon_steps"] == 60
 
 
 def test_render_plot_export(run, tmp_path):

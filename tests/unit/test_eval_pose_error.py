@@ -52,3 +52,24 @@ def test_pose_error_is_root_relative_and_in_metres(walk_env):
     bent = ref.copy()
     bent[:, 1:] += np.array([0.0, 0.0, 0.1])  # every non-root body 10 cm higher: 14/15 of them moved
     assert dtw_mean_cost(pose_error_matrix(bent, ref)) == pytest.approx(0.1 * 14 / 15, rel=1e-6)
+
+
+def test_fixed_horizon_pose_error_counts_the_frames_after_a_fall(tmp_path):
+    """pose_error_horizon_m scores every episode over the same first H steps: equal to pose_error_m
+    when every episode lasts exactly H; larger when the character has fallen before H and lies there."""
+    from amprl.config import Config
+    from amprl.eval import evaluate
+    from amprl.train import new_run
+
+    cfg = Config.load(overrides=["env.num_envs=4", "ppo.hidden=[32]", "amp.hidden=[32]", "env.episode_steps=120"])
+    run = tmp_path / "run"
+    with new_run(cfg, run) as trainer:
+        trainer.save()
+    limp = lambda o: np.full((len(o), trainer.dims.action_dim), -1.0)  # noqa: E731  (every joint at its limit: falls)
+    short = evaluate(run, episodes=4, max_steps=5, horizon=5, policy_override=limp)  # the 5-step grace: none fall
+    assert short["episode_length"] == 5 and short["horizon_steps"] == 5
+    assert short["pose_error_horizon_m"] == pytest.approx(short["pose_error_m"], abs=1e-12)
+    fell = evaluate(run, episodes=4, horizon=120, policy_override=limp)
+    assert fell["fall_rate"] == 1.0 and fell["episode_length"] < 60
+    assert fell["pose_error_horizon_m"] > fell["pose_error_m"] + 0.05  # the fallen frames count, and they are far off
+    assert evaluate(run, episodes=1, horizon=1000)["horizon_steps"] == 120  # at most the time limit
