@@ -10,7 +10,9 @@ budget, evaluated along the way and next to the untrained policy on the same cli
 * runs go in parallel, ``--jobs`` at a time, each pinned to one core with one torch thread
   (the result does not depend on wall-clock speed: the budget is in samples);
 * a stopped suite continues where it was (pieces already trained are not redone);
-* writes ``OUT/suite.json``, ``OUT/table.md`` and ``OUT/pose_error.png`` and prints the table.
+* writes ``OUT/suite.json``, ``OUT/table.md`` and ``OUT/pose_error.png`` and prints the table;
+  ``--report`` makes them from what OUT holds (``*.partial.*`` while clips are short of the budget),
+  ``--report --refresh-last`` first evaluates each clip's last point again with this ``amprl eval``.
 
 Columns: episode length, fall rate, DTW pose error (always against the clip as recorded, whatever the
 run's ``motion.reference_poses``), the same error over the first 2 s of every episode with the
@@ -112,6 +114,10 @@ def _suite_clip(clip: str, a, core: int) -> dict:
         samples = int(load_checkpoint(run / "checkpoint.pt")["counters"]["samples"])
         curve = [p for p in curve if p["target"] != target] + [{"target": target, "samples": samples, **ev}]
         curve_file.write_text(json.dumps(curve, indent=1))
+    last = max(curve, key=lambda p: p["samples"])
+    if a.refresh_last and int(load_checkpoint(run / "checkpoint.pt")["counters"]["samples"]) == last["samples"]:
+        last.update(evaluate(run, a.episodes, core, log))  # the run folder holds the last point's weights
+        curve_file.write_text(json.dumps(curve, indent=1))
     rows = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if x.strip()]
     rows = [r for r in rows if r["samples"] <= curve[-1]["samples"]][-10:]  # (--report: a piece may be under way)
     violation = inspect_report(str(fixture(clip)))["joint_limit_violations_deg"]
@@ -150,15 +156,21 @@ def plot(results: list[dict], path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(1, 2, figsize=(11, 4))
+    key = "pose_error_horizon_m"  # the fixed-window error, where every evaluation of the suite has it
+    horizon = all(key in p for r in results for p in [r["untrained"], *r["curve"]])
+    fig, ax = plt.subplots(1, 3 if horizon else 2, figsize=(16 if horizon else 11, 4))
     for r in results:
         xs = [0] + [p["samples"] / 1e6 for p in r["curve"]]
-        line, = ax[0].plot(xs, [r["untrained"]["pose_error_m"]] + [p["pose_error_m"] for p in r["curve"]], "o-",
-                           label=r["clip"])
+        points = [r["untrained"], *r["curve"]]
+        line, = ax[0].plot(xs, [p["pose_error_m"] for p in points], "o-", label=r["clip"])
         ax[0].axhline(PAPER_POSE_ERROR_M[r["clip"]], color=line.get_color(), ls="--", lw=1)
-        ax[1].plot(xs, [r["untrained"]["episode_length"]] + [p["episode_length"] for p in r["curve"]], "o-", label=r["clip"])
+        ax[1].plot(xs, [p["episode_length"] for p in points], "o-", label=r["clip"])
+        if horizon:
+            ax[2].plot(xs, [p[key] for p in points], "o-", label=r["clip"])
     ax[0].set_ylabel("DTW pose error (m); dashed: the paper's (Table 3)")
     ax[1].set_ylabel("episode length (steps)")
+    if horizon:
+        ax[2].set_ylabel("pose error over the first 2 s, falls included (m)")
     for x in ax:
         x.set_xlabel("samples (M)")
         x.grid(alpha=0.3)
@@ -180,6 +192,8 @@ def main() -> int:
     ap.add_argument("--set", action="append", default=[], help="config override for every run (KEY=VALUE)")
     ap.add_argument("--report", action="store_true", help="train nothing: the table and plot of what OUT holds "
                     "(clips short of the budget are marked; a suite may be running)")
+    ap.add_argument("--refresh-last", action="store_true", help="evaluate each clip's last point again with this "
+                    "amprl eval (metrics added since it was evaluated) and keep the result")
     a = ap.parse_args()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -194,7 +208,8 @@ def main() -> int:
         results = [r for r in (f.result() for f in futures) if r is not None]
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True, text=True).stdout.strip()
     doc = {"samples": a.samples, "sets": a.set, "commit": commit, "command": " ".join(sys.argv), "results": results}
-    tag = ".partial" if a.report else ""  # (a report never overwrites a finished suite's files)
+    short = any(r["trained"]["samples"] < a.samples for r in results) or len(results) < len(a.clips)
+    tag = ".partial" if a.report and short else ""  # (a report on an unfinished suite never overwrites its files)
     (out / f"suite{tag}.json").write_text(json.dumps(doc, indent=1))
     md = table(results)
     (out / f"table{tag}.md").write_text(md + "\n")
