@@ -71,7 +71,8 @@ class MotionConfig(_Strict):
     reference_poses: Literal["as_recorded", "reachable"] = Field(
         "as_recorded", description="reachable: clamp every clip's joint angles into the character's ranges once, "
         "in the motion library, so reset states and the discriminator's reference features are poses the "
-        "character can take (velocities recomputed); as_recorded: only reset clamps [BENCHMARKS: reachable reference]")
+        "character can take (velocities recomputed); as_recorded: only reset clamps [measured: BENCHMARKS.md "
+        "'Reference poses the character can reach': reachable did not lower pose error on spinkick or backflip]")
 
 
 class PPOConfig(_Strict):
@@ -96,20 +97,25 @@ class PPOConfig(_Strict):
 class AmpConfig(_Strict):
     loss: Literal["lsgan", "bce"] = Field("lsgan", description="lsgan = the paper's Eq. 8; bce = most anchors")
     hidden: list[int] = Field(default_factory=lambda: [1024, 512], description="discriminator MLP [paper]")
-    learning_rate: float = Field(1e-5, gt=0, description="D step size [paper 1e-5] — the main lever if D overpowers the policy")
-    optimizer: Literal["adam", "sgd"] = Field("adam", description="D optimiser: adam, or sgd with amp.momentum [paper: "
-                                              "SGD, momentum 0.9]")
+    learning_rate: float = Field(1e-5, gt=0, description="D step size [paper 1e-5]")
+    optimizer: Literal["adam", "sgd"] = Field("sgd", description="D optimiser: sgd with amp.momentum [paper: SGD, "
+                                              "momentum 0.9; measured: BENCHMARKS.md 'Discriminator health', walk "
+                                              "0.085 m vs 0.131 m with adam at 1.46M samples], or adam")
     momentum: float = Field(0.9, ge=0, lt=1, description="momentum of amp.optimizer=sgd [paper 0.9]")
-    updates_per_iteration: int = Field(4, ge=0, description="D minibatch steps per iteration [code: 2 per batch]")
+    updates_per_iteration: int = Field(4, ge=0, description="D minibatch steps per iteration [code: 2 per batch; "
+                                       "measured: 1 was worse on walk, BENCHMARKS.md 'Discriminator health']")
     batch_size: int = Field(256, ge=1, description="K reference + K policy samples per D step [paper]")
-    grad_penalty: float = Field(10.0, ge=0, description="w_gp [paper]")
+    grad_penalty: float = Field(10.0, ge=0, description="w_gp [paper; measured with adam: 50 helped walk, "
+                                "BENCHMARKS.md 'Discriminator health']")
     logit_reg: float = Field(0.05, ge=0, description="on the last layer's weights [code]")
     weight_decay: float = Field(1e-4, ge=0, description="on all D weights [code: 5e-4 with SGD]")
     replay_size: int = Field(200_000, ge=1, description="policy-feature replay for D [anchors]")
     replay_keep_prob: float = Field(0.01, gt=0, le=1, description="once full, chance a new sample replaces an old one")
     current_batch_fraction: float = Field(0.0, ge=0, le=1, description="share of each D round's policy samples "
                                           "drawn from the newest batch instead of the replay [IsaacGym AMP: 0.5]")
-    style_reward_scale: float = Field(1.0, gt=0)
+    style_reward_scale: float = Field(1.0, gt=0, description="r_S multiplier; on the style task PPO's advantage "
+                                      "normalisation leaves the policy update almost unchanged by it (reasoned, not "
+                                      "run: BENCHMARKS.md 'Discriminator health')")
     task_reward_weight: float | None = Field(None, ge=0, le=1, description="w_G (default: the task's; 0.5 tasks, 0 style); w_S = 1 − w_G")
     overpower_accuracy: float = Field(0.99, gt=0.5, le=1, description="warn when D accuracy stays above this")
 

@@ -51,7 +51,7 @@ class Trainer:
         self.gen = torch.Generator().manual_seed(cfg.train.seed + 2)  # action noise (an actor's stream)
         self.ppo_gen = torch.Generator().manual_seed(cfg.train.seed + 3)  # minibatch order (the learner's stream)
         self.task_weight = task_reward_weight(cfg)
-        self.monitor = OverpowerMonitor(cfg.amp.overpower_accuracy)
+        self.monitor = OverpowerMonitor(cfg.amp.overpower_accuracy, optimizer=cfg.amp.optimizer)
         self.iteration = 0
         self.samples = 0
         self.updates = 0

@@ -56,7 +56,7 @@ class Learner:
         self.policy_opt, self.value_opt = build_policy_optimizers(cfg, self.policy, self.value)
         self.gen = torch.Generator().manual_seed(cfg.train.seed + 3)  # minibatch order: the embedded trainer's ppo_gen
         self.task_weight = task_reward_weight(cfg)
-        self.monitor = OverpowerMonitor(cfg.amp.overpower_accuracy)
+        self.monitor = OverpowerMonitor(cfg.amp.overpower_accuracy, optimizer=cfg.amp.optimizer)
         self.iteration = self.samples = self.updates = self.incarnation = 0
         self.disc_version: tuple[int, int] | None = None
         self.disc_meta: dict = {}

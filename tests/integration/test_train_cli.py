@@ -80,9 +80,8 @@ def test_resume_continues_exactly(tmp_path):
     assert sa["counters"]["incarnation"] == 1 and sb["counters"]["incarnation"] == 0
     for k in wa:
         assert torch.equal(wa[k], wb[k]), k
-    for opt in ("policy_opt", "disc_opt"):
-        ea = sa[opt]["state"][0]["exp_avg"]
-        assert torch.equal(ea, sb[opt]["state"][0]["exp_avg"])
+    for opt, moment in (("policy_opt", "exp_avg"), ("disc_opt", "momentum_buffer")):  # Adam; D: SGD with momentum
+        assert torch.equal(sa[opt]["state"][0][moment], sb[opt]["state"][0][moment])
 
 
 @pytest.mark.parametrize("sig, how", [(signal.SIGINT, "Ctrl-C"), (signal.SIGTERM, "SIGTERM")])

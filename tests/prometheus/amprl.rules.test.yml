@@ -31,8 +31,9 @@ tests:
             exp_annotations:
               summary: "run pinned: the discriminator separates reference and policy samples perfectly"
               description: >-
-                Reference and policy accuracy have both stayed above 0.99 for 10+ minutes. Raise
-                amp.grad_penalty or lower amp.learning_rate (README: discriminator health).
+                Reference and policy accuracy have both stayed above 0.99 for 10+ minutes. A run on
+                amp.optimizer=adam: use the paper's sgd (the default); else raise amp.grad_penalty
+                (BENCHMARKS.md: Discriminator health).
   # The learner iterates for 20 minutes, then stops; its process keeps being scraped.
   - interval: 1m
     input_series:

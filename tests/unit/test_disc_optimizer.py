@@ -51,3 +51,14 @@ def test_an_unknown_d_optimiser_is_refused_naming_the_key():
 
     with pytest.raises(AmprlError, match="amp.optimizer"):
         Config.load(overrides=["amp.optimizer=rmsprop"])
+
+
+@pytest.mark.parametrize("optimizer, advice", [("adam", "amp.optimizer=sgd"), ("sgd", "amp.grad_penalty")])
+def test_overpower_warning_fires_once_after_patience_and_names_what_helped(optimizer, advice, caplog):
+    from amprl.algo.amp import OverpowerMonitor
+
+    m = OverpowerMonitor(0.99, patience=3, optimizer=optimizer)
+    with caplog.at_level("WARNING", logger="amprl"):
+        assert [m.update(1.0, 1.0) for _ in range(5)] == [False, False, True, False, False]
+        assert not m.update(1.0, 0.9)  # a round at 0.95 resets the streak
+    assert len(caplog.records) == 1 and advice in caplog.text and "BENCHMARKS.md" in caplog.text

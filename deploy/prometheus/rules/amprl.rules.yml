@@ -15,8 +15,9 @@ groups:
         annotations:
           summary: "run {{ $labels.run_id }}: the discriminator separates reference and policy samples perfectly"
           description: >-
-            Reference and policy accuracy have both stayed above 0.99 for 10+ minutes. Raise
-            amp.grad_penalty or lower amp.learning_rate (README: discriminator health).
+            Reference and policy accuracy have both stayed above 0.99 for 10+ minutes. A run on
+            amp.optimizer=adam: use the paper's sgd (the default); else raise amp.grad_penalty
+            (BENCHMARKS.md: Discriminator health).
       # The learner (or the embedded trainer) has done no iteration for 5 minutes while its process
       # is up: actors down, replay unreachable, or the rate limiter holding it.
       - alert: AmprlLearnerStalled
