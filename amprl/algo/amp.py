@@ -149,29 +149,34 @@ class PolicyFeatureReplay:
         return torch.cat([old, new])[torch.from_numpy(rng.permutation(n))]
 
     def state_dict(self) -> dict:
-        return {"data": self.data[: self.size].clone(), "size": self.size,
-                "recent": self.newest(self.recent_size).clone()}
+        # the ring as it lies (slots, head, size), so that a resumed run samples exactly the same rows
+        return {"data": self.data[: self.size].clone(), "size": self.size, "recent": self.recent.clone(),
+                "recent_head": self.recent_head, "recent_size": self.recent_size}
 
     def newest(self, n: int) -> torch.Tensor:
         """The last ``n`` (≤ ``recent_size``) inserted samples, oldest first."""
-        cap = len(self.recent)
-        idx = (self.recent_head - n + torch.arange(n)) % max(cap, 1)
-        return self.recent[idx]
+        return _ring_newest(self.recent, self.recent_head, n)
 
     def load_state_dict(self, s: dict) -> None:
         self.size = int(s["size"])
         self.data[: self.size] = s["data"]
-        recent = s.get("recent", self.recent[:0])  # checkpoints from before the ring: it starts empty
         self.recent_size = self.recent_head = 0
-        if len(recent) and len(self.recent):
-            self._load_recent(recent)
+        if "recent" not in s or not len(self.recent):  # a checkpoint from before the ring: it starts empty
+            return
+        if s["recent"].shape == self.recent.shape:
+            self.recent.copy_(s["recent"])
+            self.recent_head, self.recent_size = int(s["recent_head"]), int(s["recent_size"])
+            return
+        # resumed with another batch size: keep the newest samples that fit, oldest first
+        saved = _ring_newest(s["recent"], int(s["recent_head"]), int(s["recent_size"]))[-len(self.recent):]
+        self.recent[: len(saved)] = saved
+        self.recent_size = len(saved)
+        self.recent_head = len(saved) % len(self.recent)
 
-    def _load_recent(self, x: torch.Tensor) -> None:
-        cap = len(self.recent)
-        tail = x[-cap:]
-        self.recent[: len(tail)] = tail
-        self.recent_size = len(tail)
-        self.recent_head = len(tail) % cap
+
+def _ring_newest(ring: torch.Tensor, head: int, n: int) -> torch.Tensor:
+    idx = (head - n + torch.arange(n)) % max(len(ring), 1)
+    return ring[idx]
 
 
 class OverpowerMonitor:

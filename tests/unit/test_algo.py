@@ -159,10 +159,12 @@ def test_replay_draws_the_current_batch_fraction_from_the_newest_inserts():
     restored = PolicyFeatureReplay(1000, 1, keep_prob=0.01, recent_capacity=50)
     restored.load_state_dict(buf.state_dict())
     assert torch.equal(restored.newest(50), buf.newest(50)) and torch.equal(restored.data, buf.data)
+    a, b = np.random.default_rng(7), np.random.default_rng(7)  # exact resume: the same draws give the same rows
+    assert torch.equal(restored.sample(500, a, 0.5), buf.sample(500, b, 0.5))
     smaller = PolicyFeatureReplay(1000, 1, keep_prob=0.01, recent_capacity=20)  # resumed with a smaller batch
     smaller.load_state_dict(buf.state_dict())
     assert smaller.newest(20)[:, 0].tolist() == [2.0] * 20
-    old_ckpt = {"data": buf.data.clone(), "size": 1000}  # written before the ring existed
+    old_ckpt = {k: buf.state_dict()[k] for k in ("data", "size")}  # written before the ring existed
     restored.load_state_dict(old_ckpt)
     assert restored.recent_size == 0 and (restored.sample(100, rng, 0.5)[:, 0] >= 0).all()
 
