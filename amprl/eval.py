@@ -116,12 +116,11 @@ def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = No
             styles.append(style_sum[i] / L)
             mid = int(start[0][i])
             if mid >= 0:
-                sim_rel = root_relative(traj[i, : L + 1])
-                ref_rel = root_relative(reference_body_positions(env, mid, float(start[1][i]), L + 1))
-                pose_errors.append(dtw_mean_cost(pose_error_matrix(sim_rel, ref_rel)))
-                sim_h = root_relative(traj[i, : horizon + 1])
-                ref_h = root_relative(reference_body_positions(env, mid, float(start[1][i]), horizon + 1))
-                horizon_errors.append(dtw_mean_cost(pose_error_matrix(sim_h, ref_h)))
+                T = max(L, horizon) + 1  # one cost matrix; the episode's and the window's are its corners
+                ref_rel = root_relative(reference_body_positions(env, mid, float(start[1][i]), T))
+                cost = pose_error_matrix(root_relative(traj[i, :T]), ref_rel)
+                pose_errors.append(dtw_mean_cost(cost[: L + 1, : L + 1]))
+                horizon_errors.append(dtw_mean_cost(cost[: horizon + 1, : horizon + 1]))
             done_total += 1
     return {
         "episode_length": float(np.mean(lengths)),
