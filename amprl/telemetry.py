@@ -74,6 +74,10 @@ METRICS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "amprl_replay_duplicate_messages_total": ("counter", "Resent Insert messages dropped as already stored", ()),
     "amprl_replay_double_consumed_total": ("counter", "Segments handed out twice (must stay 0)", ()),
     "amprl_replay_amp_samples_total": ("counter", "Policy AMP features sampled by the discriminator", ()),
+    "amprl_replay_amp_rounds_ahead_total": ("counter", "D rounds that sampled while the AMP table held more than the "
+                                            "round's share of inserts (the round may train on the batch it scores)", ()),
+    "amprl_replay_amp_ahead_transitions_total": ("counter", "Policy transitions beyond the round's share, summed over "
+                                                 "those rounds", ()),
     "amprl_replay_lost_transitions_total": ("counter", "Acked transitions a previous replay held when it died", ()),
     "amprl_replay_blocked_seconds_total": ("counter", "Time callers waited on a table, in seconds", ("op",)),
     "amprl_replay_queue_transitions": ("gauge", "Transitions waiting in the PPO queue", ()),

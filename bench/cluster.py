@@ -292,6 +292,8 @@ def learning(a) -> dict:
             res["minutes"] = minutes
             if name == "cluster":
                 res["disc_version_behind_iteration"] = [m["iteration"] - 1 - m["disc_version"][1] for m in rows(run)]
+                # D rounds (as reported in the rows) that sampled beyond their share of inserts: 0 = the embedded data
+                res["disc_rounds_sampled_ahead"] = sum(m.get("disc_sample_ahead_transitions", 0) > 0 for m in rows(run))
             out["runs"][f"{name}-seed{seed}"] = res
             (tmp / "learning.json").write_text(json.dumps(out, indent=1))
     for name in a.only or ("embedded", "cluster"):

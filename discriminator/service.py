@@ -123,6 +123,7 @@ def serve(store: Store, replay_address: str, device: str = "cpu", port: int | No
                 except WireError as e:
                     raise AmprlError(f"replay sent a malformed AMP batch: {e}") from None
                 m = d.round(pol)
+                m["disc_sample_ahead_transitions"] = int(resp.ahead_transitions)  # 0 = the embedded D's data
                 head = store.publish("disc", d.version, d.disc.state_dict(), meta=m)
                 tm.observe_row(m)
                 tm.inc("amprl_disc_rounds_total")

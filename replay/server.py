@@ -35,7 +35,8 @@ from replay.tables import QueuedSegment, ReplayTables
 log = logging.getLogger("amprl")
 COUNTER_FIELDS = ("inserted_segments_total", "inserted_transitions_total", "consumed_segments_total",
                   "consumed_transitions_total", "stale_dropped_segments_total", "stale_dropped_transitions_total",
-                  "duplicate_messages_total", "invalid_messages_total", "amp_samples_total", "double_consumed_total")
+                  "duplicate_messages_total", "invalid_messages_total", "amp_samples_total", "double_consumed_total",
+                  "amp_rounds_ahead_total", "amp_ahead_transitions_total")
 
 
 def amp_samples_per_insert(cfg: Config) -> float:
@@ -168,11 +169,12 @@ class ReplayService(pb_grpc.ReplayServicer):
         if not 1 <= request.num_samples <= 1_000_000:
             context.abort(grpc.StatusCode.INVALID_ARGUMENT, "num_samples must be in 1..1000000")
         timeout = context.time_remaining() or self.cfg.cluster.sample_timeout_seconds
-        x = self.tables.sample_amp(request.num_samples, max(0.0, timeout - 0.05))
-        if x is None:
+        got = self.tables.sample_amp(request.num_samples, max(0.0, timeout - 0.05))
+        if got is None:
             context.abort(grpc.StatusCode.DEADLINE_EXCEEDED, "the rate limiter holds the discriminator to the "
                           "sample-to-insert ratio: not enough new policy transitions yet")
-        return pb.SampleAMPResponse(amp_obs=tensor_to_proto(x))
+        x, ahead = got
+        return pb.SampleAMPResponse(amp_obs=tensor_to_proto(x), ahead_transitions=ahead)
 
     def Info(self, request, context):
         t, c = self.tables, self.tables.c

@@ -11,7 +11,9 @@ replaces a random old one with ``keep_prob``; the newest batch's worth kept in o
 ``amp.current_batch_fraction`` of each D sample is drawn), sampled uniformly with replacement by the
 discriminator. A **rate limiter** holds D to the embedded trainer's ratio of D samples to inserted
 transitions: a sample waits while it would put D ahead of that ratio, and inserts wait while D is
-more than ``rounds_behind`` rounds behind it.
+more than ``rounds_behind`` rounds behind it. A D round that samples while the table holds more than
+that round's share of inserts (a D behind, or actors ahead) is counted (``amp_rounds_ahead_total``,
+``amp_ahead_transitions_total``): it may train on the batch its weights will score.
 """
 
 from __future__ import annotations
@@ -164,8 +166,12 @@ class ReplayTables:
         return out, dropped
 
     # ------------------------------------------------------------------------------ AMP
-    def sample_amp(self, n: int, timeout: float) -> np.ndarray | None:
-        """``[n, amp_dim]`` policy features, once the limiter allows ``n`` more samples; None on timeout."""
+    def sample_amp(self, n: int, timeout: float) -> tuple[np.ndarray, int] | None:
+        """``[n, amp_dim]`` policy features, once the limiter allows ``n`` more samples, and how many
+        policy transitions the table held beyond what the embedded trainer's D has at this round
+        (``ahead``: the round's share of inserts, ``(samples so far + n) / samples_per_insert``, is the
+        batches before the one the learner scores with this round's weights; more means the round may
+        train on that batch, which the embedded D never does). None on timeout."""
         t0 = time.monotonic()
         with self.cond:
             while not self.closed and not (self.amp.size > 0 and self.c["amp_samples_total"] + n <= self._amp_allowance() + 1e-6):
@@ -177,10 +183,15 @@ class ReplayTables:
             if self.closed:
                 return None
             x = self.amp.sample(n, self.rng, self.amp_recent_fraction).numpy()
+            due = (self.c["amp_samples_total"] + n) / self.spi if self.spi else self.c["amp_inserted_transitions"]
+            ahead = max(0, int(round(self.c["amp_inserted_transitions"] - due)))
             self.c["amp_samples_total"] += n
+            if ahead:
+                self.c["amp_rounds_ahead_total"] += 1
+                self.c["amp_ahead_transitions_total"] += ahead
             self.blocked["sample"] += time.monotonic() - t0
             self.cond.notify_all()
-        return x
+        return x, ahead
 
     # ------------------------------------------------------------------------------ info
     def count(self, key: str, n: int = 1) -> None:

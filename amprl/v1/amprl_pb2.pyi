@@ -111,17 +111,19 @@ class SampleAMPRequest(_message.Message):
     def __init__(self, num_samples: _Optional[int] = ...) -> None: ...
 
 class SampleAMPResponse(_message.Message):
-    __slots__ = ("amp_obs",)
+    __slots__ = ("amp_obs", "ahead_transitions")
     AMP_OBS_FIELD_NUMBER: _ClassVar[int]
+    AHEAD_TRANSITIONS_FIELD_NUMBER: _ClassVar[int]
     amp_obs: Tensor
-    def __init__(self, amp_obs: _Optional[_Union[Tensor, _Mapping]] = ...) -> None: ...
+    ahead_transitions: int
+    def __init__(self, amp_obs: _Optional[_Union[Tensor, _Mapping]] = ..., ahead_transitions: _Optional[int] = ...) -> None: ...
 
 class InfoRequest(_message.Message):
     __slots__ = ()
     def __init__(self) -> None: ...
 
 class InfoResponse(_message.Message):
-    __slots__ = ("queue_segments", "queue_transitions", "queue_capacity_transitions", "amp_table_size", "inserted_segments_total", "inserted_transitions_total", "consumed_segments_total", "consumed_transitions_total", "stale_dropped_segments_total", "duplicate_messages_total", "invalid_messages_total", "amp_samples_total", "double_consumed_total", "lost_transitions_total", "insert_blocked_seconds_total", "sample_blocked_seconds_total", "inserted_transitions_per_second", "consumed_transitions_per_second", "learner_version", "mean_consumed_policy_lag", "connected_actors", "incarnation")
+    __slots__ = ("queue_segments", "queue_transitions", "queue_capacity_transitions", "amp_table_size", "inserted_segments_total", "inserted_transitions_total", "consumed_segments_total", "consumed_transitions_total", "stale_dropped_segments_total", "duplicate_messages_total", "invalid_messages_total", "amp_samples_total", "double_consumed_total", "lost_transitions_total", "insert_blocked_seconds_total", "sample_blocked_seconds_total", "inserted_transitions_per_second", "consumed_transitions_per_second", "learner_version", "mean_consumed_policy_lag", "connected_actors", "incarnation", "amp_rounds_ahead_total", "amp_ahead_transitions_total")
     QUEUE_SEGMENTS_FIELD_NUMBER: _ClassVar[int]
     QUEUE_TRANSITIONS_FIELD_NUMBER: _ClassVar[int]
     QUEUE_CAPACITY_TRANSITIONS_FIELD_NUMBER: _ClassVar[int]
@@ -144,6 +146,8 @@ class InfoResponse(_message.Message):
     MEAN_CONSUMED_POLICY_LAG_FIELD_NUMBER: _ClassVar[int]
     CONNECTED_ACTORS_FIELD_NUMBER: _ClassVar[int]
     INCARNATION_FIELD_NUMBER: _ClassVar[int]
+    AMP_ROUNDS_AHEAD_TOTAL_FIELD_NUMBER: _ClassVar[int]
+    AMP_AHEAD_TRANSITIONS_TOTAL_FIELD_NUMBER: _ClassVar[int]
     queue_segments: int
     queue_transitions: int
     queue_capacity_transitions: int
@@ -166,7 +170,9 @@ class InfoResponse(_message.Message):
     mean_consumed_policy_lag: float
     connected_actors: int
     incarnation: int
-    def __init__(self, queue_segments: _Optional[int] = ..., queue_transitions: _Optional[int] = ..., queue_capacity_transitions: _Optional[int] = ..., amp_table_size: _Optional[int] = ..., inserted_segments_total: _Optional[int] = ..., inserted_transitions_total: _Optional[int] = ..., consumed_segments_total: _Optional[int] = ..., consumed_transitions_total: _Optional[int] = ..., stale_dropped_segments_total: _Optional[int] = ..., duplicate_messages_total: _Optional[int] = ..., invalid_messages_total: _Optional[int] = ..., amp_samples_total: _Optional[int] = ..., double_consumed_total: _Optional[int] = ..., lost_transitions_total: _Optional[int] = ..., insert_blocked_seconds_total: _Optional[float] = ..., sample_blocked_seconds_total: _Optional[float] = ..., inserted_transitions_per_second: _Optional[float] = ..., consumed_transitions_per_second: _Optional[float] = ..., learner_version: _Optional[_Union[PolicyVersion, _Mapping]] = ..., mean_consumed_policy_lag: _Optional[float] = ..., connected_actors: _Optional[int] = ..., incarnation: _Optional[int] = ...) -> None: ...
+    amp_rounds_ahead_total: int
+    amp_ahead_transitions_total: int
+    def __init__(self, queue_segments: _Optional[int] = ..., queue_transitions: _Optional[int] = ..., queue_capacity_transitions: _Optional[int] = ..., amp_table_size: _Optional[int] = ..., inserted_segments_total: _Optional[int] = ..., inserted_transitions_total: _Optional[int] = ..., consumed_segments_total: _Optional[int] = ..., consumed_transitions_total: _Optional[int] = ..., stale_dropped_segments_total: _Optional[int] = ..., duplicate_messages_total: _Optional[int] = ..., invalid_messages_total: _Optional[int] = ..., amp_samples_total: _Optional[int] = ..., double_consumed_total: _Optional[int] = ..., lost_transitions_total: _Optional[int] = ..., insert_blocked_seconds_total: _Optional[float] = ..., sample_blocked_seconds_total: _Optional[float] = ..., inserted_transitions_per_second: _Optional[float] = ..., consumed_transitions_per_second: _Optional[float] = ..., learner_version: _Optional[_Union[PolicyVersion, _Mapping]] = ..., mean_consumed_policy_lag: _Optional[float] = ..., connected_actors: _Optional[int] = ..., incarnation: _Optional[int] = ..., amp_rounds_ahead_total: _Optional[int] = ..., amp_ahead_transitions_total: _Optional[int] = ...) -> None: ...
 
 class StatusRequest(_message.Message):
     __slots__ = ()

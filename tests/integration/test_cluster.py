@@ -89,6 +89,7 @@ def test_one_actor_with_lag_zero_matches_the_embedded_trainer(tmp_path):
         assert y["style_reward"] == pytest.approx(x["style_reward"], abs=0.02)
         assert y["episode_length"] == pytest.approx(x["episode_length"], rel=0.25)
         assert y["policy_lag_mean"] == 0.0
+        assert y["disc_sample_ahead_transitions"] >= 0  # the replay's count reaches the learner's rows via D
     assert [m["policy_version"] for m in b] == [[0, i] for i in range(4)]
 
 

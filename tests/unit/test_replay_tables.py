@@ -78,7 +78,8 @@ def test_rate_limiter_keeps_the_discriminator_at_the_embedded_ratio():
     t = tables(capacity=1000, spi=2.0, round_size=8, behind=1)  # 2 D samples per inserted transition
     assert t.sample_amp(8, timeout=0.2) is None  # nothing inserted: D may not run ahead
     put(t, [seg()], 1)  # 4 transitions → 8 samples allowed
-    assert t.sample_amp(8, timeout=1).shape == (8, 4)
+    x, ahead = t.sample_amp(8, timeout=1)
+    assert x.shape == (8, 4) and ahead == 0
     assert t.sample_amp(8, timeout=0.2) is None  # ahead again
     put(t, [seg(env_index=1)], 2)  # allowance 16, used 8: D is one round behind (= the limit) …
     assert put(t, [seg(env_index=2)], 3, timeout=0.3)  # … so this insert still goes in …
@@ -87,16 +88,28 @@ def test_rate_limiter_keeps_the_discriminator_at_the_embedded_ratio():
     assert put(t, [seg(env_index=3)], 4, timeout=1)
 
 
+def test_a_discriminator_round_sampling_after_the_next_batch_arrived_is_counted_as_ahead():
+    # 1 D sample per inserted transition, rounds of 4 = one segment (the "batch") per round
+    t = tables(capacity=1000, spi=1.0, round_size=4, behind=4)
+    put(t, [seg()], 1)
+    assert t.sample_amp(4, timeout=1)[1] == 0  # round 1 on batch 1 exactly: the embedded D's data
+    put(t, [seg(env_index=1)], 2)
+    put(t, [seg(env_index=2)], 3)  # the next batch is in before D samples for round 2
+    assert t.sample_amp(4, timeout=1)[1] == 4  # round 2 holds batch 3 too (the one scored with it)
+    assert t.sample_amp(4, timeout=1)[1] == 0  # round 3: caught up
+    assert t.c["amp_rounds_ahead_total"] == 1 and t.c["amp_ahead_transitions_total"] == 4
+
+
 def test_amp_table_draws_the_current_batch_fraction_from_the_newest_batch():
     t = ReplayTables(1000, 4, 100, 0.5, 1.0, 8, 100, amp_recent=(8, 1.0))  # ring = 8 transitions, all D samples
     for i in range(5):
         put(t, [seg(env_index=i, fill=float(i))], i + 1)
-    x = t.sample_amp(16, timeout=1)
+    x, _ = t.sample_amp(16, timeout=1)
     assert set(np.unique(x).tolist()) == {3.0, 4.0}  # only the last two segments (8 transitions)
     half = ReplayTables(1000, 4, 100, 0.5, 1.0, 8, 100, amp_recent=(4, 0.5))
     for i in range(5):
         put(half, [seg(env_index=i, fill=float(i))], i + 1)
-    assert (half.sample_amp(20, timeout=1) == 4.0).all(axis=1).sum() >= 10  # half from the newest batch
+    assert (half.sample_amp(20, timeout=1)[0] == 4.0).all(axis=1).sum() >= 10  # half from the newest batch
 
 
 def test_tensor_codec_round_trips_and_rejects_what_it_cannot_be():
