@@ -183,7 +183,8 @@ class ReplayTables:
             if self.closed:
                 return None
             x = self.amp.sample(n, self.rng, self.amp_recent_fraction).numpy()
-            due = (self.c["amp_samples_total"] + n) / self.spi if self.spi else self.c["amp_inserted_transitions"]
+            # (spi > 0 here: with spi 0 the allowance is 0 and no sample is ever handed out)
+            due = (self.c["amp_samples_total"] + n) / self.spi
             ahead = max(0, int(round(self.c["amp_inserted_transitions"] - due)))
             self.c["amp_samples_total"] += n
             if ahead:
