@@ -186,8 +186,9 @@ class OverpowerMonitor:
     HINTS = {  # BENCHMARKS.md, "Discriminator health": the six-clip suite and the walk ablations at 1.46M samples
         "adam": "switch to the paper's amp.optimizer=sgd (walk: 0.085 m pose error vs 0.131 m with adam), or raise "
                 "amp.grad_penalty (50 gave 0.093 m with adam); fewer amp.updates_per_iteration did not help",
-        "sgd": "raise amp.grad_penalty (50 helped with adam) or lower amp.learning_rate; fewer "
-               "amp.updates_per_iteration did not help with adam",
+        "sgd": "raise amp.grad_penalty (50 helped with adam) or lower amp.learning_rate (neither measured with "
+               "sgd); fewer amp.updates_per_iteration did not help with adam, amp.style_reward_scale=2 did not "
+               "help with sgd (walk: 0.134 m vs 0.085 m)",
     }
 
     def __init__(self, threshold: float = 0.99, patience: int = 10, optimizer: str = "sgd"):
