@@ -117,7 +117,7 @@ class AmpConfig(_Strict):
                                     "one [anchors; DeepMimic: 1.0 with 100k, BENCHMARKS.md 'Discriminator health']")
     current_batch_fraction: float = Field(0.0, ge=0, le=1, description="share of each D round's policy samples "
                                           "drawn from the newest batch instead of the replay [IsaacGym AMP: 0.5; measured on walk: 0.5 made D's "
-                                          "accuracy on the batch it scores 0.86-0.89 (default 0.04-0.22) but not pose error lower, "
+                                          "accuracy on the batch it scores 0.86-0.89 (default 0.01-0.22) but not pose error lower, "
                                           "BENCHMARKS.md 'Discriminator health']")
     style_reward_scale: float = Field(1.0, gt=0, description="r_S multiplier [paper: none; measured: 2 was worse "
                                       "on walk, 0.134 m vs 0.085 m at 1.46M samples, BENCHMARKS.md 'Discriminator health']")
