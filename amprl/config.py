@@ -72,7 +72,7 @@ class MotionConfig(_Strict):
         "as_recorded", description="reachable: clamp every clip's joint angles into the character's ranges once, "
         "in the motion library, so reset states and the discriminator's reference features are poses the "
         "character can take (velocities recomputed); as_recorded: only reset clamps [measured: BENCHMARKS.md "
-        "'Reference poses the character can reach': reachable did not lower pose error on spinkick or backflip, "
+        "'Reference poses the character can reach': reachable did not lower pose error on spinkick, backflip or roll, "
         "with either D optimiser]")
 
 
