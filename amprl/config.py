@@ -111,7 +111,7 @@ class AmpConfig(_Strict):
     logit_reg: float = Field(0.05, ge=0, description="on the last layer's weights [code]")
     weight_decay: float = Field(1e-4, ge=0, description="on all D weights [code: 5e-4 with SGD]")
     replay_size: int = Field(200_000, ge=1, description="policy-feature replay for D [anchors; measured: at 10M "
-                             "samples on walk the replay is mostly the first 200k samples and D scores 93-99 % of "
+                             "samples on walk 61 % of the replay is still the first 200k samples (computed) and D scores 93-99 % of "
                              "the current policy as reference, BENCHMARKS.md 'A longer horizon']")
     replay_keep_prob: float = Field(0.01, gt=0, le=1, description="once full, chance a new sample replaces an old "
                                     "one [anchors; DeepMimic: 1.0 with 100k, BENCHMARKS.md 'Discriminator health']")
@@ -119,7 +119,7 @@ class AmpConfig(_Strict):
                                           "drawn from the newest batch instead of the replay [IsaacGym AMP: 0.5; measured on walk: 0.5 made D's "
                                           "accuracy on the batch it scores 0.86-0.89 (default 0.01-0.22) but not pose error lower, "
                                           "BENCHMARKS.md 'Discriminator health']")
-    style_reward_scale: float = Field(1.0, gt=0, description="r_S multiplier [paper: none; measured: 2 was worse "
+    style_reward_scale: float = Field(1.0, gt=0, description="r_S multiplier [the paper has none; measured: 2 was worse "
                                       "on walk, 0.134 m vs 0.085 m at 1.46M samples, BENCHMARKS.md 'Discriminator health']")
     task_reward_weight: float | None = Field(None, ge=0, le=1, description="w_G (default: the task's; 0.5 tasks, 0 style); w_S = 1 − w_G")
     overpower_accuracy: float = Field(0.99, gt=0.5, le=1, description="warn when D accuracy stays above this")
