@@ -15,11 +15,20 @@ Redis and streams (s, s') segments to the replay.
   unacknowledged; on any failure it reconnects with exponential backoff and resends the
   unacknowledged messages with their original ``seq_no`` (the replay drops what it already has).
 * Heartbeat: a key with a TTL in Redis, refreshed every ``heartbeat_seconds``.
+* Identity: without ``--seed`` the env and action seeds derive from the actor id (host, pid and a
+  random part), so replicas started alike (compose ``--scale``, a k8s Deployment) never send the same
+  stream; a fixed ``--seed`` reproduces one.
+* Stopping: SIGTERM / SIGINT end the actor in any state (streaming, reconnecting, waiting for a
+  version, replay or Redis gone): the signal leaves whatever the main thread waits on, the sender
+  gets ``flush_seconds`` to have what it holds acknowledged, and what is still unacknowledged is
+  dropped and counted in the last line. A replay that refuses the token or the TLS handshake is not
+  retried: the actor exits with one line naming the replay and the reason (exit code 2).
 """
 
 from __future__ import annotations
 
 import collections
+import hashlib
 import logging
 import os
 import signal
@@ -38,10 +47,48 @@ from amprl.telemetry import Telemetry
 from amprl.v1 import amprl_pb2 as pb
 from amprl.v1 import amprl_pb2_grpc as pb_grpc
 from cluster.rpc import channel
+from amprl.errors import AmprlError
 from cluster.store import REDIS_DOWN, Store
+from cluster.waiting import WaitLog, refusal, rejected_seq
 from cluster.wire import rollout_segments, segment_to_proto
 
 log = logging.getLogger("amprl")
+FLUSH_SECONDS = 2.0  # at a stop, how long the sender may still deliver what it holds (exit within 5 s)
+
+
+class Stopping(BaseException):
+    """Raised in the main thread by SIGTERM / SIGINT: leaves whatever the actor was waiting on."""
+
+
+class StopSignals:
+    """SIGTERM / SIGINT set ``event``; the first one also raises :class:`Stopping` in the main thread
+    (while ``armed``), so no wait — a Redis retry, a full send window, a config not yet in Redis —
+    holds the stop. Disarmed for the clean-up, which is bounded by itself."""
+
+    def __init__(self):
+        self.event = threading.Event()
+        self.armed = True
+
+    def install(self) -> "StopSignals":
+        for sig in (signal.SIGTERM, signal.SIGINT):
+            signal.signal(sig, self._on_signal)
+        return self
+
+    def _on_signal(self, signum, _frame) -> None:
+        self.event.set()
+        if self.armed:
+            self.armed = False
+            raise Stopping(signal.Signals(signum).name)
+
+
+def new_actor_id() -> str:
+    return f"{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:6]}"
+
+
+def identity_seed(actor_id: str, base_seed: int) -> int:
+    """The env and action seed of an actor started without ``--seed``: from its id and the run's seed."""
+    digest = hashlib.sha256(f"{base_seed}:{actor_id}".encode()).digest()
+    return int.from_bytes(digest[:4], "little") & 0x3FFFFFFF  # leaves room for the +offsets of the streams
 
 
 class Sender:
@@ -60,17 +107,25 @@ class Sender:
         self.acked = 0
         self.sent = 0  # messages written to a stream, resends included
         self.resent = 0
+        self.transitions: dict[int, int] = {}  # seq_no → transitions, for the count of what a stop drops
+        self.fatal: str | None = None  # why the replay refused us for good (token, TLS): not retried
+        self.errors = 0  # unexpected errors in the sender thread (each logged; the stream is rebuilt)
+        self.call = None
         self.thread = threading.Thread(target=self._run, name="sender", daemon=True)
         self.thread.start()
 
-    def send(self, segments: list[pb.Segment], timeout: float | None = None) -> int:
-        """Queue one message; blocks while the window and a small outbox are full. Returns its seq_no."""
+    def send(self, segments: list[pb.Segment], transitions: int = 0) -> int:
+        """Queue one message; blocks while the window and a small outbox are full. Returns its seq_no.
+        Raises AmprlError when the replay has refused this actor for good."""
         with self.cond:
-            while len(self.unacked) >= self.window + 2 and not self.stopped:
+            while len(self.unacked) >= self.window + 2 and not self.stopped and self.fatal is None:
                 self.cond.wait(0.25)
+            if self.fatal is not None:
+                raise AmprlError(self.fatal)
             req = pb.InsertRequest(actor_id=self.actor_id, seq_no=self.next_seq, segments=segments)
             self.next_seq += 1
             self.unacked[req.seq_no] = req
+            self.transitions[req.seq_no] = transitions
             self.outbox.append(req)
             self.cond.notify_all()
             return req.seq_no
@@ -92,11 +147,13 @@ class Sender:
         with self.cond:
             for s in [s for s in self.unacked if s <= through]:
                 del self.unacked[s]
+                self.transitions.pop(s, None)
                 self.acked += 1
             self.cond.notify_all()
 
     def _run(self) -> None:
         backoff = 0.1
+        wait = WaitLog(f"actor {self.actor_id}: stream to the replay at {self.address}")
         while not self.stopped:
             alive = threading.Event()
             alive.set()
@@ -105,22 +162,31 @@ class Sender:
                 with self.cond:  # (re)send everything unacknowledged, in order, with the same seq_no
                     self.resent += len(self.unacked) - len(self.outbox)  # those already sent once
                     self.outbox = collections.deque(self.unacked.values())
-                for resp in stub.Insert(self._requests(alive)):
+                self.call = stub.Insert(self._requests(alive))
+                for resp in self.call:
+                    if resp.credits > 0:  # the replay sets the window (cluster.insert_window of the run)
+                        self.window = resp.credits
                     self._ack(resp.acked_through)
                     backoff = 0.1
+                    wait.done()
             except grpc.RpcError as e:
+                if self.stopped:
+                    break
+                why = refusal(e)
+                if why is not None:
+                    self._fail(f"replay at {self.address}: {why}")
+                    break
                 if e.code() == grpc.StatusCode.INVALID_ARGUMENT:
-                    seq = _seq_of(e.details())
-                    with self.cond:
-                        if seq in self.unacked:
-                            del self.unacked[seq]
-                    self.rejected += 1
-                    log.error("actor %s: replay rejected message %s: %s (dropped)", self.actor_id, seq, e.details())
-                elif e.code() == grpc.StatusCode.UNAUTHENTICATED:
-                    log.error("actor %s: replay refused the token: %s", self.actor_id, e.details())
+                    self._reject(rejected_seq(e), e.details())
                 else:
-                    log.warning("actor %s: replay stream ended (%s); reconnecting in %.1f s", self.actor_id,
-                                e.code().name, backoff)
+                    wait.waiting(f"{e.code().name}: {e.details()}; reconnecting every {backoff:.1f}-5 s")
+            except AmprlError as e:  # the channel cannot be built (a TLS file unreadable): not worth retrying
+                self._fail(str(e))
+                break
+            except Exception:  # a bug: logged, counted, and the stream rebuilt (send() must never hang on a dead thread)
+                self.errors += 1
+                log.exception("actor %s: unexpected error in the sender (%d so far); rebuilding the stream",
+                              self.actor_id, self.errors)
             finally:
                 alive.clear()
             if self.stopped:
@@ -129,17 +195,35 @@ class Sender:
             time.sleep(backoff)
             backoff = min(backoff * 2, 5.0)
 
+    def _reject(self, seq: int | None, details: str) -> None:
+        with self.cond:
+            if seq in self.unacked:
+                del self.unacked[seq]
+                self.transitions.pop(seq, None)
+        self.rejected += 1
+        log.error("actor %s: replay rejected message %s: %s (dropped)", self.actor_id, seq, details)
+
+    def _fail(self, why: str) -> None:
+        with self.cond:
+            self.fatal = why
+            self.cond.notify_all()
+
+    def flush(self, seconds: float) -> tuple[int, int]:
+        """Wait up to ``seconds`` for what is unacknowledged; then (messages, transitions) still unacknowledged."""
+        deadline = time.monotonic() + seconds
+        with self.cond:
+            while self.unacked and self.fatal is None and time.monotonic() < deadline:
+                self.cond.wait(max(0.0, min(0.05, deadline - time.monotonic())))
+            return len(self.unacked), sum(self.transitions.get(s, 0) for s in self.unacked)
+
     def stop(self) -> None:
         with self.cond:
             self.stopped = True
             self.cond.notify_all()
-
-
-def _seq_of(details: str) -> int | None:
-    try:
-        return int(details.split(":", 1)[0].split()[-1])
-    except (ValueError, IndexError):
-        return None
+        call = self.call
+        if call is not None:
+            call.cancel()
+        self.thread.join(timeout=1.0)
 
 
 def pack(segments: list[pb.Segment], target_bytes: int) -> list[list[pb.Segment]]:
@@ -158,22 +242,30 @@ def pack(segments: list[pb.Segment], target_bytes: int) -> list[list[pb.Segment]
 
 
 def serve(store: Store, replay_address: str, num_envs: int | None = None, seed: int | None = None,
-          max_rollouts: int | None = None, cfg: Config | None = None, telemetry: Telemetry | None = None) -> None:
-    """Collect and stream until SIGTERM / SIGINT (or ``max_rollouts``); ``cfg``: the run's (from Redis)."""
+          max_rollouts: int | None = None, cfg: Config | None = None, telemetry: Telemetry | None = None,
+          stops: StopSignals | None = None) -> None:
+    """Collect and stream until SIGTERM / SIGINT (or ``max_rollouts``); ``cfg``: the run's (from Redis).
+    ``stops``: signal handlers already installed by the caller (else installed here)."""
+    stops = stops or StopSignals().install()
+    try:
+        _serve(store, replay_address, num_envs, seed, max_rollouts, cfg, telemetry, stops)
+    except Stopping as e:
+        print(f"actor stopped by {e} while starting", flush=True)
+
+
+def _serve(store, replay_address, num_envs, seed, max_rollouts, cfg, telemetry, stops) -> None:
     cfg = cfg or store.get_config(timeout=120.0)[0]
     c = cfg.cluster
     store.ride_out(c.redis_outage_seconds)
-    actor_id = f"{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:6]}"
+    actor_id = new_actor_id()
     n = num_envs or c.actor_num_envs or max(1, cfg.env.num_envs // c.actors)
-    seed = cfg.train.seed if seed is None else seed
+    seed = identity_seed(actor_id, cfg.train.seed) if seed is None else seed
     torch.set_num_threads(1)
     torch.manual_seed(cfg.train.seed)
     env = build_env(cfg, seed=seed, num_envs=n)
     policy, _, _ = build_models(cfg, model_dims(cfg, env.character), env.motion_lib)
     gen = torch.Generator().manual_seed(seed + 2)
-    stop = threading.Event()
-    for sig in (signal.SIGTERM, signal.SIGINT):
-        signal.signal(sig, lambda *_: stop.set())
+    stop = stops.event
     sub = store.subscribe("policy")
     version, used = None, 0
     started = time.time()
@@ -199,7 +291,8 @@ def serve(store: Store, replay_address: str, num_envs: int | None = None, seed: 
 
     store.heartbeat(actor_id, c.heartbeat_ttl_seconds, pid=os.getpid(), num_envs=n, env_steps=0, metrics=tm.address)
     threading.Thread(target=beat, name="heartbeat", daemon=True).start()
-    print(f"actor {actor_id}: {n} envs, replay {replay_address}, run {store.run_id}", flush=True)
+    print(f"actor {actor_id}: {n} envs, seed {seed}, replay {replay_address}, run {store.run_id}", flush=True)
+    version_wait = WaitLog(f"actor {actor_id}: policy weights in Redis")
     obs, _ = env.reset(seed=seed)
     rollouts = 0
     last_seqs: collections.deque[int] = collections.deque()  # last seq_no of each rollout not yet consumed
@@ -208,6 +301,8 @@ def serve(store: Store, replay_address: str, num_envs: int | None = None, seed: 
     try:
         with store.outage_ends(stop):  # (inside the try: its finally sets stop)
             while not stop.is_set() and (max_rollouts is None or rollouts < max_rollouts):
+                if sender.fatal is not None:
+                    raise AmprlError(sender.fatal)
                 if last_seqs:
                     consumed = store.consumed_seq(actor_id)
                     while last_seqs and last_seqs[0] <= consumed:
@@ -221,8 +316,10 @@ def serve(store: Store, replay_address: str, num_envs: int | None = None, seed: 
                         progress = time.monotonic()
                 # Read "busy" before the weights: the learner clears it only after publishing, so a False here
                 # means the version fetched next is the newest one this batch will produce.
-                busy = store.learner_busy()
+                busy_incarnation = store.learner_busy()
                 head = store.latest("policy")  # the small pointer; the blob only when the version is new
+                # (a mark left by a learner incarnation that died mid-update is not this learner's: ignored)
+                busy = head is not None and busy_incarnation == head["incarnation"]
                 if head is not None and (head["incarnation"], head["updates"]) != version:
                     got = store.latest_weights("policy")
                     if got is not None:
@@ -243,6 +340,8 @@ def serve(store: Store, replay_address: str, num_envs: int | None = None, seed: 
                             and (head is None or (head["incarnation"], head["updates"]) == version)
                             and time.monotonic() - last_sent > max(2.0 * rollout_seconds, 0.5))
                 if version is None or (over_budget and not starving):
+                    if version is None:
+                        version_wait.waiting("no policy published yet for this run")
                     t_wait = time.perf_counter()
                     if version is None or used > c.max_policy_lag:
                         sub.get_message(timeout=0.5)  # wait for a new version (pub/sub), then poll again
@@ -250,6 +349,7 @@ def serve(store: Store, replay_address: str, num_envs: int | None = None, seed: 
                         time.sleep(0.01)
                     tm.inc("amprl_actor_lag_wait_seconds_total", time.perf_counter() - t_wait)
                     continue
+                version_wait.done()
                 log.debug("actor %s: rollout with policy %s (%d queued, learner busy %s)", actor_id, version, len(last_seqs), busy)
                 t_rollout = time.monotonic()
                 rollout, obs = collect_rollout(env, policy, obs, cfg.train.steps_per_iteration, gen, version)
@@ -260,14 +360,21 @@ def serve(store: Store, replay_address: str, num_envs: int | None = None, seed: 
                 tm.inc("amprl_env_steps_total", rollout.num_samples)
                 segs = [segment_to_proto(s) for s in rollout_segments(rollout, actor_id)]
                 for msg in pack(segs, c.message_bytes):
-                    seq = sender.send(msg)
+                    seq = sender.send(msg, transitions=len(msg) * cfg.train.steps_per_iteration)
                 last_seqs.append(seq)
                 progress = last_sent = time.monotonic()
+    except Stopping:
+        max_rollouts = None  # (SIGTERM / SIGINT: the clean-up below is all that is left to do, in FLUSH_SECONDS)
     finally:
+        stops.armed = False
         stop.set()
-        deadline = time.monotonic() + 5.0
-        while sender.unacked and time.monotonic() < deadline and max_rollouts is not None:
-            time.sleep(0.05)
+        # a run of max_rollouts that ended by itself waits longer for its last acks (tests count on them)
+        flush = 0.0 if sender.fatal is not None else (FLUSH_SECONDS if max_rollouts is None else 5.0)
+        messages, transitions = sender.flush(flush)
         sender.stop()
-        sub.close()
-    print(f"actor {actor_id} stopped: {steps:,} env steps, {sender.acked} messages acked", flush=True)
+        try:
+            sub.close()
+        except REDIS_DOWN:
+            pass
+    dropped = f"; {messages} messages ({transitions:,} transitions) unacknowledged, dropped" if messages else ""
+    print(f"actor {actor_id} stopped: {steps:,} env steps, {sender.acked} messages acked{dropped}", flush=True)

@@ -165,6 +165,12 @@ class ClusterConfig(_Strict):
     tls_key: str | None = Field(None, description="PEM private key of tls_cert")
     tls_ca: str | None = Field(None, description="PEM CA: clients verify servers with it; servers then also require "
                                "client certificates signed by it (mutual TLS)")
+    restart_budget: int = Field(5, ge=0, description="`cluster up`: restarts of each role before the cluster stops "
+                                "with a line naming it (compose's `restart: unless-stopped` and a k8s Deployment "
+                                "restart without limit, with their own backoff)")
+    restart_backoff_seconds: float = Field(1.0, ge=0, description="`cluster up`: wait before a role's first restart; "
+                                           "doubled at each further restart of it, capped at 30 s (k8s: 10 s, doubling "
+                                           "to 5 min)")
     checkpoint_every_rounds: int = Field(50, ge=1, description="discriminator: D rounds between its checkpoints")
     learner_threads: int = Field(2, ge=1, description="torch threads of the learner (actors use 1) [measured, "
                                  "BENCHMARKS.md: with lag 0 actors wait during the update, and 2 threads took 2 "

@@ -5,6 +5,15 @@ creates the run folder and puts the run's config and the first policy into Redis
 discriminator → actors. The learner stops by itself at ``train.max_samples``; Ctrl-C (or SIGTERM)
 asks it to finish its iteration and checkpoint. Then the others are stopped (SIGTERM: the
 discriminator checkpoints), Redis last. The run folder is resumable with ``--resume``.
+
+**Supervision.** A role that dies is restarted, as compose's restart policy or a k8s Deployment would:
+the learner with ``--out RUN --resume-existing`` (its checkpoint, or the run started again when it died
+before the first one), the discriminator from ``discriminator.pt``, the replay on its port, an actor with
+a fresh id (and so a fresh seed). Each role gets ``cluster.restart_budget`` restarts, the first after
+``cluster.restart_backoff_seconds``, doubling, capped at 30 s; restarts are counted in Redis (``cluster
+status`` shows them). When a role's budget is spent the cluster stops, with one line naming the role, its
+exit code and the last line of its log. Every running cluster is listed in the registry folder
+(``$AMPRL_STATE_DIR/clusters``), so ``cluster status`` with no argument finds it.
 """
 
 from __future__ import annotations
@@ -30,6 +39,7 @@ from cluster.rpc import channel, wait_healthy
 from cluster.store import Store, redact
 
 RUN_ID_FILE = "cluster.json"
+BACKOFF_CAP_SECONDS = 30.0
 TARGETS_FILE = "prometheus_targets.json"  # Prometheus file_sd: every role's /metrics address
 
 
@@ -90,6 +100,10 @@ class Cluster:
         self.replay_address = f"{c.host}:{self.ports['replay']}"
         self.spawner = spawner  # None: local processes; else cluster.ray_launcher.RaySpawner
         self.hosts: dict[str, str] = {}  # where each role listens
+        self.restart_cmds: dict[str, list[str]] = {}  # how each role is started again
+        self.restarts: dict[str, int] = {}
+        self.due: dict[str, float] = {}  # role → monotonic time of its scheduled restart
+        self.stopping = False
 
     def _run_id(self) -> str:
         saved = self.run_dir / RUN_ID_FILE
@@ -158,6 +172,12 @@ class Cluster:
         self.replay_address = f"{replay[1]}:{self.ports['replay']}"
         learner[learner.index("--replay") + 1] = self.replay_address
         self._spawn("learner", self._cmd("learner", *learner))
+        # a restarted learner continues from its checkpoint, or starts the run again if it died before the first
+        self.restart_cmds["learner"] = self._cmd(
+            "learner", "--out", str(self.run_dir), "--resume-existing",
+            *learner[learner.index("--replay"):learner.index("--device") + 2],
+            *(["--config", str(self.config_file)] if self.config_file and not self.resume else []),
+            *[a for s in self.overrides for a in ("--set", s)])
         self._wait("learner", self.ports["learner"])
         self._spawn("replay", self._cmd("replay", "--port", str(self.ports["replay"])), placed=replay)
         self._wait("replay", self.ports["replay"])
@@ -165,6 +185,7 @@ class Cluster:
             self._spawn("discriminator", self._cmd("discriminator", "--replay", self.replay_address, "--port",
                                                    str(self.ports["discriminator"]), "--device", self.device))
             self._wait("discriminator", self.ports["discriminator"])
+        register(self)
         for i in range(self.actors):
             self.add_actor(i)
         self.echo(f"cluster up: run {self.run_id}, folder {self.run_dir}")
@@ -178,6 +199,8 @@ class Cluster:
         self.echo(f"  metrics        {self.run_dir / TARGETS_FILE}  (Prometheus file_sd; deploy/prometheus/local.yml)")
 
     def add_actor(self, i: int) -> subprocess.Popen:
+        # restarted without --seed: its seed then derives from its fresh id (not its predecessor's stream again)
+        self.restart_cmds[f"actor-{i}"] = self._cmd("actor", "--replay", self.replay_address)
         return self._spawn(f"actor-{i}", self._cmd("actor", "--replay", self.replay_address, "--seed",
                                                    str(self.cfg.train.seed + 1000 * i)))
 
@@ -196,11 +219,12 @@ class Cluster:
         raise AmprlError(f"{role} not healthy after {timeout:.0f} s (see {self.log_dir / f'{role}.log'})")
 
     def wait_learner(self) -> int:
-        """Block until the learner exits (max samples, or Ctrl-C → forwarded to it); its exit code."""
-        learner = self.procs["learner"]
+        """Supervise every role until the learner finishes (exit 0: max samples, or Ctrl-C forwarded to it).
+        A role that dies is restarted within its budget (see the module docstring); its exit code, 0 when
+        the learner finished. Raises AmprlError when a role's restart budget is spent."""
         last_targets = 0.0
         try:
-            while learner.poll() is None:
+            while True:
                 if time.monotonic() - last_targets > 2.0:
                     last_targets = time.monotonic()
                     try:
@@ -208,15 +232,48 @@ class Cluster:
                     except (AmprlError, OSError, redis_errors.RedisError) as e:
                         self.echo(f"warning: cannot refresh {TARGETS_FILE}: {e}")
                 for name, p in list(self.procs.items()):
-                    if name != "learner" and p.poll() is not None and name.startswith(("replay", "discriminator")):
-                        self.echo(f"warning: {name} exited with code {p.returncode}: {tail(self.log_dir / f'{name}.log')}")
-                        del self.procs[name]
-                time.sleep(0.5)
+                    code = p.poll()
+                    if code is None:
+                        continue
+                    if name == "learner" and code == 0:
+                        return 0
+                    self._died(name, code, getattr(p, "lost_reason", None))
+                for name, at in list(self.due.items()):
+                    if time.monotonic() >= at:
+                        del self.due[name]
+                        self._spawn(name, self.restart_cmds[name])
+                        self.echo(f"restarted {name} (restart {self.restarts[name]} of {self.cfg.cluster.restart_budget},"
+                                  f" pid {self.procs[name].pid})")
+                time.sleep(0.25)
         except KeyboardInterrupt:
+            self.stopping = True
+            learner = self.procs.get("learner")
+            if learner is None or learner.poll() is not None:
+                self.echo("Ctrl-C: stopping the cluster (the learner was not running; its checkpoint stands)")
+                return 0
             self.echo("Ctrl-C: the learner finishes its iteration and checkpoints; then the cluster stops")
             learner.send_signal(signal.SIGINT)
             learner.wait()
-        return learner.returncode
+            return learner.returncode
+
+    def _died(self, name: str, code: int, lost_reason: str | None = None) -> None:
+        """``name`` exited with ``code``: schedule its restart, or stop the cluster when its budget is spent."""
+        del self.procs[name]
+        why = lost_reason or f"exit code {code}"
+        last = tail(self.log_dir / f"{name}.log")
+        n = self.restarts.get(name, 0) + 1
+        budget = self.cfg.cluster.restart_budget
+        if n > budget:
+            raise AmprlError(f"{name} exited ({why}) and its restart budget ({budget}) is spent: the cluster stops; "
+                             f"last log line: {last}")
+        self.restarts[name] = n
+        delay = min(self.cfg.cluster.restart_backoff_seconds * 2 ** (n - 1), BACKOFF_CAP_SECONDS)
+        self.due[name] = time.monotonic() + delay
+        try:
+            Store(self.redis_url, self.run_id).count_restart(name, why)
+        except (AmprlError, redis_errors.RedisError) as e:
+            self.echo(f"warning: restart of {name} not counted in Redis ({e})")
+        self.echo(f"{name} exited ({why}): {last}; restarting it in {delay:.1f} s (restart {n} of {budget})")
 
     def down(self) -> None:
         order = [n for n in self.procs if n.startswith("actor")] + ["discriminator", "replay", "learner"]
@@ -235,6 +292,7 @@ class Cluster:
         if self.redis is not None:
             self.redis.terminate()
             self.redis.wait(timeout=10)
+        unregister(self.run_id)
 
 
 def tail(path: Path, lines: int = 1) -> str:
@@ -274,7 +332,47 @@ def cluster_status(store: Store, timeout: float = 5.0) -> dict:
             entry["health"] = f"unreachable ({e.code().name}: {e.details()})"
         out["roles"][role] = entry
     out["actors"] = store.live_actors()
+    out["restarts"] = store.restarts()
     for kind in ("policy", "disc"):
         head = store.latest(kind)
         out[f"{kind}_version"] = None if head is None else [head["incarnation"], head["updates"]]
     return out
+
+
+# ---------------------------------------------------------------------------------------- registry
+def registry_dir() -> Path:
+    """Where running clusters of this user are listed (``$AMPRL_STATE_DIR/clusters``)."""
+    base = os.environ.get("AMPRL_STATE_DIR") or os.path.join(os.environ.get("XDG_STATE_HOME") or
+                                                             os.path.expanduser("~/.local/state"), "amprl")
+    return Path(base) / "clusters"
+
+
+def register(cl: "Cluster") -> None:
+    d = registry_dir()
+    d.mkdir(parents=True, exist_ok=True)
+    entry = {"run_id": cl.run_id, "run_dir": str(cl.run_dir.resolve()), "redis_url": redact(cl.redis_url),
+             "pid": os.getpid(), "host": socket.gethostname(), "started": time.time()}
+    tmp = d / f".{cl.run_id}.tmp"
+    tmp.write_text(json.dumps(entry))
+    os.replace(tmp, d / f"{cl.run_id}.json")
+
+
+def unregister(run_id: str) -> None:
+    (registry_dir() / f"{run_id}.json").unlink(missing_ok=True)
+
+
+def running_clusters() -> list[dict]:
+    """Registry entries whose launcher is alive (entries of dead launchers are removed), newest first."""
+    out = []
+    d = registry_dir()
+    for f in d.glob("*.json") if d.is_dir() else []:
+        try:
+            e = json.loads(f.read_text())
+            os.kill(int(e["pid"]), 0)
+        except ProcessLookupError:
+            f.unlink(missing_ok=True)
+            continue
+        except (OSError, ValueError, KeyError):
+            continue
+        out.append(e)
+    return sorted(out, key=lambda e: -e["started"])

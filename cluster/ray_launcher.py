@@ -67,6 +67,7 @@ class RayProcess:
     def __init__(self, runner, pid: int, node_ip: str):
         self.runner, self.pid, self.node_ip = runner, pid, node_ip
         self.returncode: int | None = None
+        self.lost_reason: str | None = None  # set when the process is gone with its Ray actor (no exit code)
 
     def poll(self) -> int | None:
         import ray
@@ -74,8 +75,11 @@ class RayProcess:
         if self.returncode is None:
             try:
                 self.returncode = ray.get(self.runner.poll.remote(), timeout=30)
-            except Exception:  # the node (or the runner) is gone: the process with it
+            except ray.exceptions.GetTimeoutError:
+                return None  # the runner is slow to answer: still running as far as anyone knows
+            except ray.exceptions.RayActorError as e:  # the node (or the runner) is gone: the process with it
                 self.returncode = -9
+                self.lost_reason = f"its Ray actor on {self.node_ip} died: {str(e).splitlines()[0]}"
         return self.returncode
 
     def send_signal(self, sig: int) -> None:

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import contextlib
 import json
+import logging
 import socket
 import time
 
@@ -26,9 +27,13 @@ from safetensors.torch import save as st_save
 from amprl.config import ClusterConfig, Config
 from amprl.errors import AmprlError
 
+log = logging.getLogger("amprl")
 # What a Redis outage raises once the retries are spent (roles stop cleanly on it when asked to stop)
 REDIS_DOWN = (redis.exceptions.ConnectionError, redis.exceptions.TimeoutError)
 _BACKOFF_CAP_SECONDS = 1.0
+# the learner's "mid-update" mark outlives a learner killed mid-update at most this long (a safety net:
+# a restarted learner clears it at once, and readers ignore an older incarnation's mark)
+BUSY_TTL_SECONDS = 120
 
 
 class Store:
@@ -117,6 +122,7 @@ class Store:
 
     def get_config(self, timeout: float = 0.0) -> tuple[Config, str]:
         deadline = time.monotonic() + timeout
+        said = False
         while True:
             raw = self.r.get(self.key("config"))
             if raw:
@@ -124,6 +130,10 @@ class Store:
                 return Config.model_validate(d["config"]), d["run_dir"]
             if time.monotonic() >= deadline:
                 raise AmprlError(f"run '{self.run_id}': no config in Redis at {redact(self.url)} (is its learner up?)")
+            if not said:
+                said = True
+                log.warning("run %s: no config in Redis at %s yet; waiting up to %.0f s for its learner to put it there",
+                            self.run_id, redact(self.url), timeout)
             time.sleep(0.2)
 
     # ------------------------------------------------------------------------------- registry, status
@@ -149,15 +159,33 @@ class Store:
         vals = self.r.mget(keys) if keys else []
         return {k.decode().rsplit(":", 1)[-1]: json.loads(v) for k, v in zip(keys, vals) if v}
 
-    def set_learner_busy(self, busy: bool) -> None:
-        """While set, the learner is updating on a batch it took: the next policy version is coming."""
-        if busy:
-            self.r.set(self.key("learner", "busy"), "1", ex=300)
-        else:
+    def set_learner_busy(self, incarnation: int | None) -> None:
+        """While set, learner ``incarnation`` is updating on a batch it took: its next policy version is
+        coming. ``None`` clears it. A learner clears it on every exit path it lives through and at
+        start-up; readers ignore a mark of an incarnation other than the newest policy's (one that died
+        by kill -9 mid-update), and the TTL bounds it even then."""
+        if incarnation is None:
             self.r.delete(self.key("learner", "busy"))
+        else:
+            self.r.set(self.key("learner", "busy"), str(int(incarnation)), ex=BUSY_TTL_SECONDS)
 
-    def learner_busy(self) -> bool:
-        return bool(self.r.exists(self.key("learner", "busy")))
+    def learner_busy(self) -> int | None:
+        """The incarnation of the learner that is mid-update, or None."""
+        raw = self.r.get(self.key("learner", "busy"))
+        return int(raw) if raw is not None else None
+
+    # ------------------------------------------------------------------------------- supervisors
+    def count_restart(self, role: str, reason: str) -> int:
+        """A supervisor restarted ``role``: count it (``cluster status`` shows it); the new count."""
+        p = self.r.pipeline(transaction=True)
+        p.hincrby(self.key("restarts"), role, 1)
+        p.hset(self.key("restarts", "last"), role, json.dumps({"reason": reason, "time": time.time()}))
+        return int(p.execute()[0])
+
+    def restarts(self) -> dict[str, dict]:
+        counts = {k.decode(): int(v) for k, v in self.r.hgetall(self.key("restarts")).items()}
+        last = {k.decode(): json.loads(v) for k, v in self.r.hgetall(self.key("restarts", "last")).items()}
+        return {role: {"count": n, **last.get(role, {})} for role, n in counts.items()}
 
     def consumed_seq(self, actor_id: str) -> int:
         """The highest seq_no of ``actor_id`` whose segments the learner has taken from the replay."""

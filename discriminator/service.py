@@ -33,6 +33,7 @@ from amprl.v1 import amprl_pb2 as pb
 from amprl.v1 import amprl_pb2_grpc as pb_grpc
 from cluster.rpc import Server, StatusService, channel
 from cluster.store import Store
+from cluster.waiting import WaitLog, call
 from cluster.wire import WireError, tensor_from_proto
 
 log = logging.getLogger("amprl")
@@ -109,15 +110,21 @@ def serve(store: Store, replay_address: str, device: str = "cpu", port: int | No
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
     replay = pb_grpc.ReplayStub(channel(cfg.cluster, replay_address))
+    wait = WaitLog(f"discriminator: {n:,} policy transitions from the replay at {replay_address}")
     with store.outage_ends(stop):
         try:
             while not stop.is_set():
                 try:
-                    resp = replay.SampleAMP(pb.SampleAMPRequest(num_samples=n), timeout=5.0)
+                    resp = call(replay.SampleAMP, pb.SampleAMPRequest(num_samples=n), cfg.cluster.sample_timeout_seconds,
+                                stop)
                 except grpc.RpcError as e:
                     if e.code() in (grpc.StatusCode.DEADLINE_EXCEEDED, grpc.StatusCode.UNAVAILABLE):
+                        wait.waiting(f"{e.code().name}: {e.details()}")
                         continue
                     raise AmprlError(f"replay at {replay_address}: {e.code().name}: {e.details()}") from None
+                if resp is None:  # asked to stop while waiting
+                    break
+                wait.done()
                 try:
                     pol = torch.from_numpy(tensor_from_proto(resp.amp_obs, "amp_obs", "float32", (n, d.dims.amp_obs_dim)).copy())
                 except WireError as e:

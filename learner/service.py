@@ -6,7 +6,10 @@ transitions (SamplePPO) → score it with the newest discriminator weights in Re
 (normaliser included) as a new version ``(incarnation, updates)``. It owns the run folder
 (config.yaml, checkpoint.pt, metrics.jsonl, history.jsonl, tb/), in the embedded trainer's format,
 so ``amprl eval / render / plot / export`` work on it; on restart it resumes from its checkpoint
-with ``incarnation + 1``.
+with an incarnation above every one this run has published. A restart of this run (same run id) that
+finds the folder started but never checkpointed starts the run again in it (``restart=True``; the
+rows of the lost start move to ``metrics.superseded.jsonl``); a folder of another run is refused.
+Its "mid-update" mark in Redis is cleared at start-up and on every exit path it lives through.
 """
 
 from __future__ import annotations
@@ -32,12 +35,13 @@ from amprl.checkpoint import load_checkpoint, save_checkpoint
 from amprl.config import Config, resume_changes
 from amprl.errors import AmprlError
 from amprl.run_folder import (CHECKPOINT, CONFIG, MetricsLogger, RunLock, append_history, check_new_run_folder,
-                              clear_run_files, reconcile_metrics, write_text_atomic)
+                              clear_run_files, read_history, reconcile_metrics, write_text_atomic)
 from amprl.telemetry import DISC_ROW_KEYS, Telemetry
 from amprl.v1 import amprl_pb2 as pb
 from amprl.v1 import amprl_pb2_grpc as pb_grpc
 from cluster.rpc import Server, StatusService, channel
 from cluster.store import Store
+from cluster.waiting import WaitLog, call
 from cluster.wire import segment_from_proto, segments_to_rollout, version_proto
 
 log = logging.getLogger("amprl")
@@ -165,89 +169,135 @@ class Learner:
         return m
 
 
-def open_learner(cfg: Config, run_dir: Path, store: Store, resume: bool, overwrite: bool, device: str) -> Learner:
-    """A new run folder (refused if one is there, unless ``overwrite``) or the one to resume."""
+def started_by(run_dir: Path) -> str | None:
+    """The run id that started the run in ``run_dir`` (its history's first start), or None."""
+    starts = [h for h in read_history(run_dir) if h.get("event") == "start"]
+    return starts[0].get("run_id") if starts else None
+
+
+def open_learner(cfg: Config, run_dir: Path, store: Store, resume: bool, overwrite: bool, device: str,
+                 restart: bool = False) -> Learner:
+    """A new run folder (refused if one is there, unless ``overwrite``) or the one to resume. ``restart``:
+    a folder this run (``store.run_id``) started but never checkpointed is started again."""
     if resume and (run_dir / CHECKPOINT).exists():
         state = load_checkpoint(run_dir / CHECKPOINT)
         # the same rules as `amprl train --resume`: what may change is applied, the rest refused
         changes = resume_changes(Config.model_validate(state["config"]), cfg)
         learner = Learner(cfg, run_dir, store, device)
         learner.load_state_dict(state)
+        learner.incarnation = next_incarnation(store, learner.incarnation)
         superseded = reconcile_metrics(run_dir, learner.iteration)
         write_text_atomic(run_dir / CONFIG, cfg.to_yaml())
         append_history(run_dir, "resume", samples=learner.samples, iteration=learner.iteration,
                        incarnation=learner.incarnation, superseded_metrics_rows=superseded, driver=DRIVER,
-                       changes={k: {"old": o, "new": n} for k, (o, n) in changes.items()})
+                       run_id=store.run_id, changes={k: {"old": o, "new": n} for k, (o, n) in changes.items()})
+        return learner
+    if restart and not overwrite and started_by(run_dir) == store.run_id:
+        learner = Learner(cfg, run_dir, store, device)
+        learner.incarnation = next_incarnation(store, 0)
+        superseded = reconcile_metrics(run_dir, 0)
+        write_text_atomic(run_dir / CONFIG, cfg.to_yaml())
+        append_history(run_dir, "restart", samples=0, iteration=0, incarnation=learner.incarnation,
+                       superseded_metrics_rows=superseded, driver=DRIVER, run_id=store.run_id,
+                       reason="the previous learner of this run stopped before its first checkpoint")
+        print(f"learner: {run_dir} was started by this run ({store.run_id}) but never checkpointed: starting it "
+              f"again (incarnation {learner.incarnation})", flush=True)
         return learner
     check_new_run_folder(run_dir, overwrite)
     learner = Learner(cfg, run_dir, store, device)
+    learner.incarnation = next_incarnation(store, 0)
     run_dir.mkdir(parents=True, exist_ok=True)
     if overwrite:
         clear_run_files(run_dir)
     write_text_atomic(run_dir / CONFIG, cfg.to_yaml())
-    append_history(run_dir, "start", samples=0, iteration=0, overwrite=overwrite, driver=DRIVER)
+    append_history(run_dir, "start", samples=0, iteration=0, overwrite=overwrite, driver=DRIVER, run_id=store.run_id)
     return learner
 
 
+def next_incarnation(store: Store, at_least: int) -> int:
+    """Above every policy incarnation this run has published, so no version (incarnation, updates) is
+    ever published twice with different weights (two restarts from one checkpoint)."""
+    head = store.latest("policy")
+    return max(at_least, head["incarnation"] + 1) if head is not None else at_least
+
+
 def serve(cfg: Config, run_dir: Path, store: Store, replay_address: str, resume: bool = False, overwrite: bool = False,
-          device: str = "cpu", port: int | None = None, metrics_port: int | None = None, host: str | None = None) -> str:
+          device: str = "cpu", port: int | None = None, metrics_port: int | None = None, host: str | None = None,
+          restart: bool = False) -> str:
     """Train until ``train.max_samples`` or SIGINT/SIGTERM; checkpoint and return why it stopped."""
     run_dir = Path(run_dir)
-    if not resume:
+    if not resume and not (restart and started_by(run_dir) == store.run_id):
         check_new_run_folder(run_dir, overwrite)
     run_dir.mkdir(parents=True, exist_ok=True)
     store.ride_out(cfg.cluster.redis_outage_seconds)
+    stop = threading.Event()
+    for sig in (signal.SIGTERM, signal.SIGINT):
+        signal.signal(sig, lambda *_: stop.set())
     with RunLock(run_dir):
-        learner = open_learner(cfg, run_dir, store, resume, overwrite, device)
+        learner = open_learner(cfg, run_dir, store, resume, overwrite, device, restart=restart)
+        store.set_learner_busy(None)  # a mark a killed predecessor left: not ours (readers ignore it anyway)
         store.put_config(cfg, str(run_dir))
         learner.publish()
-        t_start, s_start = time.perf_counter(), learner.samples
-        rate = lambda: (learner.samples - s_start) / max(time.perf_counter() - t_start, 1e-9)  # noqa: E731
-        metrics = learner.telemetry.serve(metrics_port, host or cfg.cluster.host) if metrics_port is not None else None
-        server = Server(cfg.cluster, cfg.cluster.learner_port if port is None else port, host=host,
-                        telemetry=learner.telemetry)
-        pb_grpc.add_StatusServicer_to_server(
-            StatusService("learner", lambda: (learner.version, learner.samples, rate(), run_dir)), server.grpc)
-        server.start(["amprl.v1.Status"])
-        store.register("learner", server.address, pid=os.getpid(), incarnation=learner.incarnation, run_dir=str(run_dir),
-                       metrics=metrics)
-        print(f"learner serving on {server.address} (run {store.run_id}, folder {run_dir}, policy version "
-              f"{learner.version})", flush=True)
-        stop = threading.Event()
-        for sig in (signal.SIGTERM, signal.SIGINT):
-            signal.signal(sig, lambda *_: stop.set())
-        replay = pb_grpc.ReplayStub(channel(cfg.cluster, replay_address))
-        logger = MetricsLogger(run_dir, resume_samples=learner.samples if resume else None)
-        batch = cfg.train.steps_per_iteration * cfg.env.num_envs
         try:
-            with store.outage_ends(stop):
-                while learner.samples < cfg.train.max_samples and not stop.is_set():
-                    t0 = time.perf_counter()
-                    try:
-                        resp = replay.SamplePPO(pb.SamplePPORequest(min_transitions=batch, learner_version=version_proto(
-                            learner.version), max_policy_lag=cfg.cluster.max_policy_lag), timeout=5.0)
-                    except grpc.RpcError as e:
-                        if e.code() in (grpc.StatusCode.DEADLINE_EXCEEDED, grpc.StatusCode.UNAVAILABLE):
-                            continue  # no data yet / replay restarting: ask again (checks the stop flag)
-                        raise AmprlError(f"replay at {replay_address}: {e.code().name}: {e.details()}") from None
-                    store.set_learner_busy(True)
-                    m = learner.iteration_from(list(resp.segments), resp.stale_dropped, time.perf_counter() - t0)
-                    store.set_learner_busy(False)
-                    logger.log(m)
-                    learner.telemetry.set("amprl_live_actors", len(store.live_actors()))
-                    store.set_status("learner", {"version": list(learner.version), "samples": learner.samples,
-                                                 "iteration": learner.iteration, "samples_per_second": rate(),
-                                                 "style_reward": m["style_reward"], "episode_length": m["episode_length"]})
-                    print(f"it {m['iteration']:5d}  samples {m['samples']:>10,}  style {m['style_reward']:.3f}  "
-                          f"task {m['task_reward']:.3f}  ep.len {m['episode_length']:6.1f}  lag {m['policy_lag_mean']:.2f}",
-                          flush=True)
-                    if learner.iteration % cfg.train.checkpoint_every == 0:
-                        learner.save()
+            return _train(learner, cfg, run_dir, store, replay_address, resume or restart, stop, port, metrics_port, host)
         finally:
-            learner.save()
-            logger.close()
-            server.stop()
-        reason = "max_samples" if learner.samples >= cfg.train.max_samples else "interrupted"
-        print(f"learner {'stopped' if reason == 'interrupted' else 'done'}: {learner.samples:,} samples, "
-              f"{learner.iteration} iterations; checkpoint {run_dir / CHECKPOINT}", flush=True)
-        return reason
+            store.set_learner_busy(None)
+
+
+def _train(learner: Learner, cfg: Config, run_dir: Path, store: Store, replay_address: str, resumed: bool,
+           stop: threading.Event, port, metrics_port, host) -> str:
+    t_start, s_start = time.perf_counter(), learner.samples
+    rate = lambda: (learner.samples - s_start) / max(time.perf_counter() - t_start, 1e-9)  # noqa: E731
+    metrics = learner.telemetry.serve(metrics_port, host or cfg.cluster.host) if metrics_port is not None else None
+    server = Server(cfg.cluster, cfg.cluster.learner_port if port is None else port, host=host,
+                    telemetry=learner.telemetry)
+    pb_grpc.add_StatusServicer_to_server(
+        StatusService("learner", lambda: (learner.version, learner.samples, rate(), run_dir)), server.grpc)
+    server.start(["amprl.v1.Status"])
+    store.register("learner", server.address, pid=os.getpid(), incarnation=learner.incarnation, run_dir=str(run_dir),
+                   metrics=metrics)
+    print(f"learner serving on {server.address} (run {store.run_id}, folder {run_dir}, policy version "
+          f"{learner.version})", flush=True)
+    replay = pb_grpc.ReplayStub(channel(cfg.cluster, replay_address))
+    logger = MetricsLogger(run_dir, resume_samples=learner.samples if resumed else None)
+    batch = cfg.train.steps_per_iteration * cfg.env.num_envs
+    wait = WaitLog(f"learner: a batch of {batch:,} transitions from the replay at {replay_address}")
+    try:
+        with store.outage_ends(stop):
+            while learner.samples < cfg.train.max_samples and not stop.is_set():
+                t0 = time.perf_counter()
+                req = pb.SamplePPORequest(min_transitions=batch, learner_version=version_proto(learner.version),
+                                          max_policy_lag=cfg.cluster.max_policy_lag)
+                try:
+                    resp = call(replay.SamplePPO, req, cfg.cluster.sample_timeout_seconds, stop)
+                except grpc.RpcError as e:
+                    if e.code() in (grpc.StatusCode.DEADLINE_EXCEEDED, grpc.StatusCode.UNAVAILABLE):
+                        wait.waiting(f"{e.code().name}: {e.details()}")
+                        continue  # no data yet / replay restarting: ask again
+                    raise AmprlError(f"replay at {replay_address}: {e.code().name}: {e.details()}") from None
+                if resp is None:  # asked to stop while waiting
+                    break
+                wait.done()
+                store.set_learner_busy(learner.incarnation)
+                try:
+                    m = learner.iteration_from(list(resp.segments), resp.stale_dropped, time.perf_counter() - t0)
+                finally:
+                    store.set_learner_busy(None)
+                logger.log(m)
+                learner.telemetry.set("amprl_live_actors", len(store.live_actors()))
+                store.set_status("learner", {"version": list(learner.version), "samples": learner.samples,
+                                             "iteration": learner.iteration, "samples_per_second": rate(),
+                                             "style_reward": m["style_reward"], "episode_length": m["episode_length"]})
+                print(f"it {m['iteration']:5d}  samples {m['samples']:>10,}  style {m['style_reward']:.3f}  "
+                      f"task {m['task_reward']:.3f}  ep.len {m['episode_length']:6.1f}  lag {m['policy_lag_mean']:.2f}",
+                      flush=True)
+                if learner.iteration % cfg.train.checkpoint_every == 0:
+                    learner.save()
+    finally:
+        learner.save()
+        logger.close()
+        server.stop()
+    reason = "max_samples" if learner.samples >= cfg.train.max_samples else "interrupted"
+    print(f"learner {'stopped' if reason == 'interrupted' else 'done'}: {learner.samples:,} samples, "
+          f"{learner.iteration} iterations; checkpoint {run_dir / CHECKPOINT}", flush=True)
+    return reason

@@ -28,6 +28,7 @@ from amprl.v1 import amprl_pb2 as pb
 from amprl.v1 import amprl_pb2_grpc as pb_grpc
 from cluster.rpc import Server
 from cluster.store import Store
+from cluster.waiting import REJECTED_SEQ_KEY, WaitLog
 from cluster.wire import (WireError, sample_ppo_response_bytes, segment_from_proto, tensor_to_proto, version_proto,
                           version_tuple)
 from replay.tables import QueuedSegment, ReplayTables
@@ -42,6 +43,10 @@ COUNTER_FIELDS = ("inserted_segments_total", "inserted_transitions_total", "cons
 def amp_samples_per_insert(cfg: Config) -> float:
     """The embedded trainer's ratio: D samples per iteration / transitions per iteration."""
     return cfg.amp.updates_per_iteration * cfg.amp.batch_size / (cfg.train.steps_per_iteration * cfg.env.num_envs)
+
+
+def _empty_pending() -> dict:
+    return {"last_seq": {}, "consumed_seq": {}, "counters": {}}
 
 
 class ReplayService(pb_grpc.ReplayServicer):
@@ -59,6 +64,9 @@ class ReplayService(pb_grpc.ReplayServicer):
         self.last_seq: dict[str, int] = {k.decode(): int(v) for k, v in store.r.hgetall(store.key("replay", "last_seq")).items()}
         self.streams = 0
         self.lock = threading.Lock()
+        self.persist_lock = threading.Lock()
+        self.pending = _empty_pending()  # what _persist has not yet written to Redis
+        self.redis_wait = WaitLog("replay: Redis")
         self.incarnation = int(store.r.incr(store.key("replay", "incarnation"))) - 1
         self.lost_transitions = self._account_previous()
 
@@ -75,23 +83,38 @@ class ReplayService(pb_grpc.ReplayServicer):
                         "that were never consumed: counted as lost", self.incarnation - 1, held)
         self.store.r.delete(key)
         self.store.r.hset(key, "lost_transitions_total", lost)
+        if self.last_seq:  # what the previous replay held is gone: taken, as far as each actor's lag budget goes
+            self.store.r.hset(self.store.key("replay", "consumed_seq"), mapping=self.last_seq)
         return lost
 
     def _persist(self, last_seq: tuple[str, int] | None = None, consumed_seq: dict | None = None, **incr) -> None:
         """Write-through of the counters (and an actor's last stored seq_no) to Redis. Redis being away
-        does not stop the replay: it serves from memory and says so in its log."""
-        try:
-            p = self.store.r.pipeline(transaction=True)
+        does not stop the replay: it serves from memory, says so in its log (rate-limited), and writes
+        what it could not write with the next call that gets through (actors bound their rollouts in
+        flight by ``consumed_seq``: a lost write would stall them on their lag budget)."""
+        with self.persist_lock:
+            p = self.pending
             if last_seq is not None:
-                p.hset(self.store.key("replay", "last_seq"), *last_seq)
-            if consumed_seq:  # actors read this to bound their in-flight rollouts (policy lag)
-                p.hset(self.store.key("replay", "consumed_seq"), mapping=consumed_seq)
+                p["last_seq"][last_seq[0]] = last_seq[1]
+            p["consumed_seq"].update(consumed_seq or {})
             for k, v in incr.items():
                 if v:
-                    p.hincrby(self.store.key("replay", "counters"), k, int(v))
-            p.execute()
-        except redis.exceptions.RedisError as e:
-            log.warning("replay: cannot record counters in Redis (%s); a restart would not see them", e)
+                    p["counters"][k] = p["counters"].get(k, 0) + int(v)
+            try:
+                pipe = self.store.r.pipeline(transaction=True)
+                if p["last_seq"]:
+                    pipe.hset(self.store.key("replay", "last_seq"), mapping=p["last_seq"])
+                if p["consumed_seq"]:
+                    pipe.hset(self.store.key("replay", "consumed_seq"), mapping=p["consumed_seq"])
+                for k, v in p["counters"].items():
+                    pipe.hincrby(self.store.key("replay", "counters"), k, v)
+                pipe.execute()
+            except redis.exceptions.RedisError as e:
+                self.redis_wait.waiting(f"cannot record counters and consumed seq_nos in Redis ({e}); kept to "
+                                        "write with the next call")
+                return
+            self.redis_wait.done()
+            self.pending = _empty_pending()
 
     # ------------------------------------------------------------------------------ RPCs
     def Insert(self, request_iterator, context):
@@ -144,6 +167,7 @@ class ReplayService(pb_grpc.ReplayServicer):
         n = self.tables.c["invalid_messages_total"]
         if n <= 10 or n % 1000 == 0:  # not one line per message under a flood
             log.warning("replay: rejected message seq_no %d (%d rejected so far): %s", seq_no, n, reason)
+        context.set_trailing_metadata(((REJECTED_SEQ_KEY, str(seq_no)),))  # the actor reads the seq_no from here
         context.abort(grpc.StatusCode.INVALID_ARGUMENT, f"seq_no {seq_no}: {reason}")
 
     def SamplePPO(self, request, context):

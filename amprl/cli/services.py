@@ -95,25 +95,32 @@ def replay_cmd(
 def actor_cmd(
     redis_url: str = _opt_redis(), run_id: str = _opt_run_id(), replay: str = _opt_replay(),
     num_envs: int = typer.Option(None, "--num-envs", envvar="AMPRL_NUM_ENVS", help="Envs in this actor (default: cluster.actor_num_envs or env.num_envs / cluster.actors)."),
-    seed: int = typer.Option(None, "--seed", envvar="AMPRL_SEED", help="Env and action seed (default: train.seed)."),
+    seed: int = typer.Option(None, "--seed", envvar="AMPRL_SEED", help="Env and action seed (default: derived from "
+                             "this actor's id, so replicas never share a stream; set it to reproduce one)."),
     metrics_port: int = _opt_metrics(), host: str = _opt_host(),
     token_file: Path = _opt_token(), tls_cert: Path = _opt_tls("cert"), tls_key: Path = _opt_tls("key"),
     tls_ca: Path = _opt_tls("ca"),
 ):
-    """A stateless actor: MuJoCo rollouts with the newest policy, streamed to the replay."""
-    from actor.service import serve
+    """A stateless actor: MuJoCo rollouts with the newest policy, streamed to the replay. SIGTERM stops it
+    within seconds in any state; a replay that refuses its token or TLS handshake ends it (exit code 2)."""
+    from actor.service import Stopping, StopSignals, serve
     from amprl.telemetry import Telemetry
 
     _setup_logging()
     if num_envs is not None and num_envs < 1:
         raise AmprlError(f"--num-envs must be >= 1, got {num_envs}")
-    store = _store(redis_url, run_id)
-    cfg, _ = store.get_config(timeout=120.0)
-    tm = Telemetry("actor", run_id)
-    if metrics_port is not None:
-        tm.serve(metrics_port, host or cfg.cluster.host)
+    stops = StopSignals().install()  # first: a SIGTERM while waiting for Redis or the run's config ends it too
+    try:
+        store = _store(redis_url, run_id)
+        cfg, _ = store.get_config(timeout=120.0)
+        tm = Telemetry("actor", run_id)
+        if metrics_port is not None:
+            tm.serve(metrics_port, host or cfg.cluster.host)
+    except Stopping as e:
+        print(f"actor stopped by {e} while starting", flush=True)
+        return
     serve(store, replay, num_envs=num_envs, seed=seed, cfg=_security(cfg, token_file, tls_cert, tls_key, tls_ca),
-          telemetry=tm)
+          telemetry=tm, stops=stops)
 
 
 def learner_cmd(
@@ -122,7 +129,8 @@ def learner_cmd(
     resume: Path = typer.Option(None, "--resume", help="Run folder to continue from its checkpoint (incarnation + 1)."),
     resume_existing: bool = typer.Option(False, "--resume-existing", envvar="AMPRL_RESUME_EXISTING",
                                          help="With --out: continue the run there if it has a checkpoint, else start "
-                                              "it (for supervisors that restart the learner)."),
+                                              "it, or start it again if this run id started it and died before its "
+                                              "first checkpoint (for supervisors that restart the learner)."),
     config: Path = typer.Option(None, "--config", "-c", envvar="AMPRL_CONFIG", help="YAML file of config overrides."),
     overrides: list[str] = typer.Option(None, "--set", envvar="AMPRL_SET", help="One config override section.key=value; repeatable (AMPRL_SET: space-separated)."),
     max_samples: int = typer.Option(None, "--max-samples", envvar="AMPRL_MAX_SAMPLES", help="Stop after this many env steps."),
@@ -160,7 +168,7 @@ def learner_cmd(
     cfg = _security(cfg, token_file, tls_cert, tls_key, tls_ca)
     store = _store(redis_url, run_id)
     serve(cfg, run_dir, store, replay, resume=resume is not None, overwrite=overwrite, device=device, port=port,
-          metrics_port=metrics_port, host=host)
+          metrics_port=metrics_port, host=host, restart=resume_existing)
 
 
 def discriminator_cmd(
@@ -220,6 +228,8 @@ def _check_device(device: str) -> None:
 
 @cluster_app.command("up")
 def cluster_up(
+    motion: list[str] = typer.Option(None, "--motion", "-m", help="Clip files, folders or names (builtin:walk, deepmimic:walk); repeatable. Default: builtin:walk."),
+    task: str = typer.Option(None, "--task", "-t", help="style, heading, location, dribble, strike or obstacles (default: style)."),
     actors: int = typer.Option(None, "--actors", help="Actor processes (default: cluster.actors = 2)."),
     max_samples: int = typer.Option(None, "--max-samples", help="Stop all roles cleanly after this many env steps."),
     out: Path = typer.Option(None, "--out", "-o", help="Run folder (default: runs/cluster-<time>)."),
@@ -231,7 +241,8 @@ def cluster_up(
     device: str = typer.Option("cpu", "--device", help="Learner and discriminator device: cpu or cuda."),
     ray_address: str = typer.Option(None, "--ray", help="Place the roles on this Ray cluster (host:port of its head) instead of local processes."),
 ):
-    """Start redis (if needed), learner, replay, discriminator and actors as local processes; stop at --max-samples or Ctrl-C."""
+    """Start redis (if needed), learner, replay, discriminator and actors as local processes, restart any that
+    dies (cluster.restart_budget), and stop at --max-samples or Ctrl-C."""
     import signal
     import time as _time
 
@@ -240,6 +251,13 @@ def cluster_up(
 
     _check_device(device)
     sets = list(overrides or [])
+    if resume and (motion or task or config):
+        raise AmprlError("--resume continues a run with its saved clips, task and config; only --set, --max-samples "
+                         "and --actors go with it")
+    if motion:  # the same flags as `amprl train`, turned into the same overrides
+        sets.append("motion.clips=" + json.dumps(list(motion)))
+    if task:
+        sets.append(f"task.name={task}")
     if max_samples is not None:
         if max_samples <= 0:
             raise AmprlError(f"--max-samples must be positive, got {max_samples}")
@@ -290,19 +308,37 @@ def cluster_status_cmd(
     run: Path = typer.Option(None, "--run", help="Run folder of a `cluster up` (its cluster.json names the run id)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object."),
 ):
-    """Each role's health, versions, policy lag, throughput, queue sizes and live actors."""
-    from cluster.launcher import RUN_ID_FILE, cluster_status
+    """Each role's health, versions, policy lag, throughput, queue sizes, restarts and live actors. With no
+    argument: every cluster `cluster up` runs on this machine (or says which run was the newest)."""
+    from cluster.launcher import RUN_ID_FILE, running_clusters
 
-    if run_id is None or redis_url is None:
-        if run is None or not (run / RUN_ID_FILE).exists():
-            raise AmprlError("give --run-id and --redis-url, or --run RUN (a folder made by `amprl cluster up`)")
+    if run_id is not None and redis_url is not None:
+        targets = [(run_id, redis_url, None)]
+    elif run is not None:
+        if not (run / RUN_ID_FILE).exists():
+            raise AmprlError(f"--run {run}: no {RUN_ID_FILE} (not a folder made by `amprl cluster up`)")
         saved = json.loads((run / RUN_ID_FILE).read_text())
-        run_id = run_id or saved["run_id"]
-        if redis_url is None:
-            if "***" in saved["redis_url"]:
-                raise AmprlError(f"{run / RUN_ID_FILE}: the Redis URL has a password that is not saved; pass --redis-url")
-            redis_url = saved["redis_url"]
+        targets = [(run_id or saved["run_id"], redis_url or saved["redis_url"], run / RUN_ID_FILE)]
+    elif run_id is not None:
+        raise AmprlError("--run-id needs --redis-url (or AMPRL_REDIS_URL); or give --run RUN, or nothing (the "
+                         "clusters running here)")
+    else:
+        running = running_clusters()
+        if not running:
+            newest = max(Path("runs").glob(f"*/{RUN_ID_FILE}"), key=lambda p: p.stat().st_mtime, default=None)
+            hint = f"; the newest cluster run here is {newest.parent} (stopped)" if newest else ""
+            raise AmprlError(f"no cluster is running on this machine{hint}; pass --run RUN or --run-id and --redis-url")
+        targets = [(e["run_id"], e["redis_url"], f"the registry entry of pid {e['pid']}") for e in running]
+    for rid, url, where in targets:
+        if "***" in url:
+            raise AmprlError(f"{where}: the Redis URL has a password that is not saved; pass --redis-url")
+        _print_status(rid, url, as_json)
+
+
+def _print_status(run_id: str, redis_url: str, as_json: bool) -> None:
     import redis
+
+    from cluster.launcher import cluster_status
 
     try:
         st = cluster_status(_store(redis_url, run_id))
@@ -325,6 +361,8 @@ def cluster_status_cmd(
             extra = f"version {e['version']}, {e['samples']:,} samples, {e['samples_per_second']:,.0f}/s"
         metrics = f"  metrics {e['metrics']}" if e.get("metrics") else ""
         print(f"  {role:14s} {e['health']:10s} {e['address']}  {extra}{metrics}")
+    for role, r in sorted(st["restarts"].items()):
+        print(f"  restarts       {role}: {r['count']} (last: {r.get('reason', '?')})")
     print(f"  live actors    {len(st['actors'])}")
     for aid, a in sorted(st["actors"].items()):
         print(f"    {aid}  {a.get('num_envs')} envs, {a.get('env_steps', 0):,} steps, "

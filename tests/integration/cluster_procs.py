@@ -80,6 +80,9 @@ class Procs:
     def replay_server(self):
         return self.start("replay", "--port", str(self.ports["replay"]))
 
+    def replay_server_with(self, *extra):
+        return self.start("replay", "--port", str(self.ports["replay"]), *extra)
+
     def discriminator(self):
         return self.start("discriminator", "--replay", self.replay, "--port", str(self.ports["discriminator"]))
 
