@@ -141,6 +141,7 @@ class Cluster:
                                    {"PYTHONUNBUFFERED": "1"})
         self.procs[name] = p
         self.hosts[name] = host
+        self.restart_cmds.setdefault(name, cmd)  # (the learner and the actors set theirs before)
         return p
 
     def up(self) -> None:
