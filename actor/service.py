@@ -3,14 +3,10 @@ Redis and streams (s, s') segments to the replay.
 
 * A fresh actor id at every start; the run's config comes from Redis (the learner put it there).
 * Weights: the latest-version pointer and blob in Redis, woken by pub/sub, polled as a fallback.
-* Lag budget: a new rollout starts only when the lag it will have when the learner takes it — this
-  actor's rollouts still queued in the replay (the replay records what the learner took), plus one
-  while the learner is mid-update — is at most ``cluster.max_policy_lag``, and at most
-  ``max_policy_lag + 1`` rollouts use one policy version. So its data is not older than the lag when
-  the learner takes it (nothing collected just to be dropped); with lag 0 it is strictly on-policy.
-  One exception keeps a batch from starving when the actors meant to fill it die: when the learner is
-  still idle at this actor's version two rollout-times after its last send, it collects another with
-  the same version (consumed with that batch, at the same lag).
+* Lag budget (:class:`amprl.algo.lag.LagBudget`, pure and unit-tested): a new rollout starts only when
+  the lag it will have when the learner takes it is at most ``cluster.max_policy_lag`` (with lag 0 it
+  is strictly on-policy), with the two exceptions that keep a run from stalling (a starving batch, a
+  rollout lost with a replay restart).
 * Sending: a background thread keeps one Insert stream open, at most ``insert_window`` messages
   unacknowledged; on any failure it reconnects with exponential backoff and resends the
   unacknowledged messages with their original ``seq_no`` (the replay drops what it already has).
@@ -40,6 +36,7 @@ import uuid
 import grpc
 import torch
 
+from amprl.algo.lag import Decision, LagBudget
 from amprl.algo.rollout import collect_rollout
 from amprl.builder import build_env, build_models, model_dims
 from amprl.config import Config
@@ -267,7 +264,7 @@ def _serve(store, replay_address, num_envs, seed, max_rollouts, cfg, telemetry, 
     gen = torch.Generator().manual_seed(seed + 2)
     stop = stops.event
     sub = store.subscribe("policy")
-    version, used = None, 0
+    version = None  # the policy version of the last rollout (the heartbeat reports it)
     started = time.time()
     sender = Sender(cfg, replay_address, actor_id)
     steps = 0
@@ -295,74 +292,59 @@ def _serve(store, replay_address, num_envs, seed, max_rollouts, cfg, telemetry, 
     version_wait = WaitLog(f"actor {actor_id}: policy weights in Redis")
     obs, _ = env.reset(seed=seed)
     rollouts = 0
-    last_seqs: collections.deque[int] = collections.deque()  # last seq_no of each rollout not yet consumed
-    progress = last_sent = time.monotonic()
-    rollout_seconds = 0.0
+    budget = LagBudget(c.max_policy_lag, give_up_seconds=c.sample_timeout_seconds / 4)
+    budget.start(time.monotonic())
     try:
         with store.outage_ends(stop):  # (inside the try: its finally sets stop)
             while not stop.is_set() and (max_rollouts is None or rollouts < max_rollouts):
                 if sender.fatal is not None:
                     raise AmprlError(sender.fatal)
-                if last_seqs:
-                    consumed = store.consumed_seq(actor_id)
-                    while last_seqs and last_seqs[0] <= consumed:
-                        last_seqs.popleft()
-                        progress = time.monotonic()
-                    if last_seqs and time.monotonic() - progress > c.sample_timeout_seconds / 4:
+                if budget.queued:
+                    lost = budget.on_taken(store.consumed_seq(actor_id), time.monotonic())
+                    if lost is not None:
                         log.warning("actor %s: rollout up to seq_no %d not taken by the learner for %.0f s (lost with a "
-                                    "replay restart?); no longer waiting for it", actor_id, last_seqs[0],
-                                    time.monotonic() - progress)
-                        last_seqs.popleft()
-                        progress = time.monotonic()
+                                    "replay restart?); no longer waiting for it", actor_id, lost, budget.give_up_seconds)
                 # Read "busy" before the weights: the learner clears it only after publishing, so a False here
                 # means the version fetched next is the newest one this batch will produce.
                 busy_incarnation = store.learner_busy()
                 head = store.latest("policy")  # the small pointer; the blob only when the version is new
                 # (a mark left by a learner incarnation that died mid-update is not this learner's: ignored)
                 busy = head is not None and busy_incarnation == head["incarnation"]
-                if head is not None and (head["incarnation"], head["updates"]) != version:
+                if head is not None and (head["incarnation"], head["updates"]) != budget.version:
                     got = store.latest_weights("policy")
                     if got is not None:
                         head, state = got
                         policy.load_state_dict(state)
-                        version, used = (head["incarnation"], head["updates"]), 0
+                        budget.on_version((head["incarnation"], head["updates"]))
                         if head["published_at"] >= started:  # (not versions published before this actor existed)
                             tm.observe("amprl_weight_apply_latency_seconds", time.time() - head["published_at"], kind="policy")
-                        tm.set("amprl_policy_version_updates", version[1])
-                        tm.set("amprl_policy_version_incarnation", version[0])
-                # the lag this rollout would have when the learner takes it: one update per rollout of ours still
-                # queued, plus one if the learner is updating on a batch right now
-                over_budget = used > c.max_policy_lag or len(last_seqs) + busy > c.max_policy_lag
-                # ...unless the batch is starving: the learner is idle at our version (or Redis lost the pointer) two
-                # rollout-times after our last send, so its batch still lacks data (the actor meant to fill it died
-                # or is slow). Another rollout with this version is then consumed with that batch, at the same lag.
-                starving = (over_budget and version is not None and not busy
-                            and (head is None or (head["incarnation"], head["updates"]) == version)
-                            and time.monotonic() - last_sent > max(2.0 * rollout_seconds, 0.5))
-                if version is None or (over_budget and not starving):
-                    if version is None:
+                        tm.set("amprl_policy_version_updates", head["updates"])
+                        tm.set("amprl_policy_version_incarnation", head["incarnation"])
+                decision = budget.decide(busy, None if head is None else (head["incarnation"], head["updates"]),
+                                         time.monotonic())
+                if decision is not Decision.COLLECT:
+                    if budget.version is None:
                         version_wait.waiting("no policy published yet for this run")
                     t_wait = time.perf_counter()
-                    if version is None or used > c.max_policy_lag:
+                    if decision is Decision.WAIT_VERSION:
                         sub.get_message(timeout=0.5)  # wait for a new version (pub/sub), then poll again
                     else:
                         time.sleep(0.01)
                     tm.inc("amprl_actor_lag_wait_seconds_total", time.perf_counter() - t_wait)
                     continue
                 version_wait.done()
-                log.debug("actor %s: rollout with policy %s (%d queued, learner busy %s)", actor_id, version, len(last_seqs), busy)
+                version = budget.version
+                log.debug("actor %s: rollout with policy %s (%d queued, learner busy %s)", actor_id, version,
+                          len(budget.queued), busy)
                 t_rollout = time.monotonic()
                 rollout, obs = collect_rollout(env, policy, obs, cfg.train.steps_per_iteration, gen, version)
-                rollout_seconds = time.monotonic() - t_rollout
-                used += 1
                 rollouts += 1
                 steps += rollout.num_samples
                 tm.inc("amprl_env_steps_total", rollout.num_samples)
                 segs = [segment_to_proto(s) for s in rollout_segments(rollout, actor_id)]
                 for msg in pack(segs, c.message_bytes):
                     seq = sender.send(msg, transitions=len(msg) * cfg.train.steps_per_iteration)
-                last_seqs.append(seq)
-                progress = last_sent = time.monotonic()
+                budget.on_collected(seq, time.monotonic(), time.monotonic() - t_rollout)
     except Stopping:
         max_rollouts = None  # (SIGTERM / SIGINT: the clean-up below is all that is left to do, in FLUSH_SECONDS)
     finally:

@@ -31,6 +31,9 @@ PPO = ["tests/unit/test_ppo_core.py", "tests/unit/test_algo.py"]
 WIRING = ["tests/unit/test_training_wiring.py", "tests/unit/test_algo.py"]
 ENV = ["tests/unit/test_env_semantics.py"]
 EVAL = ["tests/unit/test_eval_pose_error.py"]
+REPLAY = ["tests/unit/test_replay_tables.py", "tests/integration/test_replay_wire.py"]
+LAG = ["tests/unit/test_lag_budget.py"]
+SCORING = ["tests/integration/test_cluster.py::test_one_actor_with_lag_zero_matches_the_embedded_trainer"]
 
 
 @dataclass(frozen=True)
@@ -47,6 +50,21 @@ def m(id, bug, file, edits, tests):
 
 
 MUTANTS = [
+    # ------------------------------------------------------------------ replay tables, lag budget, scoring order
+    m("R1", "PPO queue hands out the newest segment first (LIFO, not FIFO)", "replay/tables.py",
+      [("                s = self.queue.popleft()\n", "                s = self.queue.pop()\n")], REPLAY),
+    m("R2", "a resent seq_no is stored a second time", "replay/server.py",
+      [("if req.seq_no <= last:", "if req.seq_no < last:")], REPLAY),
+    m("R3", "stale segments kept one update past max_policy_lag", "replay/tables.py",
+      [("if lag is None or lag > max_lag:", "if lag is None or lag > max_lag + 1:")], REPLAY),
+    m("L1", "actor lag budget ignores a learner mid-update", "amprl/algo/lag.py",
+      [("len(self.queued) + busy > self.max_lag", "len(self.queued) > self.max_lag")], LAG),
+    m("L2", "actor collects max_lag + 2 rollouts per policy version", "amprl/algo/lag.py",
+      [("over_budget = self.used > self.max_lag or", "over_budget = self.used > self.max_lag + 1 or")], LAG),
+    m("L3", "a 'starving' rollout while the learner updates", "amprl/algo/lag.py",
+      [("starving = (not busy and (head is None", "starving = ((head is None")], LAG),
+    m("S1", "learner scores a batch with the newest D (one that may have trained on it)", "learner/service.py",
+      [('target = min(head["updates"], self.iteration)', 'target = head["updates"]')], SCORING),
     # ------------------------------------------------------------------ discriminator
     m("D1", "gradient penalty without create_graph (never reaches D's weights)", "amprl/algo/amp.py",
       [("create_graph=True", "create_graph=False")], DISC),
@@ -190,7 +208,7 @@ def main() -> int:
     for mu in chosen:
         apply((REPO / mu.file).read_text(), mu)
         for t in mu.tests:
-            if not (REPO / t).is_file():
+            if not (REPO / t.split("::")[0]).is_file():
                 raise SystemExit(f"mutant {mu.id}: test file {t} does not exist")
     if args.check:
         print(f"{len(chosen)} mutants apply cleanly")

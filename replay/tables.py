@@ -27,14 +27,7 @@ import numpy as np
 import torch
 
 from amprl.algo.amp import PolicyFeatureReplay
-
-
-def policy_lag(seg: tuple[int, int], learner: tuple[int, int]) -> int | None:
-    """Updates between a segment's behaviour policy and the learner's; None if the policy was lost
-    (a newer-than-learner version from an older incarnation, or a future incarnation)."""
-    if seg[0] > learner[0] or seg[1] > learner[1]:
-        return None
-    return learner[1] - seg[1]
+from amprl.algo.lag import policy_lag  # noqa: F401  (the one definition; re-exported for the tests)
 
 
 @dataclass

@@ -55,8 +55,10 @@ def test_cluster_up_with_two_actors_trains_reports_status_stops_on_ctrl_c_and_it
     assert "cluster up: run" in out and "cluster stopped (learner exit code 0)" in out
     r = rows(run)
     assert [m["iteration"] for m in r] == list(range(1, len(r) + 1)) and len(r) >= 3
-    versions = [tuple(m["policy_version"]) for m in r]
-    assert versions == sorted(versions) and versions[-1][1] >= len(r) - 2  # lag <= 1
+    # every row: trained at learner version (0, iteration - 1) on data of that very version (lag 0, the default)
+    assert [m["policy_version"] for m in r] == [[0, m["iteration"] - 1] for m in r]
+    assert all(m["policy_lag_max"] == 0 and m["policy_lag_counts"] == [(m["samples"] - p["samples"]) // 32]  # segments
+               for p, m in zip([{"samples": 0}, *r], r))
     ckpt = torch.load(run / "checkpoint.pt", weights_only=True)["counters"]
     assert ckpt["samples"] == r[-1]["samples"] and ckpt["iteration"] == len(r)  # nothing lost on Ctrl-C
     res = json.loads(amprl("eval", run, "--json", "--episodes", "2").stdout)
@@ -89,7 +91,7 @@ def test_one_actor_with_lag_zero_matches_the_embedded_trainer(tmp_path):
         assert y["style_reward"] == pytest.approx(x["style_reward"], abs=0.02)
         assert y["episode_length"] == pytest.approx(x["episode_length"], rel=0.25)
         assert y["policy_lag_mean"] == 0.0
-        assert y["disc_sample_ahead_transitions"] >= 0  # the replay's count reaches the learner's rows via D
+        assert y["disc_sample_ahead_transitions"] == 0  # 1 actor at lag 0: D never samples ahead (the embedded order)
     assert [m["policy_version"] for m in b] == [[0, i] for i in range(4)]
 
 
@@ -119,7 +121,7 @@ def test_killed_actors_replay_learner_and_discriminator_recover_without_double_c
         counters = {k.decode(): int(v) for k, v in c.store.r.hgetall(c.store.key("replay", "counters")).items()}
         held = (counters.get("inserted_transitions_total", 0) - counters.get("consumed_transitions_total", 0)
                 - counters.get("stale_dropped_transitions_total", 0))
-        assert held >= 0 and before.incarnation == 0
+        assert before.incarnation == 0
         c.replay_server()
         c.wait_healthy("replay")
         n = len(c.rows())

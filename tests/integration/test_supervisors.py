@@ -326,7 +326,7 @@ def test_cluster_up_restarts_each_role_killed_in_turn_and_reaches_max_samples(tm
     up = subprocess.Popen([sys.executable, "-m", "amprl.cli.main", "cluster", "up", "--actors", "2", "--max-samples",
                            str(iterations * per_iteration), "--out", str(run), *sets], cwd=REPO, env=env,
                           stdout=open(tmp_path / "up.log", "w"), stderr=subprocess.STDOUT)
-    killed = []
+    killed, recovery = [], {}
     try:
         def rows():
             f = run / "metrics.jsonl"
@@ -343,8 +343,13 @@ def test_cluster_up_restarts_each_role_killed_in_turn_and_reaches_max_samples(tm
             st = status()  # no argument: the cluster running on this machine
             pid = (st["roles"][role]["pid"] if role != "actor" else next(iter(st["actors"].values()))["pid"])
             n = len(rows())
+            t_kill, wall_kill = time.monotonic(), time.time()
             os.kill(pid, signal.SIGKILL)
             killed.append(role)
+            # the learner's old rows past its checkpoint are superseded, so "new" is by wall time, not by count
+            wait_for(lambda: (rows() and rows()[-1]["wall_time"] > wall_kill + 1.0) or up.poll() is not None, 120,
+                     f"the first iteration after {role} was killed", None, tmp_path / "up.log")
+            recovery[role] = time.monotonic() - t_kill
             wait_for(lambda: len(rows()) >= n + 2 or up.poll() is not None, 120, f"training after {role} was killed",
                      None, tmp_path / "up.log")
             if up.poll() is not None:
@@ -356,6 +361,7 @@ def test_cluster_up_restarts_each_role_killed_in_turn_and_reaches_max_samples(tm
             up.send_signal(signal.SIGINT)
             up.wait(timeout=60)
     log = (tmp_path / "up.log").read_text()
+    print("kill -9 to the next trained iteration, s:", {k: round(v, 1) for k, v in recovery.items()})
     assert code == 0 and killed == ["learner", "replay", "discriminator", "actor"], log[-3000:]
     r = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines()]
     assert [m["iteration"] for m in r] == list(range(1, iterations + 1)), log[-3000:]

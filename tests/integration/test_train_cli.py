@@ -45,7 +45,10 @@ def test_a_short_run_writes_every_artefact(run):
 def test_eval_json(run):
     res = json.loads(amprl("eval", run, "--json", "--episodes", "3").stdout)
     assert set(res) == EVAL_KEYS
-    assert 1 <= res["episode_length"] <= 300 and 0 <= res["fall_rate"] <= 1
+    # 3 episodes: the fall rate is a count of 3, and (style task: no other termination) an episode that
+    # did not fall ran to the 300-step limit
+    assert res["fall_rate"] * 3 == pytest.approx(round(res["fall_rate"] * 3))
+    assert (res["fall_rate"] == 0) == (res["episode_length"] == 300)
     assert res["task_return"] == 0.0  # style task
     assert 0 <= res["style_reward"] <= 1 and 0 < res["pose_error_m"] < 1 and 0 < res["pose_error_horizon_m"] < 1
     assert res["horizon_steps"] == 60

@@ -140,9 +140,15 @@ def test_current_batch_fraction_one_trains_d_on_this_iterations_rollout_only(tmp
     rollouts = []
     real_collect = tr.collect
     monkeypatch.setattr(tr, "collect", lambda: rollouts.append(real_collect()) or rollouts[-1])
+    import copy
+
     for _ in range(2):
+        scoring_d = copy.deepcopy(tr.disc)  # the D that scores this iteration's rollout: before its own round
         m = tr.train_iteration()
-        assert 0.0 <= m["unseen_policy_accuracy"] <= 1.0
+        feats = rollouts[-1].amp_obs.reshape(-1, rollouts[-1].amp_obs.shape[-1])
+        with torch.no_grad():
+            expected = (scoring_d(feats) < 0).float().mean().item()
+        assert m["unseen_policy_accuracy"] == pytest.approx(expected, abs=1e-9)
     assert tr.replay.size == 2 * 4 * 8
     for pol, rollout in zip(seen, rollouts):
         feats = rollout.amp_obs.reshape(-1, rollout.amp_obs.shape[-1])
