@@ -15,16 +15,13 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
-import numpy as np
 import torch
 
-from amprl.algo.amp import (OverpowerMonitor, PolicyFeatureReplay, discriminator_round, sample_reference,
-                            score_transitions)
-from amprl.algo.ppo import policy_round
-from amprl.algo.ppo import ppo_batch as make_ppo_batch
+from amprl.algo.agent import AMPAgent
+from amprl.algo.amp import PolicyFeatureReplay
+from amprl.algo.ppo import ppo_batch
 from amprl.algo.rollout import Rollout, collect_rollout, rollout_metrics
-from amprl.builder import (build_disc_optimizer, build_env, build_models, build_policy_optimizers, model_dims,
-                           restore_config_settings, task_reward_weight)
+from amprl.builder import build_env, model_dims
 from amprl.checkpoint import load_checkpoint, save_checkpoint, to_numpy_tree
 from amprl.config import Config, resume_changes
 from amprl.errors import AmprlError
@@ -35,32 +32,36 @@ log = logging.getLogger("amprl")
 
 
 class Trainer:
+    """Drives :class:`amprl.algo.agent.AMPAgent` on its own env: collect → score → D step → policy step."""
+
     def __init__(self, cfg: Config, run_dir: str | Path):
         self.cfg = cfg
         self.run_dir = Path(run_dir)
         torch.set_num_threads(cfg.train.torch_threads)
-        torch.manual_seed(cfg.train.seed)
         self.env = build_env(cfg)
         self.dims = model_dims(cfg, self.env.character)
-        self.policy, self.value, self.disc = build_models(cfg, self.dims, self.env.motion_lib)
-        self.policy_opt, self.value_opt = build_policy_optimizers(cfg, self.policy, self.value)
-        self.disc_opt = build_disc_optimizer(cfg, self.disc)
+        self.agent = AMPAgent(cfg, self.dims, self.env.motion_lib)
+        self.policy, self.value, self.disc = self.agent.policy, self.agent.value, self.agent.disc
         self.replay = PolicyFeatureReplay(cfg.amp.replay_size, self.dims.amp_obs_dim, cfg.amp.replay_keep_prob,
                                           recent_capacity=cfg.train.steps_per_iteration * cfg.env.num_envs)
-        self.rng = np.random.default_rng(cfg.train.seed + 1)
+        self.rng = self.agent.rng  # one stream for the replay and D's reference samples (the replay's order)
         self.gen = torch.Generator().manual_seed(cfg.train.seed + 2)  # action noise (an actor's stream)
-        self.ppo_gen = torch.Generator().manual_seed(cfg.train.seed + 3)  # minibatch order (the learner's stream)
-        self.task_weight = task_reward_weight(cfg)
-        self.monitor = OverpowerMonitor(cfg.amp.overpower_accuracy, optimizer=cfg.amp.optimizer)
         self.iteration = 0
         self.samples = 0
-        self.updates = 0
         self.incarnation = 0
         self.obs, _ = self.env.reset(seed=cfg.train.seed)
         # The observation normaliser first learns from the first rollout (after its update), as in the
         # cluster, where the learner never sees an env: both drivers start from the same state.
 
     # ---------------------------------------------------------------------------- pieces
+    @property
+    def updates(self) -> int:
+        return self.agent.updates
+
+    @property
+    def task_weight(self) -> float:
+        return self.agent.task_weight
+
     @property
     def policy_version(self) -> tuple[int, int]:
         return (self.incarnation, self.updates)
@@ -73,34 +74,31 @@ class Trainer:
     def score(self, rollout: Rollout) -> tuple[torch.Tensor, torch.Tensor, float]:
         """(style reward, total reward) ``[T, N]`` of a rollout under the current discriminator, and
         that D's accuracy on these (unseen) policy transitions."""
-        return score_transitions(self.disc, rollout.amp_obs, rollout.task_rewards, self.task_weight, self.cfg.amp)
+        return self.agent.score(rollout.amp_obs, rollout.task_rewards)
 
     def update_disc(self, rollout: Rollout) -> dict:
         a = self.cfg.amp
         self.replay.insert(rollout.amp_obs.reshape(-1, rollout.amp_obs.shape[-1]), self.rng)
-        n = a.updates_per_iteration * a.batch_size
+        n = self.agent.disc_samples_per_round
         if n == 0:
             return {}
-        ref = sample_reference(self.env.motion_lib, n, self.cfg.env.num_amp_obs_steps, self.env.dt, self.rng)
-        m = discriminator_round(self.disc, self.disc_opt, ref, self.replay.sample(n, self.rng, a.current_batch_fraction), a)
-        m["disc_overpowering"] = float(self.monitor.update(m["disc_ref_accuracy"], m["disc_policy_accuracy"]))
+        ref = self.agent.reference(n)  # (drawn before the replay's sample: one stream, this order)
+        m = self.agent.disc_step(self.replay.sample(n, self.rng, a.current_batch_fraction), ref)
+        m.update(self.agent.disc_health(m))
         return m
 
     def ppo_batch(self, rollout: Rollout, rewards: torch.Tensor) -> tuple[dict, torch.Tensor]:
-        return make_ppo_batch(self.value, rollout, rewards, self.cfg.ppo)
+        """The flat PPO batch and V(s_t) the policy step would train on (for tests and benchmarks)."""
+        return ppo_batch(self.value, rollout, rewards, self.cfg.ppo)
 
     def update_policy(self, rollout: Rollout, rewards: torch.Tensor) -> dict:
-        batch, values = self.ppo_batch(rollout, rewards)
-        m = policy_round(self.policy, self.value, self.policy_opt, self.value_opt, batch, self.cfg.ppo, self.ppo_gen)
-        self.updates += 1
-        m["value_mean"] = values.mean().item()
-        return m
+        return self.agent.policy_step(rollout, rewards)
 
     def train_iteration(self) -> dict:
         t0 = time.perf_counter()
         rollout = self.collect()
         t1 = time.perf_counter()
-        r_style, rewards, unseen_acc = self.score(rollout)
+        r_style, rewards, unseen_acc = self.score(rollout)  # before D's round: a D that has not seen this batch
         m = self.update_disc(rollout)
         m.update(self.update_policy(rollout, rewards))
         t2 = time.perf_counter()
@@ -114,37 +112,34 @@ class Trainer:
 
     # ---------------------------------------------------------------------------- state
     def state_dict(self) -> dict:
+        a = self.agent
         return {
-            "config": self.cfg.model_dump(mode="json"),
-            "policy": self.policy.state_dict(), "value": self.value.state_dict(), "disc": self.disc.state_dict(),
-            "policy_opt": self.policy_opt.state_dict(), "value_opt": self.value_opt.state_dict(),
-            "disc_opt": self.disc_opt.state_dict(), "replay": self.replay.state_dict(),
+            "config": self.cfg.model_dump(mode="json"), **a.policy_state(), **a.disc_state(),
+            "replay": self.replay.state_dict(),
             "rng": self.rng.bit_generator.state, "torch_rng": self.gen.get_state(),
-            "torch_ppo_rng": self.ppo_gen.get_state(), "torch_global_rng": torch.get_rng_state(),
+            "torch_ppo_rng": a.ppo_gen.get_state(), "torch_global_rng": torch.get_rng_state(),
             "env": self.env.state_dict(), "obs": self.obs,
-            "counters": {"iteration": self.iteration, "samples": self.samples, "updates": self.updates,
-                         "incarnation": self.incarnation, "monitor_streak": self.monitor.streak},
+            "counters": {"iteration": self.iteration, "samples": self.samples, "updates": a.updates,
+                         "incarnation": self.incarnation, "monitor_streak": a.monitor.streak},
         }
 
     def load_state_dict(self, s: dict) -> None:
-        self.policy.load_state_dict(s["policy"])
-        self.value.load_state_dict(s["value"])
-        self.disc.load_state_dict(s["disc"])
-        self.policy_opt.load_state_dict(s["policy_opt"])
-        self.value_opt.load_state_dict(s["value_opt"])
-        self.disc_opt.load_state_dict(s["disc_opt"])
+        a = self.agent
+        a.load_policy_state(s)
+        a.load_disc_state(s)
         self.replay.load_state_dict(s["replay"])
         self.rng.bit_generator.state = s["rng"]
         self.gen.set_state(s["torch_rng"])
-        self.ppo_gen.set_state(s["torch_ppo_rng"])
+        a.ppo_gen.set_state(s["torch_ppo_rng"])
         torch.set_rng_state(s["torch_global_rng"])
         self.env.load_state_dict(to_numpy_tree(s["env"]))
         self.obs = s["obs"].numpy().copy()
         c = s["counters"]
-        self.iteration, self.samples, self.updates = int(c["iteration"]), int(c["samples"]), int(c["updates"])
+        self.iteration, self.samples, a.updates = int(c["iteration"]), int(c["samples"]), int(c["updates"])
+        a.rounds = self.iteration if self.cfg.amp.updates_per_iteration > 0 else 0
         self.incarnation = int(c["incarnation"]) + 1
-        self.monitor.streak = int(c["monitor_streak"])
-        restore_config_settings(self.cfg, self.policy, self.policy_opt, self.value_opt, self.disc_opt)
+        a.monitor.streak = int(c["monitor_streak"])
+        a.restore_config_settings()
 
     def save(self) -> Path:
         return save_checkpoint(self.state_dict(), self.run_dir / CHECKPOINT)

@@ -63,8 +63,8 @@ MUTANTS = [
       [("over_budget = self.used > self.max_lag or", "over_budget = self.used > self.max_lag + 1 or")], LAG),
     m("L3", "a 'starving' rollout while the learner updates", "amprl/algo/lag.py",
       [("starving = (not busy and (head is None", "starving = ((head is None")], LAG),
-    m("S1", "learner scores a batch with the newest D (one that may have trained on it)", "learner/service.py",
-      [('target = min(head["updates"], self.iteration)', 'target = head["updates"]')], SCORING),
+    m("S1", "learner scores a batch with the newest D (one that may have trained on it)", "amprl/algo/agent.py",
+      [("return min(newest_round, iteration)", "return newest_round")], SCORING),
     # ------------------------------------------------------------------ discriminator
     m("D1", "gradient penalty without create_graph (never reaches D's weights)", "amprl/algo/amp.py",
       [("create_graph=True", "create_graph=False")], DISC),

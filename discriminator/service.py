@@ -19,11 +19,10 @@ import time
 from pathlib import Path
 
 import grpc
-import numpy as np
 import torch
 
-from amprl.algo.amp import discriminator_round, sample_reference
-from amprl.builder import build_disc_optimizer, build_models, build_motion_library, model_dims, set_learning_rates
+from amprl.algo.agent import AMPAgent
+from amprl.builder import build_motion_library, model_dims
 from amprl.checkpoint import load_checkpoint, save_checkpoint
 from amprl.config import Config
 from amprl.errors import AmprlError
@@ -40,43 +39,39 @@ log = logging.getLogger("amprl")
 
 
 class DiscriminatorLearner:
+    """Drives :class:`amprl.algo.agent.AMPAgent`'s D side on policy features from the replay."""
+
     def __init__(self, cfg: Config, device: str = "cpu"):
         self.cfg = cfg
         self.device = torch.device(device)
         torch.set_num_threads(cfg.cluster.discriminator_threads)
-        torch.manual_seed(cfg.train.seed)
         self.lib = build_motion_library(cfg)
         self.dims = model_dims(cfg, self.lib.character)
-        _, _, disc = build_models(cfg, self.dims, self.lib)  # same init as the embedded trainer's D
-        self.disc = disc.to(self.device)
-        self.opt = build_disc_optimizer(cfg, self.disc)
-        self.rng = np.random.default_rng(cfg.train.seed + 1)
-        self.rounds = 0
+        self.agent = AMPAgent(cfg, self.dims, self.lib, self.device, train_policy=False)  # the embedded D's init
+        self.disc = self.agent.disc
         self.incarnation = 0
-        self.dt = 1.0 / cfg.env.control_hz
+
+    @property
+    def rounds(self) -> int:
+        return self.agent.rounds
 
     @property
     def version(self) -> tuple[int, int]:
         return (self.incarnation, self.rounds)
 
     def round(self, pol: torch.Tensor) -> dict:
-        a = self.cfg.amp
-        ref = sample_reference(self.lib, len(pol), self.cfg.env.num_amp_obs_steps, self.dt, self.rng).to(self.device)
-        m = discriminator_round(self.disc, self.opt, ref, pol.to(self.device), a)
-        self.rounds += 1
-        return m
+        return self.agent.disc_step(pol)
 
     def state_dict(self) -> dict:
-        return {"disc": self.disc.state_dict(), "disc_opt": self.opt.state_dict(), "rng": self.rng.bit_generator.state,
+        return {**self.agent.disc_state(), "rng": self.agent.rng.bit_generator.state,
                 "counters": {"rounds": self.rounds, "incarnation": self.incarnation}}
 
     def load_state_dict(self, s: dict) -> None:
-        self.disc.load_state_dict(s["disc"])
-        self.opt.load_state_dict(s["disc_opt"])
-        self.rng.bit_generator.state = s["rng"]
-        self.rounds = int(s["counters"]["rounds"])
+        self.agent.load_disc_state(s)
+        self.agent.rng.bit_generator.state = s["rng"]
+        self.agent.rounds = int(s["counters"]["rounds"])
         self.incarnation = int(s["counters"]["incarnation"]) + 1
-        set_learning_rates(self.cfg, disc_opt=self.opt)
+        self.agent.restore_config_settings()
 
 
 def serve(store: Store, replay_address: str, device: str = "cpu", port: int | None = None,

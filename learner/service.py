@@ -25,12 +25,9 @@ import grpc
 import numpy as np
 import torch
 
-from amprl.algo.amp import OverpowerMonitor, score_transitions
-from amprl.algo.ppo import add_proximal_log_probs, policy_round
-from amprl.algo.ppo import ppo_batch as make_ppo_batch
+from amprl.algo.agent import AMPAgent
 from amprl.algo.rollout import rollout_metrics
-from amprl.builder import (build_models, build_motion_library, build_policy_optimizers, model_dims,
-                           restore_config_settings, task_reward_weight)
+from amprl.builder import build_motion_library, model_dims
 from amprl.checkpoint import load_checkpoint, save_checkpoint
 from amprl.config import Config, resume_changes
 from amprl.errors import AmprlError
@@ -49,19 +46,17 @@ DRIVER = "cluster"
 
 
 class Learner:
+    """Drives :class:`amprl.algo.agent.AMPAgent`'s policy side on batches from the replay."""
+
     def __init__(self, cfg: Config, run_dir: Path, store: Store, device: str = "cpu"):
         self.cfg, self.run_dir, self.store = cfg, Path(run_dir), store
         self.device = torch.device(device)
         torch.set_num_threads(cfg.cluster.learner_threads)
-        torch.manual_seed(cfg.train.seed)
         self.lib = build_motion_library(cfg)
         self.dims = model_dims(cfg, self.lib.character)
-        self.policy, self.value, self.disc = (m.to(self.device) for m in build_models(cfg, self.dims, self.lib))
-        self.policy_opt, self.value_opt = build_policy_optimizers(cfg, self.policy, self.value)
-        self.gen = torch.Generator().manual_seed(cfg.train.seed + 3)  # minibatch order: the embedded trainer's ppo_gen
-        self.task_weight = task_reward_weight(cfg)
-        self.monitor = OverpowerMonitor(cfg.amp.overpower_accuracy, optimizer=cfg.amp.optimizer)
-        self.iteration = self.samples = self.updates = self.incarnation = 0
+        self.agent = AMPAgent(cfg, self.dims, self.lib, self.device, train_disc=False)
+        self.policy, self.disc = self.agent.policy, self.agent.disc
+        self.iteration = self.samples = self.incarnation = 0
         self.disc_version: tuple[int, int] | None = None
         self.disc_meta: dict = {}
         self.stale_dropped = 0
@@ -69,32 +64,34 @@ class Learner:
         self.started = time.time()
 
     @property
+    def updates(self) -> int:
+        return self.agent.updates
+
+    @property
     def version(self) -> tuple[int, int]:
         return (self.incarnation, self.updates)
 
     # ------------------------------------------------------------------------------ state
     def state_dict(self) -> dict:
-        return {"driver": DRIVER, "config": self.cfg.model_dump(mode="json"), "policy": self.policy.state_dict(),
-                "value": self.value.state_dict(), "disc": self.disc.state_dict(), "policy_opt": self.policy_opt.state_dict(),
-                "value_opt": self.value_opt.state_dict(), "torch_rng": self.gen.get_state(),
-                "counters": {"iteration": self.iteration, "samples": self.samples, "updates": self.updates,
-                             "incarnation": self.incarnation, "monitor_streak": self.monitor.streak}}
+        a = self.agent
+        return {"driver": DRIVER, "config": self.cfg.model_dump(mode="json"), **a.policy_state(),
+                "disc": self.disc.state_dict(), "torch_rng": a.ppo_gen.get_state(),
+                "counters": {"iteration": self.iteration, "samples": self.samples, "updates": a.updates,
+                             "incarnation": self.incarnation, "monitor_streak": a.monitor.streak}}
 
     def load_state_dict(self, s: dict) -> None:
         if s.get("driver") != DRIVER:
             raise AmprlError(f"{self.run_dir / CHECKPOINT}: written by the embedded trainer; continue it with "
                              f"amprl train --resume {self.run_dir}")
-        self.policy.load_state_dict(s["policy"])
-        self.value.load_state_dict(s["value"])
+        a = self.agent
+        a.load_policy_state(s)
         self.disc.load_state_dict(s["disc"])
-        self.policy_opt.load_state_dict(s["policy_opt"])
-        self.value_opt.load_state_dict(s["value_opt"])
-        self.gen.set_state(s["torch_rng"])
+        a.ppo_gen.set_state(s["torch_rng"])
         c = s["counters"]
-        self.iteration, self.samples, self.updates = int(c["iteration"]), int(c["samples"]), int(c["updates"])
+        self.iteration, self.samples, a.updates = int(c["iteration"]), int(c["samples"]), int(c["updates"])
         self.incarnation = int(c["incarnation"]) + 1
-        self.monitor.streak = int(c["monitor_streak"])
-        restore_config_settings(self.cfg, self.policy, self.policy_opt, self.value_opt)
+        a.monitor.streak = int(c["monitor_streak"])
+        a.restore_config_settings()
 
     def save(self) -> None:
         save_checkpoint(self.state_dict(), self.run_dir / CHECKPOINT)
@@ -114,7 +111,7 @@ class Learner:
         if head is None:
             return
         self.disc_meta = head.get("meta", {})  # D health as of its newest round (the metrics row reports it)
-        target = min(head["updates"], self.iteration)
+        target = AMPAgent.scoring_disc_round(self.iteration, head["updates"])
         v = (head["incarnation"], target)
         if v == self.disc_version:
             return
@@ -136,14 +133,13 @@ class Learner:
         t0 = time.perf_counter()
         segs = [segment_from_proto(s, self.dims, self.cfg.train.steps_per_iteration, copy=False) for s in segments]
         rollout = segments_to_rollout(segs).to(self.device)
-        lags = [self.updates - s.policy_version[1] for s in segs]
+        lags = [self.agent.lag(s.policy_version, self.version) for s in segs]
+        if None in lags:  # the replay drops these (lost policies): one here is a bug, not data to train on
+            raise RuntimeError(f"the replay handed out a segment of a policy this learner never had: {segs[lags.index(None)].policy_version}")
         self.refresh_disc()
-        r_style, rewards, unseen_acc = score_transitions(self.disc, rollout.amp_obs, rollout.task_rewards, self.task_weight, self.cfg.amp)
-        batch, values = make_ppo_batch(self.value, rollout, rewards, self.cfg.ppo)
-        T = rollout.task_rewards.shape[0]  # batch is flat [T·N], env (segment) index fastest
-        batch = add_proximal_log_probs(self.policy, batch, torch.tensor(lags, device=self.device).repeat(T))
-        m = policy_round(self.policy, self.value, self.policy_opt, self.value_opt, batch, self.cfg.ppo, self.gen)
-        self.updates += 1
+        r_style, rewards, unseen_acc = self.agent.score(rollout.amp_obs, rollout.task_rewards)
+        T = rollout.task_rewards.shape[0]  # the batch is flat [T·N], env (segment) index fastest
+        m = self.agent.policy_step(rollout, rewards, torch.tensor(lags).repeat(T))
         self.publish()
         t1 = time.perf_counter()
         self.iteration += 1
@@ -151,11 +147,11 @@ class Learner:
         self.stale_dropped += stale_dropped
         d = {k: v for k, v in self.disc_meta.items() if k.startswith("disc_")}
         if d:
-            d["disc_overpowering"] = float(self.monitor.update(d["disc_ref_accuracy"], d["disc_policy_accuracy"]))
+            d.update(self.agent.disc_health(d))
         m.update(d)
         m.update({"iteration": self.iteration, "samples": self.samples, **rollout_metrics(rollout, r_style, rewards),
                   "unseen_policy_accuracy": unseen_acc,
-                  "value_mean": values.mean().item(), "collect_seconds": t_wait, "update_seconds": t1 - t0,
+                  "collect_seconds": t_wait, "update_seconds": t1 - t0,
                   "samples_per_second": rollout.num_samples / max(t1 - t0 + t_wait, 1e-9),
                   "policy_lag_mean": float(np.mean(lags)), "policy_lag_max": int(max(lags)),
                   "policy_lag_counts": np.bincount(lags).tolist(), "wall_time": time.time(),

@@ -131,12 +131,12 @@ def test_current_batch_fraction_one_trains_d_on_this_iterations_rollout_only(tmp
     """With amp.current_batch_fraction=1 every policy sample of a D round is a transition of the rollout
     just collected (the buffer holds older ones too from the second iteration on); the row reports the
     scoring D's accuracy on that rollout."""
-    import amprl.train as train
+    import amprl.algo.agent as agent
 
     tr = tiny_trainer(tmp_path, "amp.current_batch_fraction=1.0")
     seen = []
-    real = train.discriminator_round
-    monkeypatch.setattr(train, "discriminator_round", lambda d, o, ref, pol, a: seen.append(pol.clone()) or real(d, o, ref, pol, a))
+    real = agent.discriminator_round
+    monkeypatch.setattr(agent, "discriminator_round", lambda d, o, ref, pol, a: seen.append(pol.clone()) or real(d, o, ref, pol, a))
     rollouts = []
     real_collect = tr.collect
     monkeypatch.setattr(tr, "collect", lambda: rollouts.append(real_collect()) or rollouts[-1])

@@ -1,0 +1,130 @@
+"""The AMP algorithm as one object over PPO: what every driver calls (MimicKit's ``AMPAgent``, rsl_rl's
+``AMPPPO`` are the pattern).
+
+:class:`AMPAgent` owns the networks, their optimisers and the random streams of the learning step, and
+every decision that is the algorithm:
+
+* **scoring order** — a batch is scored by a D that has not trained on it: :meth:`scoring_disc_round`
+  says which D round that is (the embedded trainer's D has done one round per earlier batch);
+* **the reward mix** and the policy step — :meth:`score` (style reward, ``r = w_G·r_G + w_S·r_S``,
+  D's accuracy on the unseen batch), then :meth:`policy_step` (GAE → PPO, the decoupled objective for
+  lagged samples, the observation normaliser after the update);
+* **the D step** — :meth:`disc_step` (reference samples drawn here, vs the policy samples it is given:
+  what D sees is the driver's replay of policy features, :class:`amprl.algo.amp.PolicyFeatureReplay`);
+* **lag** — :func:`amprl.algo.lag.policy_lag`, the one definition;
+* **state** — the pieces of a checkpoint (:meth:`policy_state`, :meth:`disc_state` and their loaders).
+
+The embedded trainer calls score → disc_step → policy_step on each rollout; the learner service calls
+score → policy_step on batches from the replay, the discriminator service disc_step on its samples.
+Each service builds only the side it trains (``train_policy`` / ``train_disc``).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+from amprl.algo.amp import OverpowerMonitor, discriminator_round, sample_reference, score_transitions
+from amprl.algo.lag import Version, policy_lag
+from amprl.algo.ppo import add_proximal_log_probs, policy_round, ppo_batch
+from amprl.builder import (build_disc_optimizer, build_models, build_policy_optimizers, restore_config_settings,
+                           set_learning_rates, task_reward_weight)
+from amprl.config import Config
+
+# The agent's random streams, offsets from train.seed (the same in every driver, so that one actor at
+# lag 0 reproduces the embedded trainer): D's reference sampling (and the embedded replay), the PPO
+# minibatch order. The actors' action noise is seed + 2.
+DISC_RNG_OFFSET, PPO_GEN_OFFSET = 1, 3
+
+
+class AMPAgent:
+    def __init__(self, cfg: Config, dims, lib, device: str | torch.device = "cpu", train_policy: bool = True,
+                 train_disc: bool = True):
+        self.cfg, self.dims, self.lib = cfg, dims, lib
+        self.device = torch.device(device)
+        torch.manual_seed(cfg.train.seed)  # the same initial networks in every driver
+        self.policy, self.value, self.disc = (m.to(self.device) for m in build_models(cfg, dims, lib))
+        self.policy_opt = self.value_opt = self.disc_opt = None
+        if train_policy:
+            self.policy_opt, self.value_opt = build_policy_optimizers(cfg, self.policy, self.value)
+        if train_disc:
+            self.disc_opt = build_disc_optimizer(cfg, self.disc)
+        self.rng = np.random.default_rng(cfg.train.seed + DISC_RNG_OFFSET)
+        self.ppo_gen = torch.Generator().manual_seed(cfg.train.seed + PPO_GEN_OFFSET)
+        self.task_weight = task_reward_weight(cfg)
+        self.monitor = OverpowerMonitor(cfg.amp.overpower_accuracy, optimizer=cfg.amp.optimizer)
+        self.updates = 0  # policy updates (the policy version's second part)
+        self.rounds = 0  # D rounds
+
+    # ------------------------------------------------------------------------------ the algorithm
+    @staticmethod
+    def scoring_disc_round(iteration: int, newest_round: int) -> int:
+        """The D round that scores batch ``iteration`` (0-based): the newest one that has not trained on it.
+        The embedded D has done exactly one round per earlier batch; a D that is behind is used as it is."""
+        return min(newest_round, iteration)
+
+    @staticmethod
+    def lag(behaviour: Version, learner: Version) -> int | None:
+        return policy_lag(behaviour, learner)
+
+    def score(self, amp_obs: torch.Tensor, task_rewards: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, float]:
+        """(style reward, the reward PPO sees) shaped like ``task_rewards``, and the scoring D's accuracy on
+        these policy transitions (unseen by it)."""
+        return score_transitions(self.disc, amp_obs, task_rewards, self.task_weight, self.cfg.amp)
+
+    def policy_step(self, rollout, rewards: torch.Tensor, lags: torch.Tensor | None = None) -> dict:
+        """GAE → PPO on one ``[T, N]`` rollout with its mixed rewards. ``lags`` ``[T·N]``: policy updates
+        between each sample's behaviour policy and this one (lagged samples train with the decoupled
+        objective; None or all 0: the standard one)."""
+        batch, values = ppo_batch(self.value, rollout, rewards, self.cfg.ppo)
+        if lags is not None:
+            batch = add_proximal_log_probs(self.policy, batch, lags.to(self.device))
+        m = policy_round(self.policy, self.value, self.policy_opt, self.value_opt, batch, self.cfg.ppo, self.ppo_gen)
+        self.updates += 1
+        m["value_mean"] = values.mean().item()
+        return m
+
+    def reference(self, n: int) -> torch.Tensor:
+        """``[n, amp_obs_dim]`` reference transitions of the clips, drawn from the agent's D stream."""
+        return sample_reference(self.lib, n, self.cfg.env.num_amp_obs_steps, 1.0 / self.cfg.env.control_hz, self.rng)
+
+    def disc_step(self, pol: torch.Tensor, ref: torch.Tensor | None = None) -> dict:
+        """One D round: ``pol`` ``[n, amp_obs_dim]`` policy features against n reference transitions
+        (``ref``, drawn by the caller when its own draws share the stream, else drawn here)."""
+        ref = self.reference(len(pol)) if ref is None else ref
+        m = discriminator_round(self.disc, self.disc_opt, ref.to(self.device), pol.to(self.device), self.cfg.amp)
+        self.rounds += 1
+        return m
+
+    def disc_health(self, m: dict) -> dict:
+        """The overpowering flag of a D round's metrics (warns once per streak; see OverpowerMonitor)."""
+        return {"disc_overpowering": float(self.monitor.update(m["disc_ref_accuracy"], m["disc_policy_accuracy"]))}
+
+    @property
+    def disc_samples_per_round(self) -> int:
+        return self.cfg.amp.updates_per_iteration * self.cfg.amp.batch_size
+
+    # ------------------------------------------------------------------------------ state
+    def policy_state(self) -> dict:
+        return {"policy": self.policy.state_dict(), "value": self.value.state_dict(),
+                "policy_opt": self.policy_opt.state_dict(), "value_opt": self.value_opt.state_dict()}
+
+    def load_policy_state(self, s: dict) -> None:
+        self.policy.load_state_dict(s["policy"])
+        self.value.load_state_dict(s["value"])
+        self.policy_opt.load_state_dict(s["policy_opt"])
+        self.value_opt.load_state_dict(s["value_opt"])
+
+    def disc_state(self) -> dict:
+        return {"disc": self.disc.state_dict(), "disc_opt": self.disc_opt.state_dict()}
+
+    def load_disc_state(self, s: dict) -> None:
+        self.disc.load_state_dict(s["disc"])
+        self.disc_opt.load_state_dict(s["disc_opt"])
+
+    def restore_config_settings(self) -> None:
+        """After a restore the config wins: learning rates, the fixed action log-std."""
+        if self.policy_opt is not None:
+            restore_config_settings(self.cfg, self.policy, self.policy_opt, self.value_opt, self.disc_opt)
+        else:
+            set_learning_rates(self.cfg, disc_opt=self.disc_opt)
