@@ -263,6 +263,8 @@ def _serve(store, replay_address, num_envs, seed, max_rollouts, cfg, telemetry, 
     policy, _, _ = build_models(cfg, model_dims(cfg, env.character), env.motion_lib)
     gen = torch.Generator().manual_seed(seed + 2)
     stop = stops.event
+    # compact segments send each state once (cluster/wire.py); the frame is one Φ of the AMP window
+    frame_dim = model_dims(cfg, env.character).amp_obs_dim // cfg.env.num_amp_obs_steps if c.wire_format == "compact" else None
     sub = store.subscribe("policy")
     version = None  # the policy version of the last rollout (the heartbeat reports it)
     started = time.time()
@@ -341,7 +343,7 @@ def _serve(store, replay_address, num_envs, seed, max_rollouts, cfg, telemetry, 
                 rollouts += 1
                 steps += rollout.num_samples
                 tm.inc("amprl_env_steps_total", rollout.num_samples)
-                segs = [segment_to_proto(s) for s in rollout_segments(rollout, actor_id)]
+                segs = [segment_to_proto(s, frame_dim) for s in rollout_segments(rollout, actor_id)]
                 for msg in pack(segs, c.message_bytes):
                     seq = sender.send(msg, transitions=len(msg) * cfg.train.steps_per_iteration)
                 budget.on_collected(seq, time.monotonic(), time.monotonic() - t_rollout)

@@ -153,6 +153,11 @@ class ClusterConfig(_Strict):
     amp_rounds_behind: int = Field(4, ge=1, description="inserts block when the discriminator is this many D rounds "
                                    "behind the embedded sample-to-insert ratio (it can never run ahead of it)")
     insert_window: int = Field(4, ge=1, description="messages an actor may have in flight unacknowledged (credits)")
+    wire_format: Literal["compact", "full"] = Field("compact", description="how actors encode segments: compact "
+                                                    "sends each state once (obs[t] = next_obs[t-1], AMP rows = the "
+                                                    "previous row shifted by one frame, except after resets) "
+                                                    "[measured, BENCHMARKS.md: bytes per transition]; full sends every "
+                                                    "obs and AMP row (the replay takes both)")
     message_bytes: int = Field(2_000_000, ge=10_000, description="target size of one Insert message (segments are packed up to it)")
     max_message_bytes: int = Field(64 * 2**20, ge=2**20, description="gRPC max send/receive message size on every channel")
     sample_timeout_seconds: float = Field(60.0, gt=0, description="deadline of SamplePPO / SampleAMP calls")

@@ -4,9 +4,11 @@
         samples/s of `amprl train` vs `amprl cluster up` with 1, 2, 4 actors, same config, same box
         (steady state: from the 3rd metrics row to the last, by the rows' wall_time);
         per-role CPU seconds (from /proc) and the policy-lag histogram of each cluster run
-    python bench/cluster.py ingest [--seconds S] [--streams K]
-        replay ingest of synthetic segments over K Insert streams, drained by SamplePPO, vs one
-        actor's measured collection rate
+    python bench/cluster.py ingest [--seconds S] [--streams K] [--baseline COMMIT]
+        replay ingest of real segments over K Insert streams, drained by SamplePPO, vs one actor's
+        measured collection rate; side by side: the compact and the full wire format on this tree's
+        replay, and (--baseline) the full format on the replay of COMMIT (a git worktree of it, made
+        under --out): bytes per transition on the wire, replay CPU per transition, ingest ratio
     python bench/cluster.py latency [--n N]
         weight publish → applied latency (Redis SET + PUBLISH → subscriber GET + load_state_dict)
         for the default policy's state dict, p50 / p99
@@ -159,36 +161,68 @@ def _drain(address: str, cluster_cfg, batch: int, seconds: float) -> None:
 
 def ingest(a) -> dict:
     """The replay as its own process (`amprl replay`, as deployed), fed by ``--streams`` Insert streams
-    in other processes and drained by a SamplePPO process; rates from the replay's own counters (Info)."""
-    import multiprocessing
-
+    in other processes and drained by a SamplePPO process; rates from the replay's own counters (Info).
+    One row per variant, measured one after the other in this run."""
     import torch
 
+    from actor.service import pack
     from amprl.algo.rollout import collect_rollout
     from amprl.builder import build_env, build_models, model_dims
     from amprl.config import Config
-    from amprl.v1 import amprl_pb2 as pb
-    from amprl.v1 import amprl_pb2_grpc as pb_grpc
-    from cluster.rpc import channel
-    from cluster.store import Store
     from cluster.wire import rollout_segments, segment_to_proto
-    from actor.service import pack
 
-    cfg = Config.load(overrides=["amp.updates_per_iteration=0", "cluster.queue_capacity_batches=8"])
+    cfg = Config.load(overrides=["amp.updates_per_iteration=0", "cluster.queue_capacity_batches=8", *a.set])
     torch.set_num_threads(1)
     env = build_env(cfg, num_envs=cfg.env.num_envs)
-    policy, _, _ = build_models(cfg, model_dims(cfg, env.character), env.motion_lib)
+    dims = model_dims(cfg, env.character)
+    policy, _, _ = build_models(cfg, dims, env.motion_lib)
     obs, _ = env.reset(seed=0)
     collect_rollout(env, policy, obs, 8, torch.Generator().manual_seed(0), (0, 0))  # warm-up
     t0 = time.perf_counter()
     ro, _ = collect_rollout(env, policy, obs, cfg.train.steps_per_iteration, torch.Generator().manual_seed(0), (0, 0))
     actor_rate = ro.num_samples / (time.perf_counter() - t0)  # measured alone, before the replay starts
-    msgs = pack([segment_to_proto(s) for s in rollout_segments(ro, "bench")], cfg.cluster.message_bytes)
-    wire = [[m.SerializeToString() for m in msg] for msg in msgs]
+    segs = rollout_segments(ro, "bench")
+    frame = dims.amp_obs_dim // cfg.env.num_amp_obs_steps
+    encode = lambda fd: [[m.SerializeToString() for m in msg]  # noqa: E731
+                         for msg in pack([segment_to_proto(x, fd) for x in segs], cfg.cluster.message_bytes)]
+    variants = [("compact", None, encode(frame)), ("full", None, encode(None))]
+    if a.baseline:
+        variants.append((f"full @ {a.baseline}", baseline_tree(a.baseline, Path(a.out)), encode(None)))
+    rows = []
+    for name, tree, wire in variants:
+        row = _ingest_one(a, cfg, wire, tree, actor_rate)
+        row["transitions_per_message"] = sum(1 for _ in wire[0]) * cfg.train.steps_per_iteration
+        row["bytes_per_transition"] = round(row["message_bytes"] / row["transitions_per_message"])
+        rows.append({"variant": name, **row})
+        print(json.dumps(rows[-1]), file=sys.stderr)
+    return {"streams": a.streams, "one_actor_transitions_per_s": round(actor_rate), "variants": rows}
+
+
+def baseline_tree(commit: str, out: Path) -> Path:
+    """A git worktree of ``commit`` (reused when it is there): the replay of "today's code"."""
+    sha = subprocess.run(["git", "rev-parse", "--short", commit], cwd=REPO, capture_output=True, text=True,
+                         check=True).stdout.strip()
+    tree = out / f"baseline-{sha}"
+    if not tree.exists():
+        out.mkdir(parents=True, exist_ok=True)
+        subprocess.run(["git", "worktree", "add", "--detach", str(tree), sha], cwd=REPO, check=True,
+                       capture_output=True)
+    return tree
+
+
+def _ingest_one(a, cfg, wire: list[list[bytes]], tree: Path | None, actor_rate: float) -> dict:
+    import multiprocessing
+
+    from amprl.v1 import amprl_pb2 as pb
+    from amprl.v1 import amprl_pb2_grpc as pb_grpc
+    from cluster.rpc import channel
+    from cluster.store import Store
+
     store = Store(a.redis_url, f"bench-{uuid.uuid4().hex[:8]}")
     store.put_config(cfg, str(Path(a.out) / "ingest"))
+    env = {**os.environ, **({"PYTHONPATH": str(tree)} if tree else {})}
     replay = subprocess.Popen([*CLI, "replay", "--redis-url", a.redis_url, "--run-id", store.run_id, "--port", "0"],
-                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+                              stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tree or REPO, env=env)
     try:
         for _ in range(300):
             address = store.roles().get("replay", {}).get("address")
@@ -217,11 +251,11 @@ def ingest(a) -> dict:
     ins = (r1.inserted_transitions_total - r0.inserted_transitions_total) / dt
     con = (r1.consumed_transitions_total - r0.consumed_transitions_total) / dt
     msg_bytes = float(np.mean([sum(len(b) for b in m) for m in wire]))
-    return {"streams": a.streams, "message_bytes": round(msg_bytes), "segments_per_message": len(msgs[0]),
+    return {"message_bytes": round(msg_bytes), "segments_per_message": len(wire[0]),
             "inserted_transitions_per_s": round(ins), "consumed_transitions_per_s": round(con),
             "replay_cpu_seconds_per_second": round((cpu1 - cpu0) / dt, 2),
             "replay_cpu_us_per_transition": round(1e6 * (cpu1 - cpu0) / max(ins * dt, 1), 1),
-            "one_actor_transitions_per_s": round(actor_rate), "ingest_vs_one_actor": round(ins / actor_rate, 1)}
+            "ingest_vs_one_actor": round(ins / actor_rate, 1)}
 
 
 def latency(a) -> dict:
@@ -312,6 +346,7 @@ def main() -> int:
     ap.add_argument("--out", default="/tmp/amprl-bench-cluster", help="where the run folders go")
     ap.add_argument("--seconds", type=float, default=10.0, help="ingest: measuring time")
     ap.add_argument("--streams", type=int, default=4, help="ingest: concurrent Insert streams")
+    ap.add_argument("--baseline", help="ingest: also measure the replay of this commit (today's code), full format")
     ap.add_argument("--n", type=int, default=200, help="latency: publishes")
     ap.add_argument("--seeds", type=int, nargs="+", default=[1234], help="learning: one embedded + one cluster run per seed")
     ap.add_argument("--episodes", type=int, default=16, help="learning: amprl eval episodes per run")

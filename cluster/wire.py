@@ -31,9 +31,11 @@ def tensor_to_proto(a: np.ndarray) -> pb.Tensor:
     return pb.Tensor(dtype=name, shape=list(a.shape), data=np.ascontiguousarray(a).astype(a.dtype.newbyteorder("<")).tobytes())
 
 
-def tensor_view(t: pb.Tensor, field: str, dtype: str, shape: tuple) -> np.ndarray:
+def tensor_view(t: pb.Tensor, field: str, dtype: str, shape: tuple, check: bool = True) -> np.ndarray:
     """The validated contents of ``t`` as a read-only view of its bytes (no copy).
-    ``shape`` may hold ``None`` for a free dimension (it must still be >= 0 and bounded by the bytes)."""
+    ``shape`` may hold ``None`` for a free dimension (it must still be >= 0 and bounded by the bytes).
+    ``check=False`` skips the scans of the values (finite floats, 0/1 bools) for data a replay already
+    validated; dtype, shape and byte length are always checked (they make the view safe)."""
     if t.dtype != dtype:
         raise WireError(f"{field}: dtype '{t.dtype}', expected '{dtype}'")
     got = tuple(t.shape)
@@ -45,6 +47,8 @@ def tensor_view(t: pb.Tensor, field: str, dtype: str, shape: tuple) -> np.ndarra
     if len(data) != n * dt.itemsize:
         raise WireError(f"{field}: {len(data)} bytes for shape {list(got)} of {dtype} (needs {n * dt.itemsize})")
     a = np.frombuffer(data, dtype=dt).reshape(got)
+    if not check:
+        return a.view(np.bool_) if dtype == "bool" else a
     if dtype == "bool":
         if a.size and a.max() > 1:
             raise WireError(f"{field}: bool bytes must be 0 or 1")
@@ -54,9 +58,9 @@ def tensor_view(t: pb.Tensor, field: str, dtype: str, shape: tuple) -> np.ndarra
     return a
 
 
-def tensor_from_proto(t: pb.Tensor, field: str, dtype: str, shape: tuple) -> np.ndarray:
+def tensor_from_proto(t: pb.Tensor, field: str, dtype: str, shape: tuple, check: bool = True) -> np.ndarray:
     """Like :func:`tensor_view`, as a writable native-order copy."""
-    return tensor_view(t, field, dtype, shape).astype(DTYPES[dtype])
+    return tensor_view(t, field, dtype, shape, check).astype(DTYPES[dtype])
 
 
 def version_tuple(v: pb.PolicyVersion) -> tuple[int, int]:
@@ -111,33 +115,93 @@ def rollout_segments(rollout: Rollout, actor_id: str) -> list[SegmentData]:
 _EP_DTYPES = {"length": "int64", "task_return": "float32", "normalized_task_return": "float32", "terminated": "bool"}
 
 
-def segment_to_proto(s: SegmentData) -> pb.Segment:
+WIRE_FORMATS = ("compact", "full")
+
+
+def segment_to_proto(s: SegmentData, frame_dim: int | None = None) -> pb.Segment:
+    """The wire message of a segment. ``frame_dim`` (the size of one Φ frame, amp_obs_dim / K): the
+    compact encoding (each state once, see the .proto); None: the full one."""
     f32 = lambda a: tensor_to_proto(np.asarray(a, dtype=np.float32))  # noqa: E731
     eps = pb.EpisodeStats(**{k: tensor_to_proto(np.asarray(s.episodes[k]).astype(_EP_DTYPES[k])) for k in EPISODE_KEYS})
-    return pb.Segment(obs=f32(s.obs), next_obs=f32(s.next_obs), actions=f32(s.actions), log_probs=f32(s.log_probs),
-                      task_rewards=f32(s.task_rewards), amp_obs=f32(s.amp_obs),
-                      terminated=tensor_to_proto(np.asarray(s.terminated, dtype=bool)),
-                      truncated=tensor_to_proto(np.asarray(s.truncated, dtype=bool)),
-                      policy_version=version_proto(s.policy_version), actor_id=s.actor_id, env_index=s.env_index,
-                      episodes=eps)
+    m = pb.Segment(next_obs=f32(s.next_obs), actions=f32(s.actions), log_probs=f32(s.log_probs),
+                   task_rewards=f32(s.task_rewards), terminated=tensor_to_proto(np.asarray(s.terminated, dtype=bool)),
+                   truncated=tensor_to_proto(np.asarray(s.truncated, dtype=bool)),
+                   policy_version=version_proto(s.policy_version), actor_id=s.actor_id, env_index=s.env_index,
+                   episodes=eps)
+    if frame_dim is None:
+        m.obs.CopyFrom(f32(s.obs))
+        m.amp_obs.CopyFrom(f32(s.amp_obs))
+        return m
+    obs, nxt, amp = np.asarray(s.obs), np.asarray(s.next_obs), np.asarray(s.amp_obs)
+    D = frame_dim
+    restart = np.ones(len(obs), dtype=bool)
+    restart[1:] = np.any(obs[1:] != nxt[:-1], axis=1)
+    steps = np.flatnonzero(restart).astype(np.int32)
+    m.obs_restart.CopyFrom(f32(obs[steps]))
+    m.obs_restart_steps.CopyFrom(tensor_to_proto(steps))
+    amp_restart = np.ones(len(amp), dtype=bool)
+    amp_restart[1:] = np.any(amp[1:, :-D] != amp[:-1, D:], axis=1)
+    steps = np.flatnonzero(amp_restart).astype(np.int32)
+    m.amp_frames.CopyFrom(f32(amp[:, -D:]))
+    m.amp_restart.CopyFrom(f32(amp[steps]))
+    m.amp_restart_steps.CopyFrom(tensor_to_proto(steps))
+    return m
+
+
+def _restart_steps(t: pb.Tensor, field: str, T: int, get) -> np.ndarray:
+    steps = get(t, field, "int32", (None,))
+    if len(steps) == 0 or steps[0] != 0 or np.any(np.diff(steps) <= 0) or steps[-1] >= T:
+        raise WireError(f"{field}: must start at 0, increase, and stay below {T}")
+    return steps
+
+
+def _compact_states(m: pb.Segment, dims: ModelDims, T: int, next_obs: np.ndarray, get) -> tuple[np.ndarray, np.ndarray]:
+    """obs ``[T, obs_dim]`` and amp_obs ``[T, amp_obs_dim]`` of a compact segment, rebuilt (new arrays)."""
+    steps = _restart_steps(m.obs_restart_steps, "obs_restart_steps", T, get)
+    restart = get(m.obs_restart, "obs_restart", "float32", (len(steps), dims.obs_dim))
+    obs = np.empty((T, dims.obs_dim), dtype=np.float32)
+    obs[1:] = next_obs[:-1]
+    obs[steps] = restart
+    frames = get(m.amp_frames, "amp_frames", "float32", (T, None))
+    D = frames.shape[1]
+    if D == 0 or dims.amp_obs_dim % D:
+        raise WireError(f"amp_frames: frame size {D} does not divide amp_obs_dim {dims.amp_obs_dim}")
+    K = dims.amp_obs_dim // D
+    steps = _restart_steps(m.amp_restart_steps, "amp_restart_steps", T, get)
+    rows = get(m.amp_restart, "amp_restart", "float32", (len(steps), dims.amp_obs_dim))
+    if not np.array_equal(rows[:, -D:], frames[steps]):
+        raise WireError("amp_restart: a row's newest frame differs from amp_frames at its step")
+    amp = np.empty((T, K, D), dtype=np.float32)
+    for j, start in enumerate(steps):
+        end = int(steps[j + 1]) if j + 1 < len(steps) else T
+        stream = np.concatenate([rows[j].reshape(K, D), frames[start + 1:end]])
+        amp[start:end] = np.lib.stride_tricks.sliding_window_view(stream, K, axis=0).transpose(0, 2, 1)
+    return obs, amp.reshape(T, K * D)
 
 
 def segment_from_proto(m: pb.Segment, dims: ModelDims, steps: int, max_env_index: int = 1 << 20,
-                       copy: bool = True) -> SegmentData:
-    """Validate a received segment against the run's dimensions and segment length ``steps``.
-    With ``copy=False`` the arrays are read-only views of the message's bytes (nothing is copied)."""
+                       copy: bool = True, check: bool = True) -> SegmentData:
+    """Validate a received segment (either encoding) against the run's dimensions and segment length
+    ``steps``. With ``copy=False`` the arrays are read-only views of the message's bytes where the
+    encoding allows (a compact segment's obs and amp_obs are rebuilt). ``check=False``: for a segment
+    the replay already validated (shapes and lengths are still checked, the values are not scanned)."""
     T = steps
-    get = tensor_from_proto if copy else tensor_view
+    get = (lambda *a: tensor_from_proto(*a, check=check)) if copy else (lambda *a: tensor_view(*a, check=check))
     arrays = {
-        "obs": get(m.obs, "obs", "float32", (T, dims.obs_dim)),
         "next_obs": get(m.next_obs, "next_obs", "float32", (T, dims.obs_dim)),
         "actions": get(m.actions, "actions", "float32", (T, dims.action_dim)),
         "log_probs": get(m.log_probs, "log_probs", "float32", (T,)),
         "task_rewards": get(m.task_rewards, "task_rewards", "float32", (T,)),
-        "amp_obs": get(m.amp_obs, "amp_obs", "float32", (T, dims.amp_obs_dim)),
         "terminated": get(m.terminated, "terminated", "bool", (T,)),
         "truncated": get(m.truncated, "truncated", "bool", (T,)),
     }
+    if m.HasField("obs_restart"):
+        if m.HasField("obs") or m.HasField("amp_obs"):
+            raise WireError("a segment is either compact (obs_restart, amp_frames) or full (obs, amp_obs), not both")
+        arrays["obs"], arrays["amp_obs"] = _compact_states(m, dims, T, arrays["next_obs"], get)
+    else:
+        arrays["obs"] = get(m.obs, "obs", "float32", (T, dims.obs_dim))
+        arrays["amp_obs"] = get(m.amp_obs, "amp_obs", "float32", (T, dims.amp_obs_dim))
     if np.any(arrays["terminated"] & arrays["truncated"]):
         raise WireError("a step is both terminated and truncated")
     n_ended = int(np.sum(arrays["terminated"] | arrays["truncated"]))
@@ -161,6 +225,54 @@ def _varint(n: int) -> bytes:
         out.append(b | (0x80 if n else 0))
         if not n:
             return bytes(out)
+
+
+def _read_varint(b: memoryview, i: int) -> tuple[int, int]:
+    n = shift = 0
+    while True:
+        if i >= len(b) or shift > 63:
+            raise WireError("a truncated or overlong varint")
+        byte = b[i]
+        i += 1
+        n |= (byte & 0x7F) << shift
+        if not byte & 0x80:
+            return n, i
+        shift += 7
+
+
+INSERT_SEGMENTS_FIELD = 3  # InsertRequest.segments (a test checks it against the descriptor)
+
+
+def split_insert(raw: bytes) -> tuple[pb.InsertRequest, list[bytes]]:
+    """An encoded InsertRequest as (its other fields, the bytes of each segment as received): the replay
+    keeps and hands out those bytes, so a segment is decoded once (to validate it) and never re-encoded."""
+    b = memoryview(raw)
+    header = bytearray()
+    segments = []
+    i = 0
+    while i < len(b):
+        start = i
+        tag, i = _read_varint(b, i)
+        field, wire_type = tag >> 3, tag & 7
+        if wire_type == 0:
+            _, i = _read_varint(b, i)
+        elif wire_type == 2:
+            n, i = _read_varint(b, i)
+            if i + n > len(b):
+                raise WireError("a length-delimited field runs past the end of the message")
+            if field == INSERT_SEGMENTS_FIELD:
+                segments.append(bytes(b[i:i + n]))
+                i += n
+                continue
+            i += n
+        elif wire_type in (1, 5):
+            i += 8 if wire_type == 1 else 4
+        else:
+            raise WireError(f"wire type {wire_type} is not used by InsertRequest")
+        header += b[start:i]
+    if i != len(b):
+        raise WireError("a field runs past the end of the message")
+    return pb.InsertRequest.FromString(bytes(header)), segments
 
 
 def sample_ppo_response_bytes(segments: list[bytes], stale_dropped: int) -> bytes:

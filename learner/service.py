@@ -131,7 +131,9 @@ class Learner:
 
     def iteration_from(self, segments: list[pb.Segment], stale_dropped: int, t_wait: float) -> dict:
         t0 = time.perf_counter()
-        segs = [segment_from_proto(s, self.dims, self.cfg.train.steps_per_iteration, copy=False) for s in segments]
+        # validated once, by the replay: here only shapes and lengths are checked (the views need them)
+        segs = [segment_from_proto(s, self.dims, self.cfg.train.steps_per_iteration, copy=False, check=False)
+                for s in segments]
         rollout = segments_to_rollout(segs).to(self.device)
         lags = [self.agent.lag(s.policy_version, self.version) for s in segs]
         if None in lags:  # the replay drops these (lost policies): one here is a bug, not data to train on

@@ -19,6 +19,7 @@ import threading
 import grpc
 import numpy as np
 import redis
+from google.protobuf.message import DecodeError
 
 from amprl.builder import model_dims
 from amprl.character import load_character
@@ -29,8 +30,8 @@ from amprl.v1 import amprl_pb2_grpc as pb_grpc
 from cluster.rpc import Server
 from cluster.store import Store
 from cluster.waiting import REJECTED_SEQ_KEY, WaitLog
-from cluster.wire import (WireError, sample_ppo_response_bytes, segment_from_proto, tensor_to_proto, version_proto,
-                          version_tuple)
+from cluster.wire import (WireError, sample_ppo_response_bytes, segment_from_proto, split_insert, tensor_to_proto,
+                          version_proto, version_tuple)
 from replay.tables import QueuedSegment, ReplayTables
 
 log = logging.getLogger("amprl")
@@ -124,7 +125,7 @@ class ReplayService(pb_grpc.ReplayServicer):
         pending = 0
         actor = None
         try:
-            for req in request_iterator:
+            for req, raw_segments in request_iterator:  # (split_insert: the segments' bytes as received)
                 actor = req.actor_id
                 if not actor or len(actor) > 200:
                     self._invalid(context, req.seq_no, "actor_id must be 1–200 characters")
@@ -135,16 +136,19 @@ class ReplayService(pb_grpc.ReplayServicer):
                     self.tables.count("duplicate_messages_total")
                     self._persist(duplicate_messages_total=1)
                 else:
-                    try:  # validated in place (views of the message's bytes); kept as received
-                        views = [segment_from_proto(s, self.dims, self.steps, copy=False) for s in req.segments]
+                    try:  # validated here, once (the learner only checks shapes); kept as received
+                        views = [segment_from_proto(pb.Segment.FromString(b), self.dims, self.steps, copy=False)
+                                 for b in raw_segments]
                     except WireError as e:
                         self._invalid(context, req.seq_no, str(e))
+                    except DecodeError as e:
+                        self._invalid(context, req.seq_no, f"a segment is not a valid Segment message ({e})")
                     if not views:
                         self._invalid(context, req.seq_no, "a message needs at least one segment")
                     if any(v.actor_id != actor for v in views):
                         self._invalid(context, req.seq_no, "segment actor_id differs from the message's")
-                    segs = [QueuedSegment(m.SerializeToString(), v.steps, v.policy_version, v.actor_id, v.env_index)
-                            for m, v in zip(req.segments, views)]
+                    segs = [QueuedSegment(b, v.steps, v.policy_version, v.actor_id, v.env_index)
+                            for b, v in zip(raw_segments, views)]
                     amp_obs = np.concatenate([v.amp_obs for v in views])
                     del views
                     if not self.tables.insert(segs, amp_obs, req.seq_no):
@@ -218,7 +222,7 @@ def add_to_server(service: ReplayService, server: grpc.Server) -> None:
     SamplePPO returns its response already encoded (the segments' bytes as they were received,
     :func:`cluster.wire.sample_ppo_response_bytes`), so its serializer passes bytes through."""
     handlers = {
-        "Insert": grpc.stream_stream_rpc_method_handler(service.Insert, request_deserializer=pb.InsertRequest.FromString,
+        "Insert": grpc.stream_stream_rpc_method_handler(service.Insert, request_deserializer=split_insert,
                                                         response_serializer=pb.InsertResponse.SerializeToString),
         "SamplePPO": grpc.unary_unary_rpc_method_handler(service.SamplePPO,
                                                          request_deserializer=pb.SamplePPORequest.FromString,

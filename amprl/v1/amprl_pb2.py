@@ -24,7 +24,7 @@ _sym_db = _symbol_database.Default()
 
 
 
-DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x14\x61mprl/v1/amprl.proto\x12\x08\x61mprl.v1\"4\n\x06Tensor\x12\r\n\x05\x64type\x18\x01 \x01(\t\x12\r\n\x05shape\x18\x02 \x03(\x03\x12\x0c\n\x04\x64\x61ta\x18\x03 \x01(\x0c\"5\n\rPolicyVersion\x12\x13\n\x0bincarnation\x18\x01 \x01(\x03\x12\x0f\n\x07updates\x18\x02 \x01(\x03\"\xaf\x01\n\x0c\x45pisodeStats\x12 \n\x06length\x18\x01 \x01(\x0b\x32\x10.amprl.v1.Tensor\x12%\n\x0btask_return\x18\x02 \x01(\x0b\x32\x10.amprl.v1.Tensor\x12\x30\n\x16normalized_task_return\x18\x03 \x01(\x0b\x32\x10.amprl.v1.Tensor\x12$\n\nterminated\x18\x04 \x01(\x0b\x32\x10.amprl.v1.Tensor\"\xaa\x03\n\x07Segment\x12\x1d\n\x03obs\x18\x01 \x01(\x0b\x32\x10.amprl.v1.Tensor\x12\"\n\x08next_obs\x18\x02 \x01(\x0b\x32\x10.amprl.v1.Tensor\x12!\n\x07\x61\x63tions\x18\x03 \x01(\x0b\x32\x10.amprl.v1.Tensor\x12#\n\tlog_probs\x18\x04 \x01(\x0b\x32\x10.amprl.v1.Tensor\x12&\n\x0ctask_rewards\x18\x05 \x01(\x0b\x32\x10.amprl.v1.Tensor\x12!\n\x07\x61mp_obs\x18\x06 \x01(\x0b\x32\x10.amprl.v1.Tensor\x12$\n\nterminated\x18\x07 \x01(\x0b\x32\x10.amprl.v1.Tensor\x12#\n\ttruncated\x18\x08 \x01(\x0b\x32\x10.amprl.v1.Tensor\x12/\n\x0epolicy_version\x18\t \x01(\x0b\x32\x17.amprl.v1.PolicyVersion\x12\x10\n\x08\x61\x63tor_id\x18\n \x01(\t\x12\x11\n\tenv_index\x18\x0b \x01(\x05\x12(\n\x08\x65pisodes\x18\x0c \x01(\x0b\x32\x16.amprl.v1.EpisodeStats\"e\n\rInsertRequest\x12\x10\n\x08\x61\x63tor_id\x18\x01 \x01(\t\x12\x0e\n\x06seq_no\x18\x02 \x01(\x03\x12#\n\x08segments\x18\x03 \x03(\x0b\x32\x11.amprl.v1.Segment\x12\r\n\x05\x66lush\x18\x04 \x01(\x08\"T\n\x0eInsertResponse\x12\x15\n\racked_through\x18\x01 \x01(\x03\x12\x0f\n\x07\x63redits\x18\x02 \x01(\x05\x12\x1a\n\x12\x64uplicates_dropped\x18\x03 \x01(\x03\"u\n\x10SamplePPORequest\x12\x17\n\x0fmin_transitions\x18\x01 \x01(\x03\x12\x30\n\x0flearner_version\x18\x02 \x01(\x0b\x32\x17.amprl.v1.PolicyVersion\x12\x16\n\x0emax_policy_lag\x18\x03 \x01(\x03\"O\n\x11SamplePPOResponse\x12#\n\x08segments\x18\x01 \x03(\x0b\x32\x11.amprl.v1.Segment\x12\x15\n\rstale_dropped\x18\x02 \x01(\x03\"\'\n\x10SampleAMPRequest\x12\x13\n\x0bnum_samples\x18\x01 \x01(\x03\"Q\n\x11SampleAMPResponse\x12!\n\x07\x61mp_obs\x18\x01 \x01(\x0b\x32\x10.amprl.v1.Tensor\x12\x19\n\x11\x61head_transitions\x18\x02 \x01(\x03\"\r\n\x0bInfoRequest\"\xaf\x06\n\x0cInfoResponse\x12\x16\n\x0equeue_segments\x18\x01 \x01(\x03\x12\x19\n\x11queue_transitions\x18\x02 \x01(\x03\x12\"\n\x1aqueue_capacity_transitions\x18\x03 \x01(\x03\x12\x16\n\x0e\x61mp_table_size\x18\x04 \x01(\x03\x12\x1f\n\x17inserted_segments_total\x18\x05 \x01(\x03\x12\"\n\x1ainserted_transitions_total\x18\x06 \x01(\x03\x12\x1f\n\x17\x63onsumed_segments_total\x18\x07 \x01(\x03\x12\"\n\x1a\x63onsumed_transitions_total\x18\x08 \x01(\x03\x12$\n\x1cstale_dropped_segments_total\x18\t \x01(\x03\x12 \n\x18\x64uplicate_messages_total\x18\n \x01(\x03\x12\x1e\n\x16invalid_messages_total\x18\x0b \x01(\x03\x12\x19\n\x11\x61mp_samples_total\x18\x0c \x01(\x03\x12\x1d\n\x15\x64ouble_consumed_total\x18\r \x01(\x03\x12\x1e\n\x16lost_transitions_total\x18\x0e \x01(\x03\x12$\n\x1cinsert_blocked_seconds_total\x18\x0f \x01(\x01\x12$\n\x1csample_blocked_seconds_total\x18\x10 \x01(\x01\x12\'\n\x1finserted_transitions_per_second\x18\x11 \x01(\x01\x12\'\n\x1f\x63onsumed_transitions_per_second\x18\x12 \x01(\x01\x12\x30\n\x0flearner_version\x18\x13 \x01(\x0b\x32\x17.amprl.v1.PolicyVersion\x12 \n\x18mean_consumed_policy_lag\x18\x14 \x01(\x01\x12\x18\n\x10\x63onnected_actors\x18\x15 \x01(\x03\x12\x13\n\x0bincarnation\x18\x16 \x01(\x03\x12\x1e\n\x16\x61mp_rounds_ahead_total\x18\x17 \x01(\x03\x12#\n\x1b\x61mp_ahead_transitions_total\x18\x18 \x01(\x03\"\x0f\n\rStatusRequest\"\x86\x01\n\x0eStatusResponse\x12\x0c\n\x04role\x18\x01 \x01(\t\x12(\n\x07version\x18\x02 \x01(\x0b\x32\x17.amprl.v1.PolicyVersion\x12\x0f\n\x07samples\x18\x03 \x01(\x03\x12\x1a\n\x12samples_per_second\x18\x04 \x01(\x01\x12\x0f\n\x07run_dir\x18\x05 \x01(\t2\x8c\x02\n\x06Replay\x12?\n\x06Insert\x12\x17.amprl.v1.InsertRequest\x1a\x18.amprl.v1.InsertResponse(\x01\x30\x01\x12\x44\n\tSamplePPO\x12\x1a.amprl.v1.SamplePPORequest\x1a\x1b.amprl.v1.SamplePPOResponse\x12\x44\n\tSampleAMP\x12\x1a.amprl.v1.SampleAMPRequest\x1a\x1b.amprl.v1.SampleAMPResponse\x12\x35\n\x04Info\x12\x15.amprl.v1.InfoRequest\x1a\x16.amprl.v1.InfoResponse2B\n\x06Status\x12\x38\n\x03Get\x12\x17.amprl.v1.StatusRequest\x1a\x18.amprl.v1.StatusResponseb\x06proto3')
+DESCRIPTOR = _descriptor_pool.Default().AddSerializedFile(b'\n\x14\x61mprl/v1/amprl.proto\x12\x08\x61mprl.v1\"4\n\x06Tensor\x12\r\n\x05\x64type\x18\x01 \x01(\t\x12\r\n\x05shape\x18\x02 \x03(\x03\x12\x0c\n\x04\x64\x61ta\x18\x03 \x01(\x0c\"5\n\rPolicyVersion\x12\x13\n\x0bincarnation\x18\x01 \x01(\x03\x12\x0f\n\x07updates\x18\x02 \x01(\x03\"\xaf\x01\n\x0c\x45pisodeStats\x12 \n\x06length\x18\x01 \x01(\x0b\x32\x10.amprl.v1.Tensor\x12%\n\x0btask_return\x18\x02 \x01(\x0b\x32\x10.amprl.v1.Tensor\x12\x30\n\x16normalized_task_return\x18\x03 \x01(\x0b\x32\x10.amprl.v1.Tensor\x12$\n\nterminated\x18\x04 \x01(\x0b\x32\x10.amprl.v1.Tensor\"\xf8\x04\n\x07Segment\x12\x1d\n\x03obs\x18\x01 \x01(\x0b\x32\x10.amprl.v1.Tensor\x12\"\n\x08next_obs\x18\x02 \x01(\x0b\x32\x10.amprl.v1.Tensor\x12!\n\x07\x61\x63tions\x18\x03 \x01(\x0b\x32\x10.amprl.v1.Tensor\x12#\n\tlog_probs\x18\x04 \x01(\x0b\x32\x10.amprl.v1.Tensor\x12&\n\x0ctask_rewards\x18\x05 \x01(\x0b\x32\x10.amprl.v1.Tensor\x12!\n\x07\x61mp_obs\x18\x06 \x01(\x0b\x32\x10.amprl.v1.Tensor\x12$\n\nterminated\x18\x07 \x01(\x0b\x32\x10.amprl.v1.Tensor\x12#\n\ttruncated\x18\x08 \x01(\x0b\x32\x10.amprl.v1.Tensor\x12/\n\x0epolicy_version\x18\t \x01(\x0b\x32\x17.amprl.v1.PolicyVersion\x12\x10\n\x08\x61\x63tor_id\x18\n \x01(\t\x12\x11\n\tenv_index\x18\x0b \x01(\x05\x12(\n\x08\x65pisodes\x18\x0c \x01(\x0b\x32\x16.amprl.v1.EpisodeStats\x12%\n\x0bobs_restart\x18\r \x01(\x0b\x32\x10.amprl.v1.Tensor\x12+\n\x11obs_restart_steps\x18\x0e \x01(\x0b\x32\x10.amprl.v1.Tensor\x12$\n\namp_frames\x18\x0f \x01(\x0b\x32\x10.amprl.v1.Tensor\x12%\n\x0b\x61mp_restart\x18\x10 \x01(\x0b\x32\x10.amprl.v1.Tensor\x12+\n\x11\x61mp_restart_steps\x18\x11 \x01(\x0b\x32\x10.amprl.v1.Tensor\"e\n\rInsertRequest\x12\x10\n\x08\x61\x63tor_id\x18\x01 \x01(\t\x12\x0e\n\x06seq_no\x18\x02 \x01(\x03\x12#\n\x08segments\x18\x03 \x03(\x0b\x32\x11.amprl.v1.Segment\x12\r\n\x05\x66lush\x18\x04 \x01(\x08\"T\n\x0eInsertResponse\x12\x15\n\racked_through\x18\x01 \x01(\x03\x12\x0f\n\x07\x63redits\x18\x02 \x01(\x05\x12\x1a\n\x12\x64uplicates_dropped\x18\x03 \x01(\x03\"u\n\x10SamplePPORequest\x12\x17\n\x0fmin_transitions\x18\x01 \x01(\x03\x12\x30\n\x0flearner_version\x18\x02 \x01(\x0b\x32\x17.amprl.v1.PolicyVersion\x12\x16\n\x0emax_policy_lag\x18\x03 \x01(\x03\"O\n\x11SamplePPOResponse\x12#\n\x08segments\x18\x01 \x03(\x0b\x32\x11.amprl.v1.Segment\x12\x15\n\rstale_dropped\x18\x02 \x01(\x03\"\'\n\x10SampleAMPRequest\x12\x13\n\x0bnum_samples\x18\x01 \x01(\x03\"Q\n\x11SampleAMPResponse\x12!\n\x07\x61mp_obs\x18\x01 \x01(\x0b\x32\x10.amprl.v1.Tensor\x12\x19\n\x11\x61head_transitions\x18\x02 \x01(\x03\"\r\n\x0bInfoRequest\"\xaf\x06\n\x0cInfoResponse\x12\x16\n\x0equeue_segments\x18\x01 \x01(\x03\x12\x19\n\x11queue_transitions\x18\x02 \x01(\x03\x12\"\n\x1aqueue_capacity_transitions\x18\x03 \x01(\x03\x12\x16\n\x0e\x61mp_table_size\x18\x04 \x01(\x03\x12\x1f\n\x17inserted_segments_total\x18\x05 \x01(\x03\x12\"\n\x1ainserted_transitions_total\x18\x06 \x01(\x03\x12\x1f\n\x17\x63onsumed_segments_total\x18\x07 \x01(\x03\x12\"\n\x1a\x63onsumed_transitions_total\x18\x08 \x01(\x03\x12$\n\x1cstale_dropped_segments_total\x18\t \x01(\x03\x12 \n\x18\x64uplicate_messages_total\x18\n \x01(\x03\x12\x1e\n\x16invalid_messages_total\x18\x0b \x01(\x03\x12\x19\n\x11\x61mp_samples_total\x18\x0c \x01(\x03\x12\x1d\n\x15\x64ouble_consumed_total\x18\r \x01(\x03\x12\x1e\n\x16lost_transitions_total\x18\x0e \x01(\x03\x12$\n\x1cinsert_blocked_seconds_total\x18\x0f \x01(\x01\x12$\n\x1csample_blocked_seconds_total\x18\x10 \x01(\x01\x12\'\n\x1finserted_transitions_per_second\x18\x11 \x01(\x01\x12\'\n\x1f\x63onsumed_transitions_per_second\x18\x12 \x01(\x01\x12\x30\n\x0flearner_version\x18\x13 \x01(\x0b\x32\x17.amprl.v1.PolicyVersion\x12 \n\x18mean_consumed_policy_lag\x18\x14 \x01(\x01\x12\x18\n\x10\x63onnected_actors\x18\x15 \x01(\x03\x12\x13\n\x0bincarnation\x18\x16 \x01(\x03\x12\x1e\n\x16\x61mp_rounds_ahead_total\x18\x17 \x01(\x03\x12#\n\x1b\x61mp_ahead_transitions_total\x18\x18 \x01(\x03\"\x0f\n\rStatusRequest\"\x86\x01\n\x0eStatusResponse\x12\x0c\n\x04role\x18\x01 \x01(\t\x12(\n\x07version\x18\x02 \x01(\x0b\x32\x17.amprl.v1.PolicyVersion\x12\x0f\n\x07samples\x18\x03 \x01(\x03\x12\x1a\n\x12samples_per_second\x18\x04 \x01(\x01\x12\x0f\n\x07run_dir\x18\x05 \x01(\t2\x8c\x02\n\x06Replay\x12?\n\x06Insert\x12\x17.amprl.v1.InsertRequest\x1a\x18.amprl.v1.InsertResponse(\x01\x30\x01\x12\x44\n\tSamplePPO\x12\x1a.amprl.v1.SamplePPORequest\x1a\x1b.amprl.v1.SamplePPOResponse\x12\x44\n\tSampleAMP\x12\x1a.amprl.v1.SampleAMPRequest\x1a\x1b.amprl.v1.SampleAMPResponse\x12\x35\n\x04Info\x12\x15.amprl.v1.InfoRequest\x1a\x16.amprl.v1.InfoResponse2B\n\x06Status\x12\x38\n\x03Get\x12\x17.amprl.v1.StatusRequest\x1a\x18.amprl.v1.StatusResponseb\x06proto3')
 
 _globals = globals()
 _builder.BuildMessageAndEnumDescriptors(DESCRIPTOR, _globals)
@@ -38,29 +38,29 @@ if not _descriptor._USE_C_DESCRIPTORS:
   _globals['_EPISODESTATS']._serialized_start=144
   _globals['_EPISODESTATS']._serialized_end=319
   _globals['_SEGMENT']._serialized_start=322
-  _globals['_SEGMENT']._serialized_end=748
-  _globals['_INSERTREQUEST']._serialized_start=750
-  _globals['_INSERTREQUEST']._serialized_end=851
-  _globals['_INSERTRESPONSE']._serialized_start=853
-  _globals['_INSERTRESPONSE']._serialized_end=937
-  _globals['_SAMPLEPPOREQUEST']._serialized_start=939
-  _globals['_SAMPLEPPOREQUEST']._serialized_end=1056
-  _globals['_SAMPLEPPORESPONSE']._serialized_start=1058
-  _globals['_SAMPLEPPORESPONSE']._serialized_end=1137
-  _globals['_SAMPLEAMPREQUEST']._serialized_start=1139
-  _globals['_SAMPLEAMPREQUEST']._serialized_end=1178
-  _globals['_SAMPLEAMPRESPONSE']._serialized_start=1180
-  _globals['_SAMPLEAMPRESPONSE']._serialized_end=1261
-  _globals['_INFOREQUEST']._serialized_start=1263
-  _globals['_INFOREQUEST']._serialized_end=1276
-  _globals['_INFORESPONSE']._serialized_start=1279
-  _globals['_INFORESPONSE']._serialized_end=2094
-  _globals['_STATUSREQUEST']._serialized_start=2096
-  _globals['_STATUSREQUEST']._serialized_end=2111
-  _globals['_STATUSRESPONSE']._serialized_start=2114
-  _globals['_STATUSRESPONSE']._serialized_end=2248
-  _globals['_REPLAY']._serialized_start=2251
-  _globals['_REPLAY']._serialized_end=2519
-  _globals['_STATUS']._serialized_start=2521
-  _globals['_STATUS']._serialized_end=2587
+  _globals['_SEGMENT']._serialized_end=954
+  _globals['_INSERTREQUEST']._serialized_start=956
+  _globals['_INSERTREQUEST']._serialized_end=1057
+  _globals['_INSERTRESPONSE']._serialized_start=1059
+  _globals['_INSERTRESPONSE']._serialized_end=1143
+  _globals['_SAMPLEPPOREQUEST']._serialized_start=1145
+  _globals['_SAMPLEPPOREQUEST']._serialized_end=1262
+  _globals['_SAMPLEPPORESPONSE']._serialized_start=1264
+  _globals['_SAMPLEPPORESPONSE']._serialized_end=1343
+  _globals['_SAMPLEAMPREQUEST']._serialized_start=1345
+  _globals['_SAMPLEAMPREQUEST']._serialized_end=1384
+  _globals['_SAMPLEAMPRESPONSE']._serialized_start=1386
+  _globals['_SAMPLEAMPRESPONSE']._serialized_end=1467
+  _globals['_INFOREQUEST']._serialized_start=1469
+  _globals['_INFOREQUEST']._serialized_end=1482
+  _globals['_INFORESPONSE']._serialized_start=1485
+  _globals['_INFORESPONSE']._serialized_end=2300
+  _globals['_STATUSREQUEST']._serialized_start=2302
+  _globals['_STATUSREQUEST']._serialized_end=2317
+  _globals['_STATUSRESPONSE']._serialized_start=2320
+  _globals['_STATUSRESPONSE']._serialized_end=2454
+  _globals['_REPLAY']._serialized_start=2457
+  _globals['_REPLAY']._serialized_end=2725
+  _globals['_STATUS']._serialized_start=2727
+  _globals['_STATUS']._serialized_end=2793
 # @@protoc_insertion_point(module_scope)

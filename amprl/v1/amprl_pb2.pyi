@@ -37,7 +37,7 @@ class EpisodeStats(_message.Message):
     def __init__(self, length: _Optional[_Union[Tensor, _Mapping]] = ..., task_return: _Optional[_Union[Tensor, _Mapping]] = ..., normalized_task_return: _Optional[_Union[Tensor, _Mapping]] = ..., terminated: _Optional[_Union[Tensor, _Mapping]] = ...) -> None: ...
 
 class Segment(_message.Message):
-    __slots__ = ("obs", "next_obs", "actions", "log_probs", "task_rewards", "amp_obs", "terminated", "truncated", "policy_version", "actor_id", "env_index", "episodes")
+    __slots__ = ("obs", "next_obs", "actions", "log_probs", "task_rewards", "amp_obs", "terminated", "truncated", "policy_version", "actor_id", "env_index", "episodes", "obs_restart", "obs_restart_steps", "amp_frames", "amp_restart", "amp_restart_steps")
     OBS_FIELD_NUMBER: _ClassVar[int]
     NEXT_OBS_FIELD_NUMBER: _ClassVar[int]
     ACTIONS_FIELD_NUMBER: _ClassVar[int]
@@ -50,6 +50,11 @@ class Segment(_message.Message):
     ACTOR_ID_FIELD_NUMBER: _ClassVar[int]
     ENV_INDEX_FIELD_NUMBER: _ClassVar[int]
     EPISODES_FIELD_NUMBER: _ClassVar[int]
+    OBS_RESTART_FIELD_NUMBER: _ClassVar[int]
+    OBS_RESTART_STEPS_FIELD_NUMBER: _ClassVar[int]
+    AMP_FRAMES_FIELD_NUMBER: _ClassVar[int]
+    AMP_RESTART_FIELD_NUMBER: _ClassVar[int]
+    AMP_RESTART_STEPS_FIELD_NUMBER: _ClassVar[int]
     obs: Tensor
     next_obs: Tensor
     actions: Tensor
@@ -62,7 +67,12 @@ class Segment(_message.Message):
     actor_id: str
     env_index: int
     episodes: EpisodeStats
-    def __init__(self, obs: _Optional[_Union[Tensor, _Mapping]] = ..., next_obs: _Optional[_Union[Tensor, _Mapping]] = ..., actions: _Optional[_Union[Tensor, _Mapping]] = ..., log_probs: _Optional[_Union[Tensor, _Mapping]] = ..., task_rewards: _Optional[_Union[Tensor, _Mapping]] = ..., amp_obs: _Optional[_Union[Tensor, _Mapping]] = ..., terminated: _Optional[_Union[Tensor, _Mapping]] = ..., truncated: _Optional[_Union[Tensor, _Mapping]] = ..., policy_version: _Optional[_Union[PolicyVersion, _Mapping]] = ..., actor_id: _Optional[str] = ..., env_index: _Optional[int] = ..., episodes: _Optional[_Union[EpisodeStats, _Mapping]] = ...) -> None: ...
+    obs_restart: Tensor
+    obs_restart_steps: Tensor
+    amp_frames: Tensor
+    amp_restart: Tensor
+    amp_restart_steps: Tensor
+    def __init__(self, obs: _Optional[_Union[Tensor, _Mapping]] = ..., next_obs: _Optional[_Union[Tensor, _Mapping]] = ..., actions: _Optional[_Union[Tensor, _Mapping]] = ..., log_probs: _Optional[_Union[Tensor, _Mapping]] = ..., task_rewards: _Optional[_Union[Tensor, _Mapping]] = ..., amp_obs: _Optional[_Union[Tensor, _Mapping]] = ..., terminated: _Optional[_Union[Tensor, _Mapping]] = ..., truncated: _Optional[_Union[Tensor, _Mapping]] = ..., policy_version: _Optional[_Union[PolicyVersion, _Mapping]] = ..., actor_id: _Optional[str] = ..., env_index: _Optional[int] = ..., episodes: _Optional[_Union[EpisodeStats, _Mapping]] = ..., obs_restart: _Optional[_Union[Tensor, _Mapping]] = ..., obs_restart_steps: _Optional[_Union[Tensor, _Mapping]] = ..., amp_frames: _Optional[_Union[Tensor, _Mapping]] = ..., amp_restart: _Optional[_Union[Tensor, _Mapping]] = ..., amp_restart_steps: _Optional[_Union[Tensor, _Mapping]] = ...) -> None: ...
 
 class InsertRequest(_message.Message):
     __slots__ = ("actor_id", "seq_no", "segments", "flush")
