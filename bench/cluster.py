@@ -219,8 +219,14 @@ def _ingest_one(a, cfg, wire: list[list[bytes]], tree: Path | None, actor_rate: 
     from cluster.store import Store
 
     store = Store(a.redis_url, f"bench-{uuid.uuid4().hex[:8]}")
-    store.put_config(cfg, str(Path(a.out) / "ingest"))
     env = {**os.environ, **({"PYTHONPATH": str(tree)} if tree else {})}
+    config = cfg.model_dump(mode="json")
+    if tree is not None:  # an older amprl refuses keys it does not know: give it the ones it has
+        known = json.loads(subprocess.run([sys.executable, "-c", "import json; from amprl.config import Config; "
+                                           "print(json.dumps(Config().model_dump(mode='json')))"], cwd=tree, env=env,
+                                          capture_output=True, text=True, check=True).stdout)
+        config = {sec: {k: v for k, v in vals.items() if k in known.get(sec, {})} for sec, vals in config.items()}
+    store.r.set(store.key("config"), json.dumps({"config": config, "run_dir": str(Path(a.out) / "ingest")}))
     replay = subprocess.Popen([*CLI, "replay", "--redis-url", a.redis_url, "--run-id", store.run_id, "--port", "0"],
                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, cwd=tree or REPO, env=env)
     try:
@@ -242,8 +248,12 @@ def _ingest_one(a, cfg, wire: list[list[bytes]], tree: Path | None, actor_rate: 
         r0, t0, cpu0 = info(pb.InfoRequest(), timeout=5), time.perf_counter(), cpu_seconds(replay.pid)
         time.sleep(a.seconds)
         r1, dt, cpu1 = info(pb.InfoRequest(), timeout=5), time.perf_counter() - t0, cpu_seconds(replay.pid)
+        deadline = time.monotonic() + 5.0  # feeders blocked on a full queue at the end never finish by themselves
         for p in procs:
-            p.join(timeout=30)
+            p.join(timeout=max(0.0, deadline - time.monotonic()))
+            if p.is_alive():
+                p.terminate()
+                p.join()
     finally:
         replay.send_signal(signal.SIGTERM)
         replay.wait(timeout=30)
@@ -251,10 +261,14 @@ def _ingest_one(a, cfg, wire: list[list[bytes]], tree: Path | None, actor_rate: 
     ins = (r1.inserted_transitions_total - r0.inserted_transitions_total) / dt
     con = (r1.consumed_transitions_total - r0.consumed_transitions_total) / dt
     msg_bytes = float(np.mean([sum(len(b) for b in m) for m in wire]))
+    cpu_us = 1e6 * (cpu1 - cpu0) / max(ins * dt, 1)
     return {"message_bytes": round(msg_bytes), "segments_per_message": len(wire[0]),
+            # what one replay core could take: the feeders share this box's cores with it, so the measured
+            # rate is bounded by them; the replay's CPU per transition is not
+            "capacity_per_replay_core_vs_one_actor": round(1e6 / max(cpu_us, 1e-9) / actor_rate, 1),
             "inserted_transitions_per_s": round(ins), "consumed_transitions_per_s": round(con),
             "replay_cpu_seconds_per_second": round((cpu1 - cpu0) / dt, 2),
-            "replay_cpu_us_per_transition": round(1e6 * (cpu1 - cpu0) / max(ins * dt, 1), 1),
+            "replay_cpu_us_per_transition": round(cpu_us, 1),
             "ingest_vs_one_actor": round(ins / actor_rate, 1)}
 
 

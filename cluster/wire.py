@@ -7,6 +7,7 @@ Everything read from the network goes through :func:`tensor_view` (or its copyin
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -31,6 +32,9 @@ def tensor_to_proto(a: np.ndarray) -> pb.Tensor:
     return pb.Tensor(dtype=name, shape=list(a.shape), data=np.ascontiguousarray(a).astype(a.dtype.newbyteorder("<")).tobytes())
 
 
+_WIRE_DTYPES = {name: (np.dtype(np.uint8) if name == "bool" else np.dtype(t).newbyteorder("<")) for name, t in DTYPES.items()}
+
+
 def tensor_view(t: pb.Tensor, field: str, dtype: str, shape: tuple, check: bool = True) -> np.ndarray:
     """The validated contents of ``t`` as a read-only view of its bytes (no copy).
     ``shape`` may hold ``None`` for a free dimension (it must still be >= 0 and bounded by the bytes).
@@ -39,21 +43,24 @@ def tensor_view(t: pb.Tensor, field: str, dtype: str, shape: tuple, check: bool 
     if t.dtype != dtype:
         raise WireError(f"{field}: dtype '{t.dtype}', expected '{dtype}'")
     got = tuple(t.shape)
-    if len(got) != len(shape) or any(g < 0 or (s is not None and g != s) for g, s in zip(got, shape)):
+    ok = len(got) == len(shape)
+    if ok:
+        for g, want in zip(got, shape):
+            if g < 0 or (want is not None and g != want):
+                ok = False
+                break
+    if not ok:
         raise WireError(f"{field}: shape {list(got)}, expected {[('*' if s is None else s) for s in shape]}")
-    dt = np.dtype(DTYPES[dtype]).newbyteorder("<") if dtype != "bool" else np.dtype(np.uint8)
-    n = int(np.prod(got, dtype=np.int64)) if got else 1
+    dt = _WIRE_DTYPES[dtype]
     data = t.data
-    if len(data) != n * dt.itemsize:
-        raise WireError(f"{field}: {len(data)} bytes for shape {list(got)} of {dtype} (needs {n * dt.itemsize})")
+    if len(data) != math.prod(got) * dt.itemsize:
+        raise WireError(f"{field}: {len(data)} bytes for shape {list(got)} of {dtype} (needs {math.prod(got) * dt.itemsize})")
     a = np.frombuffer(data, dtype=dt).reshape(got)
-    if not check:
-        return a.view(np.bool_) if dtype == "bool" else a
     if dtype == "bool":
-        if a.size and a.max() > 1:
+        if check and a.size and a.max() > 1:
             raise WireError(f"{field}: bool bytes must be 0 or 1")
         return a.view(np.bool_)
-    if a.dtype.kind == "f" and not np.isfinite(a).all():
+    if check and a.size and dt.kind == "f" and not np.isfinite(a).all():
         raise WireError(f"{field}: non-finite values")
     return a
 
@@ -91,7 +98,7 @@ class SegmentData:
 
     @property
     def steps(self) -> int:
-        return len(self.obs)
+        return len(self.next_obs)
 
 
 def rollout_segments(rollout: Rollout, actor_id: str) -> list[SegmentData]:
@@ -150,18 +157,22 @@ def segment_to_proto(s: SegmentData, frame_dim: int | None = None) -> pb.Segment
 
 def _restart_steps(t: pb.Tensor, field: str, T: int, get) -> np.ndarray:
     steps = get(t, field, "int32", (None,))
-    if len(steps) == 0 or steps[0] != 0 or np.any(np.diff(steps) <= 0) or steps[-1] >= T:
+    if len(steps) == 0 or steps[0] != 0 or steps[-1] >= T or (len(steps) > 1 and (steps[1:] <= steps[:-1]).any()):
         raise WireError(f"{field}: must start at 0, increase, and stay below {T}")
     return steps
 
 
-def _compact_states(m: pb.Segment, dims: ModelDims, T: int, next_obs: np.ndarray, get) -> tuple[np.ndarray, np.ndarray]:
-    """obs ``[T, obs_dim]`` and amp_obs ``[T, amp_obs_dim]`` of a compact segment, rebuilt (new arrays)."""
+def _compact_states(m: pb.Segment, dims: ModelDims, T: int, next_obs: np.ndarray, get,
+                    need_obs: bool = True) -> tuple[np.ndarray | None, np.ndarray]:
+    """obs ``[T, obs_dim]`` (None unless ``need_obs``: validated only) and amp_obs ``[T, amp_obs_dim]`` of
+    a compact segment, rebuilt (new arrays)."""
     steps = _restart_steps(m.obs_restart_steps, "obs_restart_steps", T, get)
     restart = get(m.obs_restart, "obs_restart", "float32", (len(steps), dims.obs_dim))
-    obs = np.empty((T, dims.obs_dim), dtype=np.float32)
-    obs[1:] = next_obs[:-1]
-    obs[steps] = restart
+    obs = None
+    if need_obs:
+        obs = np.empty((T, dims.obs_dim), dtype=np.float32)
+        obs[1:] = next_obs[:-1]
+        obs[steps] = restart
     frames = get(m.amp_frames, "amp_frames", "float32", (T, None))
     D = frames.shape[1]
     if D == 0 or dims.amp_obs_dim % D:
@@ -169,22 +180,30 @@ def _compact_states(m: pb.Segment, dims: ModelDims, T: int, next_obs: np.ndarray
     K = dims.amp_obs_dim // D
     steps = _restart_steps(m.amp_restart_steps, "amp_restart_steps", T, get)
     rows = get(m.amp_restart, "amp_restart", "float32", (len(steps), dims.amp_obs_dim))
-    if not np.array_equal(rows[:, -D:], frames[steps]):
+    if not (rows[:, -D:] == frames[steps]).all():
         raise WireError("amp_restart: a row's newest frame differs from amp_frames at its step")
-    amp = np.empty((T, K, D), dtype=np.float32)
+    # one stream of frames (each restart's K frames, then the new frames up to the next restart) and, per
+    # step, where its window of K frames starts in it: one gather builds every row
+    ends = np.append(steps[1:], T)
+    pieces = []
     for j, start in enumerate(steps):
-        end = int(steps[j + 1]) if j + 1 < len(steps) else T
-        stream = np.concatenate([rows[j].reshape(K, D), frames[start + 1:end]])
-        amp[start:end] = np.lib.stride_tricks.sliding_window_view(stream, K, axis=0).transpose(0, 2, 1)
+        pieces += [rows[j].reshape(K, D), frames[start + 1:ends[j]]]
+    stream = np.concatenate(pieces)
+    run_len = ends - steps
+    offsets = np.concatenate([[0], np.cumsum(run_len + K - 1)[:-1]])
+    window = np.repeat(offsets - steps, run_len) + np.arange(T)
+    amp = stream[window[:, None] + np.arange(K)]
     return obs, amp.reshape(T, K * D)
 
 
 def segment_from_proto(m: pb.Segment, dims: ModelDims, steps: int, max_env_index: int = 1 << 20,
-                       copy: bool = True, check: bool = True) -> SegmentData:
+                       copy: bool = True, check: bool = True, need_obs: bool = True) -> SegmentData:
     """Validate a received segment (either encoding) against the run's dimensions and segment length
     ``steps``. With ``copy=False`` the arrays are read-only views of the message's bytes where the
     encoding allows (a compact segment's obs and amp_obs are rebuilt). ``check=False``: for a segment
-    the replay already validated (shapes and lengths are still checked, the values are not scanned)."""
+    the replay already validated (shapes and lengths are still checked, the values are not scanned).
+    ``need_obs=False`` (the replay, which keeps the bytes and needs only the AMP rows): a compact segment's
+    obs are validated, not rebuilt (``obs`` is then None)."""
     T = steps
     get = (lambda *a: tensor_from_proto(*a, check=check)) if copy else (lambda *a: tensor_view(*a, check=check))
     arrays = {
@@ -198,7 +217,7 @@ def segment_from_proto(m: pb.Segment, dims: ModelDims, steps: int, max_env_index
     if m.HasField("obs_restart"):
         if m.HasField("obs") or m.HasField("amp_obs"):
             raise WireError("a segment is either compact (obs_restart, amp_frames) or full (obs, amp_obs), not both")
-        arrays["obs"], arrays["amp_obs"] = _compact_states(m, dims, T, arrays["next_obs"], get)
+        arrays["obs"], arrays["amp_obs"] = _compact_states(m, dims, T, arrays["next_obs"], get, need_obs)
     else:
         arrays["obs"] = get(m.obs, "obs", "float32", (T, dims.obs_dim))
         arrays["amp_obs"] = get(m.amp_obs, "amp_obs", "float32", (T, dims.amp_obs_dim))

@@ -137,8 +137,8 @@ class ReplayService(pb_grpc.ReplayServicer):
                     self._persist(duplicate_messages_total=1)
                 else:
                     try:  # validated here, once (the learner only checks shapes); kept as received
-                        views = [segment_from_proto(pb.Segment.FromString(b), self.dims, self.steps, copy=False)
-                                 for b in raw_segments]
+                        views = [segment_from_proto(pb.Segment.FromString(b), self.dims, self.steps, copy=False,
+                                                    need_obs=False) for b in raw_segments]
                     except WireError as e:
                         self._invalid(context, req.seq_no, str(e))
                     except DecodeError as e:
