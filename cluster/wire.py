@@ -120,6 +120,9 @@ def rollout_segments(rollout: Rollout, actor_id: str) -> list[SegmentData]:
 
 
 _EP_DTYPES = {"length": "int64", "task_return": "float32", "normalized_task_return": "float32", "terminated": "bool"}
+_NO_EPISODES = {k: np.zeros(0, dtype=DTYPES[d]) for k, d in _EP_DTYPES.items()}
+for _a in _NO_EPISODES.values():
+    _a.flags.writeable = False  # shared by every segment in which no episode ended
 
 
 WIRE_FORMATS = ("compact", "full")
@@ -221,10 +224,18 @@ def segment_from_proto(m: pb.Segment, dims: ModelDims, steps: int, max_env_index
     else:
         arrays["obs"] = get(m.obs, "obs", "float32", (T, dims.obs_dim))
         arrays["amp_obs"] = get(m.amp_obs, "amp_obs", "float32", (T, dims.amp_obs_dim))
-    if np.any(arrays["terminated"] & arrays["truncated"]):
-        raise WireError("a step is both terminated and truncated")
-    n_ended = int(np.sum(arrays["terminated"] | arrays["truncated"]))
-    eps = {k: get(getattr(m.episodes, k), f"episodes.{k}", _EP_DTYPES[k], (n_ended,)) for k in EPISODE_KEYS}
+    ended = arrays["terminated"] | arrays["truncated"]
+    if ended.any():
+        if (arrays["terminated"] & arrays["truncated"]).any():
+            raise WireError("a step is both terminated and truncated")
+        n_ended = int(ended.sum())
+        eps = {k: get(getattr(m.episodes, k), f"episodes.{k}", _EP_DTYPES[k], (n_ended,)) for k in EPISODE_KEYS}
+    else:  # (most segments: no episode ended; each stats tensor must then be empty)
+        for k in EPISODE_KEYS:
+            t = getattr(m.episodes, k)
+            if t.dtype != _EP_DTYPES[k] or list(t.shape) != [0] or t.data:
+                get(t, f"episodes.{k}", _EP_DTYPES[k], (0,))  # (raises with the reason)
+        eps = _NO_EPISODES
     if len(eps["length"]) and (eps["length"].min() < 1):
         raise WireError("episodes.length: lengths must be >= 1")
     if not m.actor_id or len(m.actor_id) > 200:
