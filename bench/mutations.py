@@ -33,7 +33,8 @@ ENV = ["tests/unit/test_env_semantics.py"]
 EVAL = ["tests/unit/test_eval_pose_error.py"]
 REPLAY = ["tests/unit/test_replay_tables.py", "tests/integration/test_replay_wire.py"]
 LAG = ["tests/unit/test_lag_budget.py"]
-SCORING = ["tests/integration/test_cluster.py::test_one_actor_with_lag_zero_matches_the_embedded_trainer"]
+SCORING = ["tests/integration/test_learner_scoring.py",
+           "tests/integration/test_cluster.py::test_one_actor_with_lag_zero_matches_the_embedded_trainer"]
 
 
 @dataclass(frozen=True)
