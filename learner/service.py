@@ -37,7 +37,7 @@ from amprl.telemetry import DISC_ROW_KEYS, Telemetry
 from amprl.v1 import amprl_pb2 as pb
 from amprl.v1 import amprl_pb2_grpc as pb_grpc
 from cluster.rpc import Server, StatusService, channel
-from cluster.store import Store
+from cluster.store import REDIS_DOWN, Store
 from cluster.waiting import WaitLog, call
 from cluster.wire import segment_from_proto, segments_to_rollout, version_proto
 
@@ -239,7 +239,11 @@ def serve(cfg: Config, run_dir: Path, store: Store, replay_address: str, resume:
         try:
             return _train(learner, cfg, run_dir, store, replay_address, resume or restart, stop, port, metrics_port, host)
         finally:
-            store.set_learner_busy(None)
+            try:
+                store.ride_out(0)  # one try, no retries: on the way out (readers ignore a stale mark anyway)
+                store.set_learner_busy(None)
+            except REDIS_DOWN:  # (Redis went first: the mark goes with it, or its TTL ends it)
+                pass
 
 
 def _train(learner: Learner, cfg: Config, run_dir: Path, store: Store, replay_address: str, resumed: bool,

@@ -20,7 +20,7 @@ from amprl.v1 import amprl_pb2 as pb
 from amprl.v1 import amprl_pb2_grpc as pb_grpc
 from cluster.rpc import Server, channel
 from cluster.store import Store
-from cluster.wire import rollout_segments, segment_to_proto
+from cluster.wire import rollout_segments, segment_from_proto, segment_to_proto
 from replay.server import ReplayService, add_to_server
 from tests.conftest import REPO
 from tests.integration.cluster_procs import REDIS_URL, TINY
@@ -162,6 +162,46 @@ def test_fuzzed_inserts_always_get_a_status_and_the_server_keeps_serving(replay,
             rejected += 1
             assert detail.startswith("seq_no ")
     assert stub.Info(pb.InfoRequest()).invalid_messages_total == rejected_before + rejected
+
+
+COMPACT_FIELDS = ["next_obs", "actions", "log_probs", "task_rewards", "terminated", "truncated", "obs_restart",
+                  "obs_restart_steps", "amp_frames", "amp_restart", "amp_restart_steps"]
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
+                                                                  HealthCheck.too_slow], derandomize=True)
+@given(batch=st.lists(st.tuples(st.sampled_from(OPS), st.sampled_from(COMPACT_FIELDS), st.integers(0, 10**6),
+                                st.binary(min_size=1, max_size=64)), min_size=50, max_size=50))
+def test_fuzzed_compact_inserts_always_get_a_status_and_the_server_keeps_serving(replay, batch):
+    """The compact encoding's fields, fuzzed the same way (3,000 messages): INVALID_ARGUMENT or OK, never
+    an unhandled error, every rejection counted."""
+    stub = pb_grpc.ReplayStub(channel(Config().cluster, replay.address))
+    full = valid_segment(replay.dims)
+    back = segment_from_proto(full, replay.dims, T)
+    seg = segment_to_proto(back, frame_dim=replay.dims.amp_obs_dim // 2)
+    assert seg.HasField("obs_restart")
+    rejected_before = stub.Info(pb.InfoRequest()).invalid_messages_total
+    rejected = 0
+    for op, field, n, data in batch:
+        code, detail = insert_once(stub, mutate(seg, replay.dims, op, field, n, data))
+        assert code in (grpc.StatusCode.OK, grpc.StatusCode.INVALID_ARGUMENT), (op, field, code, detail)
+        rejected += code == grpc.StatusCode.INVALID_ARGUMENT
+    assert stub.Info(pb.InfoRequest()).invalid_messages_total == rejected_before + rejected
+
+
+def test_a_rejection_names_its_seq_no_in_the_trailing_metadata(replay):
+    """The actor drops the message the replay names: the seq_no travels as structured metadata, not text."""
+    from cluster.waiting import REJECTED_SEQ_KEY, rejected_seq
+
+    stub = pb_grpc.ReplayStub(channel(Config().cluster, replay.address))
+    req = mutate(valid_segment(replay.dims), replay.dims, "nan", "obs", 0, b"x")
+    req.seq_no = 987654
+    req.flush = True
+    with pytest.raises(grpc.RpcError) as e:
+        list(stub.Insert(iter([req]), timeout=10))
+    assert e.value.code() == grpc.StatusCode.INVALID_ARGUMENT
+    assert dict(e.value.trailing_metadata())[REJECTED_SEQ_KEY] == "987654"
+    assert rejected_seq(e.value) == 987654
 
 
 def test_bytes_that_are_not_a_message_get_a_status(replay):

@@ -319,7 +319,7 @@ def test_an_actor_whose_tls_handshake_fails_exits_2_naming_the_replay(tmp_path, 
 def test_cluster_up_restarts_each_role_killed_in_turn_and_reaches_max_samples(tmp_path):
     run = tmp_path / "run"
     per_iteration = 8 * 32
-    iterations = 60
+    iterations = 150  # enough that the four kills and their recoveries end well before max samples
     env = {**os.environ, "AMPRL_STATE_DIR": str(tmp_path / "state"), "PYTHONUNBUFFERED": "1"}
     sets = [a for s in [*TINY, "train.checkpoint_every=2", "cluster.restart_backoff_seconds=0.2", "cluster.replay_port=0",
                         "cluster.learner_port=0", "cluster.discriminator_port=0"] for a in ("--set", s)]
@@ -350,11 +350,13 @@ def test_cluster_up_restarts_each_role_killed_in_turn_and_reaches_max_samples(tm
             wait_for(lambda: (rows() and rows()[-1]["wall_time"] > wall_kill + 1.0) or up.poll() is not None, 120,
                      f"the first iteration after {role} was killed", None, tmp_path / "up.log")
             recovery[role] = time.monotonic() - t_kill
+            wait_for(lambda: f"restarted {role}" in (tmp_path / "up.log").read_text() or up.poll() is not None, 60,
+                     f"the restart of {role}", None, tmp_path / "up.log")
+            st = status()  # (the last one, after the actor's restart, has every count)
             wait_for(lambda: len(rows()) >= n + 2 or up.poll() is not None, 120, f"training after {role} was killed",
                      None, tmp_path / "up.log")
             if up.poll() is not None:
                 break
-        st = status() if up.poll() is None else None
         code = up.wait(timeout=240)
     finally:
         if up.poll() is None:
@@ -366,9 +368,8 @@ def test_cluster_up_restarts_each_role_killed_in_turn_and_reaches_max_samples(tm
     r = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines()]
     assert [m["iteration"] for m in r] == list(range(1, iterations + 1)), log[-3000:]
     assert r[-1]["samples"] == iterations * per_iteration
-    if st is not None:  # (the last kill may be close to the end)
-        counts = {k.split("-")[0]: v["count"] for k, v in st["restarts"].items()}
-        assert counts == {"learner": 1, "replay": 1, "discriminator": 1, "actor": 1}, st["restarts"]
+    counts = {k.split("-")[0]: v["count"] for k, v in st["restarts"].items()}
+    assert counts == {"learner": 1, "replay": 1, "discriminator": 1, "actor": 1}, st["restarts"]
     for role in ("learner", "replay", "discriminator", "actor"):
         assert f"restarted {role}" in log, log[-3000:]
     run_id = json.loads((run / "cluster.json").read_text())["run_id"]
