@@ -1,6 +1,6 @@
 # Two commands do all the set-up on a fresh machine:
 #   make train   — venv + install (torch pinned to the CPU build) + `amprl train` on the default clip
-#   make test    — the same bootstrap, then the whole test suite
+#   make test    — the same bootstrap, then the linter (ruff) and the whole test suite
 # ARGS="..." passes flags to `amprl train`; PYTEST_ARGS="..." to pytest.
 
 PYTHON ?= python3
@@ -23,6 +23,7 @@ train: $(STAMP)
 	$(BIN)/amprl train $(ARGS)
 
 test: $(STAMP)
+	$(BIN)/ruff check .
 	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
 
 proto: $(STAMP)   # regenerate amprl/v1/*_pb2*.py from proto/amprl/v1/*.proto (a test fails when they are stale)
