@@ -115,6 +115,11 @@ class AmpConfig(_Strict):
                              "the current policy as reference, BENCHMARKS.md 'A longer horizon']")
     replay_keep_prob: float = Field(0.01, gt=0, le=1, description="once full, chance a new sample replaces an old "
                                     "one [anchors; DeepMimic: 1.0 with 100k, BENCHMARKS.md 'Discriminator health']")
+    replay_fifo: bool = Field(False, description="once full, each new policy sample replaces the oldest (a ring: the "
+                              "replay holds exactly the last replay_size samples) instead of a random one with "
+                              "replay_keep_prob [issue 19: recency-biased negatives; not yet measured]")
+    replay_iterations: int | None = Field(None, ge=1, description="replay size in iterations (× steps_per_iteration "
+                                          "× num_envs transitions); overrides replay_size when set")
     current_batch_fraction: float = Field(0.0, ge=0, le=1, description="share of each D round's policy samples "
                                           "drawn from the newest batch instead of the replay [IsaacGym AMP: 0.5; measured on walk: 0.5 made D's "
                                           "accuracy on the batch it scores 0.86-0.89 (default 0.01-0.22) but not pose error lower, "

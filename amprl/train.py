@@ -18,7 +18,7 @@ from pathlib import Path
 import torch
 
 from amprl.algo.agent import AMPAgent
-from amprl.algo.amp import PolicyFeatureReplay
+from amprl.algo.amp import PolicyFeatureReplay, replay_capacity
 from amprl.algo.ppo import ppo_batch
 from amprl.algo.rollout import Rollout, collect_rollout, rollout_metrics
 from amprl.builder import build_env, model_dims
@@ -42,8 +42,9 @@ class Trainer:
         self.dims = model_dims(cfg, self.env.character)
         self.agent = AMPAgent(cfg, self.dims, self.env.motion_lib)
         self.policy, self.value, self.disc = self.agent.policy, self.agent.value, self.agent.disc
-        self.replay = PolicyFeatureReplay(cfg.amp.replay_size, self.dims.amp_obs_dim, cfg.amp.replay_keep_prob,
-                                          recent_capacity=cfg.train.steps_per_iteration * cfg.env.num_envs)
+        self.replay = PolicyFeatureReplay(replay_capacity(cfg), self.dims.amp_obs_dim, cfg.amp.replay_keep_prob,
+                                          recent_capacity=cfg.train.steps_per_iteration * cfg.env.num_envs,
+                                          fifo=cfg.amp.replay_fifo)
         self.rng = self.agent.rng  # one stream for the replay and D's reference samples (the replay's order)
         self.gen = torch.Generator().manual_seed(cfg.train.seed + 2)  # action noise (an actor's stream)
         self.iteration = 0

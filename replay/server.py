@@ -21,6 +21,7 @@ import numpy as np
 import redis
 from google.protobuf.message import DecodeError
 
+from amprl.algo.amp import replay_capacity
 from amprl.builder import model_dims
 from amprl.character import load_character
 from amprl.config import Config
@@ -58,8 +59,8 @@ class ReplayService(pb_grpc.ReplayServicer):
         batch = cfg.train.steps_per_iteration * cfg.env.num_envs
         self.tables = ReplayTables(
             capacity_transitions=cfg.cluster.queue_capacity_batches * batch, amp_dim=self.dims.amp_obs_dim,
-            amp_capacity=cfg.amp.replay_size, amp_keep_prob=cfg.amp.replay_keep_prob,
-            amp_recent=(batch, cfg.amp.current_batch_fraction),
+            amp_capacity=replay_capacity(cfg), amp_keep_prob=cfg.amp.replay_keep_prob,
+            amp_recent=(batch, cfg.amp.current_batch_fraction), amp_fifo=cfg.amp.replay_fifo,
             samples_per_insert=amp_samples_per_insert(cfg), round_size=cfg.amp.updates_per_iteration * cfg.amp.batch_size,
             rounds_behind=cfg.cluster.amp_rounds_behind, seed=cfg.train.seed + 11)
         self.last_seq: dict[str, int] = {k.decode(): int(v) for k, v in store.r.hgetall(store.key("replay", "last_seq")).items()}
