@@ -125,9 +125,6 @@ for _a in _NO_EPISODES.values():
     _a.flags.writeable = False  # shared by every segment in which no episode ended
 
 
-WIRE_FORMATS = ("compact", "full")
-
-
 def segment_to_proto(s: SegmentData, frame_dim: int | None = None) -> pb.Segment:
     """The wire message of a segment. ``frame_dim`` (the size of one Φ frame, amp_obs_dim / K): the
     compact encoding (each state once, see the .proto); None: the full one."""

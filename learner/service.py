@@ -26,6 +26,7 @@ import numpy as np
 import torch
 
 from amprl.algo.agent import AMPAgent
+from amprl.algo.lag import policy_lag
 from amprl.algo.rollout import rollout_metrics
 from amprl.builder import build_motion_library, model_dims
 from amprl.checkpoint import load_checkpoint, save_checkpoint
@@ -135,7 +136,7 @@ class Learner:
         segs = [segment_from_proto(s, self.dims, self.cfg.train.steps_per_iteration, copy=False, check=False)
                 for s in segments]
         rollout = segments_to_rollout(segs).to(self.device)
-        lags = [self.agent.lag(s.policy_version, self.version) for s in segs]
+        lags = [policy_lag(s.policy_version, self.version) for s in segs]
         if None in lags:  # the replay drops these (lost policies): one here is a bug, not data to train on
             raise RuntimeError(f"the replay handed out a segment of a policy this learner never had: {segs[lags.index(None)].policy_version}")
         self.refresh_disc()

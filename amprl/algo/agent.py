@@ -11,7 +11,7 @@ every decision that is the algorithm:
   lagged samples, the observation normaliser after the update);
 * **the D step** — :meth:`disc_step` (reference samples drawn here, vs the policy samples it is given:
   what D sees is the driver's replay of policy features, :class:`amprl.algo.amp.PolicyFeatureReplay`);
-* **lag** — :func:`amprl.algo.lag.policy_lag`, the one definition;
+* **lag** — :func:`amprl.algo.lag.policy_lag`, the one definition (drivers call it directly);
 * **state** — the pieces of a checkpoint (:meth:`policy_state`, :meth:`disc_state` and their loaders).
 
 The embedded trainer calls score → disc_step → policy_step on each rollout; the learner service calls
@@ -25,7 +25,6 @@ import numpy as np
 import torch
 
 from amprl.algo.amp import OverpowerMonitor, discriminator_round, sample_reference, score_transitions
-from amprl.algo.lag import Version, policy_lag
 from amprl.algo.ppo import add_proximal_log_probs, policy_round, ppo_batch
 from amprl.builder import (build_disc_optimizer, build_models, build_policy_optimizers, restore_config_settings,
                            set_learning_rates, task_reward_weight)
@@ -62,10 +61,6 @@ class AMPAgent:
         """The D round that scores batch ``iteration`` (0-based): the newest one that has not trained on it.
         The embedded D has done exactly one round per earlier batch; a D that is behind is used as it is."""
         return min(newest_round, iteration)
-
-    @staticmethod
-    def lag(behaviour: Version, learner: Version) -> int | None:
-        return policy_lag(behaviour, learner)
 
     def score(self, amp_obs: torch.Tensor, task_rewards: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, float]:
         """(style reward, the reward PPO sees) shaped like ``task_rewards``, and the scoring D's accuracy on

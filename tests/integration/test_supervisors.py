@@ -178,31 +178,27 @@ def heartbeat_steps(p: Procs) -> int:
     return sum(a.get("env_steps", 0) for a in p.store.live_actors().values())
 
 
-def test_an_actor_waiting_for_its_run_s_config_stops_on_sigterm_within_5_s(tmp_path):
-    p = Procs(tmp_path)
+def stops_within_5_s_while(p: Procs, waiting_line: str, what: str) -> None:
+    """Start an actor, wait until its log shows ``waiting_line``, SIGTERM it: exit 0 within 5 s."""
     try:
         a = p.actor()
-        wait_for(lambda: "no config in Redis" in p.log("actor-0"), 60, "the actor to wait for the config", a,
-                 p.logs / "actor-0.log")
+        wait_for(lambda: waiting_line in p.log("actor-0"), 60, what, a, p.logs / "actor-0.log")
         took = sigterm_and_time(a)
     finally:
         p.close()
     assert took < STOP_WITHIN_S and a.returncode == 0, (took, p.log("actor-0")[-1000:])
+
+
+def test_an_actor_waiting_for_its_run_s_config_stops_on_sigterm_within_5_s(tmp_path):
+    stops_within_5_s_while(Procs(tmp_path), "no config in Redis", "the actor to wait for the config")
 
 
 def test_an_actor_waiting_for_a_policy_version_stops_on_sigterm_within_5_s(tmp_path):
-    p = Procs(tmp_path)
-    try:
-        from amprl.config import Config
+    from amprl.config import Config
 
-        p.store.put_config(Config.load(None, TINY), str(p.run_dir))  # a config, no policy yet
-        a = p.actor()
-        wait_for(lambda: "no policy published yet" in p.log("actor-0"), 60, "the actor to wait for a version", a,
-                 p.logs / "actor-0.log")
-        took = sigterm_and_time(a)
-    finally:
-        p.close()
-    assert took < STOP_WITHIN_S and a.returncode == 0, (took, p.log("actor-0")[-1000:])
+    p = Procs(tmp_path)
+    p.store.put_config(Config.load(None, TINY), str(p.run_dir))  # a config, no policy yet
+    stops_within_5_s_while(p, "no policy published yet", "the actor to wait for a version")
 
 
 def test_an_actor_holding_a_rollout_for_a_replay_that_is_not_there_stops_within_5_s_and_counts_it_dropped(tmp_path):
