@@ -38,6 +38,8 @@ import torch
 
 from amprl.algo.lag import Decision, LagBudget
 from amprl.algo.rollout import collect_rollout
+from amprl.algo.style_termination import StyleTermination
+from amprl.env.curriculum import apply_time_limit
 from amprl.builder import build_env, build_models, model_dims
 from amprl.config import Config
 from amprl.telemetry import Telemetry
@@ -223,6 +225,30 @@ class Sender:
         self.thread.join(timeout=1.0)
 
 
+class DiscFollower:
+    """An actor's copy of the discriminator for style termination (``amp.style_termination_reward``): the
+    newest version published in Redis, read before each rollout (the learner scores with one at most a
+    round older; before any is published, the initial D every driver starts from)."""
+
+    def __init__(self, store: Store, disc, cfg: Config, num_envs: int):
+        self.store, self.disc, self.version = store, disc, None
+        self.terminator = StyleTermination(disc, cfg.amp, num_envs)
+
+    def refresh(self) -> None:
+        head = self.store.latest("disc")
+        if head is None or (head["incarnation"], head["updates"]) == self.version:
+            return
+        got = self.store.latest_weights("disc")
+        if got is not None:
+            head, state = got
+            self.disc.load_state_dict(state)
+            self.version = (head["incarnation"], head["updates"])
+
+    def take_count(self) -> int:
+        n, self.terminator.ended = self.terminator.ended, 0
+        return n
+
+
 def pack(segments: list[pb.Segment], target_bytes: int) -> list[list[pb.Segment]]:
     """Group segments into messages of about ``target_bytes`` each (at least one segment per message)."""
     out, cur, size = [], [], 0
@@ -260,7 +286,8 @@ def _serve(store, replay_address, num_envs, seed, max_rollouts, cfg, telemetry, 
     torch.set_num_threads(1)
     torch.manual_seed(cfg.train.seed)
     env = build_env(cfg, seed=seed, num_envs=n)
-    policy, _, _ = build_models(cfg, model_dims(cfg, env.character), env.motion_lib)
+    policy, _, disc = build_models(cfg, model_dims(cfg, env.character), env.motion_lib)
+    follower = DiscFollower(store, disc, cfg, n) if cfg.amp.style_termination_reward is not None else None
     gen = torch.Generator().manual_seed(seed + 2)
     stop = stops.event
     # compact segments send each state once (cluster/wire.py); the frame is one Φ of the AMP window
@@ -275,7 +302,7 @@ def _serve(store, replay_address, num_envs, seed, max_rollouts, cfg, telemetry, 
     tm.add_collector(lambda: [("amprl_actor_messages_sent_total", sender.sent, {}),
                               ("amprl_actor_messages_resent_total", sender.resent, {}),
                               ("amprl_actor_reconnects_total", sender.reconnects, {})])
-    for name in ("amprl_env_steps_total", "amprl_actor_lag_wait_seconds_total"):
+    for name in ("amprl_env_steps_total", "amprl_actor_lag_wait_seconds_total", "amprl_style_terminations_total"):
         tm.inc(name, 0)
 
     def beat():
@@ -339,7 +366,13 @@ def _serve(store, replay_address, num_envs, seed, max_rollouts, cfg, telemetry, 
                 log.debug("actor %s: rollout with policy %s (%d queued, learner busy %s)", actor_id, version,
                           len(budget.queued), busy)
                 t_rollout = time.monotonic()
-                rollout, obs = collect_rollout(env, policy, obs, cfg.train.steps_per_iteration, gen, version)
+                apply_time_limit(env, cfg, version[1])  # the curriculum's limit for this policy version
+                if follower is not None:
+                    follower.refresh()
+                rollout, obs = collect_rollout(env, policy, obs, cfg.train.steps_per_iteration, gen, version,
+                                               terminate=follower and follower.terminator)
+                if follower is not None:
+                    tm.inc("amprl_style_terminations_total", follower.take_count())
                 rollouts += 1
                 steps += rollout.num_samples
                 tm.inc("amprl_env_steps_total", rollout.num_samples)

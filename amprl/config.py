@@ -26,6 +26,12 @@ class EnvConfig(_Strict):
     control_hz: float = Field(30.0, gt=0, description="policy rate [paper §8.1]")
     sim_substeps: int = Field(8, ge=1, description="physics steps per control step (model timestep 1/240 s)")
     episode_steps: int = Field(300, ge=1, description="time limit in control steps (10 s) → truncation")
+    episode_steps_start: int | None = Field(None, ge=1, description="time-limit curriculum: the limit at 0 trained "
+                                            "samples, growing linearly to episode_steps over episode_anneal_samples "
+                                            "(None: no curriculum) [code: DeepMimic's AMP args anneal 0.5 s → 20 s "
+                                            "over 32M samples]")
+    episode_anneal_samples: int = Field(0, ge=0, description="trained samples over which the time limit grows from "
+                                        "episode_steps_start to episode_steps")
     default_pose_prob: float = Field(0.0, ge=0, le=1, description="reset to the standing pose instead of RSI")
     reset_max_dof_vel: float = Field(20.0, gt=0, description="rad/s; reference hinge rates are clamped to this at reset")
     early_termination: bool | Literal["auto"] = Field(
@@ -80,7 +86,8 @@ class PPOConfig(_Strict):
     hidden: list[int] = Field(default_factory=lambda: [1024, 512], description="policy and value MLP [paper]")
     log_std: float = Field(-2.9, description="fixed action log-std (σ ≈ 0.055 of the half range) [anchors]")
     learn_std: bool = False
-    gamma: float = Field(0.99, gt=0, le=1, description="discount [paper: tasks 0.99, single-clip 0.95]")
+    gamma: float | None = Field(None, gt=0, le=1, description="discount; None: the task's (TASK_DISCOUNT) [paper: "
+                                "tasks 0.99, single-clip imitation 0.95]")
     lam: float = Field(0.95, ge=0, le=1, description="GAE / TD(λ) [paper]")
     clip: float = Field(0.2, gt=0, description="ratio clip [code; the paper prints 0.02]")
     epochs: int = Field(2, ge=1, description="passes over each rollout [cpu; code: 1]")
@@ -127,7 +134,22 @@ class AmpConfig(_Strict):
     style_reward_scale: float = Field(1.0, gt=0, description="r_S multiplier [the paper has none; measured: 2 was worse "
                                       "on walk, 0.134 m vs 0.085 m at 1.46M samples, BENCHMARKS.md 'Discriminator health']")
     task_reward_weight: float | None = Field(None, ge=0, le=1, description="w_G (default: the task's; 0.5 tasks, 0 style); w_S = 1 − w_G")
+    style_termination_reward: float | None = Field(None, ge=0, description="end an episode (as a fall: no "
+                                                   "bootstrap) when the style reward stays below this for "
+                                                   "style_termination_steps control steps [ProtoMotions; None: off]")
+    style_termination_steps: int = Field(10, ge=1, description="control steps in a row below style_termination_reward")
     overpower_accuracy: float = Field(0.99, gt=0.5, le=1, description="warn when D accuracy stays above this")
+    unseen_accuracy_band: tuple[float, float] = Field((0.3, 0.95), description="warn when D's accuracy on the batch "
+                                                      "it scores (unseen by it) stays outside [low, high] [issue 19: "
+                                                      "the band where the style reward keeps a gradient]")
+    strength_patience: int = Field(20, ge=1, description="batches outside unseen_accuracy_band before the warning")
+
+    @model_validator(mode="after")
+    def _band(self):
+        lo, hi = self.unseen_accuracy_band
+        if not 0 <= lo < hi <= 1:
+            raise ValueError(f"unseen_accuracy_band must be 0 <= low < high <= 1, got [{lo}, {hi}]")
+        return self
 
 
 class TrainConfig(_Strict):
@@ -188,6 +210,11 @@ class ClusterConfig(_Strict):
     discriminator_threads: int = Field(1, ge=1, description="torch threads of the discriminator")
 
 
+# The discount each task trains with when ppo.gamma is not set [paper appendix: 0.99 for the tasks,
+# 0.95 for single-clip imitation; DeepMimic's AMP agent: "Discount": 0.95].
+TASK_DISCOUNT = {"style": 0.99, "heading": 0.99, "location": 0.99, "dribble": 0.99, "strike": 0.99, "obstacles": 0.99}
+
+
 class Config(_Strict):
     env: EnvConfig = Field(default_factory=EnvConfig)
     task: TaskConfig = Field(default_factory=TaskConfig)
@@ -196,6 +223,16 @@ class Config(_Strict):
     amp: AmpConfig = Field(default_factory=AmpConfig)
     train: TrainConfig = Field(default_factory=TrainConfig)
     cluster: ClusterConfig = Field(default_factory=ClusterConfig)
+
+    @model_validator(mode="after")
+    def _task_defaults(self):
+        if self.ppo.gamma is None:  # resolved once here: the saved config.yaml states the discount used
+            self.ppo.gamma = TASK_DISCOUNT[self.task.name]
+        e = self.env
+        if e.episode_steps_start is not None and e.episode_steps_start > e.episode_steps:
+            raise ValueError(f"env.episode_steps_start ({e.episode_steps_start}) must not exceed env.episode_steps "
+                             f"({e.episode_steps})")
+        return self
 
     @classmethod
     def load(cls, path=None, overrides=None) -> "Config":
@@ -215,9 +252,10 @@ RESUME_MAY_CHANGE = frozenset({
     "ppo.off_policy_weight_clip",
     "amp.learning_rate", "amp.updates_per_iteration", "amp.batch_size", "amp.grad_penalty", "amp.logit_reg",
     "amp.weight_decay", "amp.replay_keep_prob", "amp.current_batch_fraction", "amp.style_reward_scale", "amp.task_reward_weight",
-    "amp.overpower_accuracy",
+    "amp.overpower_accuracy", "amp.unseen_accuracy_band", "amp.strength_patience", "amp.style_termination_reward",
+    "amp.style_termination_steps",
     "train.steps_per_iteration", "train.max_samples", "train.checkpoint_every", "train.torch_threads",
-    "env.episode_steps",
+    "env.episode_steps", "env.episode_steps_start", "env.episode_anneal_samples",
     *(f"cluster.{k}" for k in ClusterConfig.model_fields),  # where the services run is not part of the state
 })
 
@@ -279,5 +317,5 @@ def load_model(cls, path: str | Path | None = None, overrides: list[str] | None 
     try:
         return cls.model_validate(data)
     except ValidationError as e:
-        lines = [f"{'.'.join(map(str, err['loc']))}: {err['msg']}" for err in e.errors()]
+        lines = [": ".join(filter(None, (".".join(map(str, err["loc"])), err["msg"]))) for err in e.errors()]
         raise ConfigError("invalid config: " + "; ".join(lines)) from None

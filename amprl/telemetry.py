@@ -29,6 +29,8 @@ METRICS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "amprl_total_reward": ("gauge", "Mean combined reward w_G*r_G + w_S*r_S of the last trained batch", ()),
     "amprl_episode_length_steps": ("gauge", "Mean length of the episodes that ended in the last batch, in control steps", ()),
     "amprl_fall_ratio": ("gauge", "Fraction of the episodes ended in the last batch that ended by early termination", ()),
+    "amprl_time_limit_steps": ("gauge", "Episode time limit of the last trained batch, in control steps (the "
+                               "env.episode_steps_start curriculum grows it)", ()),
     "amprl_iterations_total": ("counter", "PPO iterations completed", ()),
     "amprl_trained_samples_total": ("counter", "Transitions the policy has trained on", ()),
     "amprl_update_seconds": ("histogram", "Wall time of one iteration's scoring, GAE and PPO update, in seconds", ()),
@@ -43,6 +45,11 @@ METRICS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "amprl_disc_policy_accuracy_ratio": ("gauge", "Fraction of policy samples D scores as policy (D < 0)", ()),
     "amprl_unseen_policy_accuracy_ratio": ("gauge", "Fraction of the newest batch's policy transitions, not yet "
                                            "trained on, that the scoring D classifies as policy (D < 0)", ()),
+    "amprl_style_reward_spread": ("gauge", "Standard deviation of the style reward r_S over the last trained batch "
+                                  "(near 0: D gives every transition the same reward, no gradient)", ()),
+    "amprl_disc_strength_state": ("gauge", "D strength on the unseen batch: 1 too strong (above "
+                                  "amp.unseen_accuracy_band for amp.strength_patience batches), -1 too weak "
+                                  "(below it), 0 inside", ()),
     "amprl_disc_grad_penalty": ("gauge", "Mean squared gradient norm of D on reference samples (the penalty's term)", ()),
     "amprl_disc_rounds_total": ("counter", "Discriminator update rounds completed", ()),
     # weight versions
@@ -62,6 +69,8 @@ METRICS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "amprl_actor_messages_sent_total": ("counter", "Insert messages sent (resends included)", ()),
     "amprl_actor_messages_resent_total": ("counter", "Insert messages sent again after a reconnect", ()),
     "amprl_actor_reconnects_total": ("counter", "Insert streams re-opened after an error", ()),
+    "amprl_style_terminations_total": ("counter", "Episodes ended because the style reward stayed below "
+                                       "amp.style_termination_reward (actors with it set)", ()),
     "amprl_actor_lag_wait_seconds_total": ("counter", "Time an actor waited so its data stays within max_policy_lag", ()),
     # replay (read from its tables at scrape time)
     "amprl_replay_inserted_segments_total": ("counter", "Segments stored in the PPO queue", ()),
@@ -98,6 +107,8 @@ ROW_GAUGES = {
     "disc_ref_accuracy": "amprl_disc_reference_accuracy_ratio",
     "disc_policy_accuracy": "amprl_disc_policy_accuracy_ratio", "disc_grad_penalty": "amprl_disc_grad_penalty",
     "unseen_policy_accuracy": "amprl_unseen_policy_accuracy_ratio",
+    "style_reward_std": "amprl_style_reward_spread", "unseen_strength_state": "amprl_disc_strength_state",
+    "time_limit": "amprl_time_limit_steps",
 }
 DISC_ROW_KEYS = frozenset(k for k in ROW_GAUGES if k.startswith("disc_"))
 

@@ -21,9 +21,11 @@ from amprl.algo.agent import AMPAgent
 from amprl.algo.amp import PolicyFeatureReplay, replay_capacity
 from amprl.algo.ppo import ppo_batch
 from amprl.algo.rollout import Rollout, collect_rollout, rollout_metrics
+from amprl.algo.style_termination import StyleTermination
 from amprl.builder import build_env, model_dims
 from amprl.checkpoint import load_checkpoint, save_checkpoint, to_numpy_tree
 from amprl.config import Config, resume_changes
+from amprl.env.curriculum import apply_time_limit
 from amprl.errors import AmprlError
 from amprl.run_folder import (CHECKPOINT, CONFIG, RunLock, append_history, check_new_run_folder, clear_run_files,
                               is_run_folder, reconcile_metrics, write_text_atomic)
@@ -50,6 +52,8 @@ class Trainer:
         self.iteration = 0
         self.samples = 0
         self.incarnation = 0
+        self.terminator = (StyleTermination(self.disc, cfg.amp, cfg.env.num_envs)
+                           if cfg.amp.style_termination_reward is not None else None)
         self.obs, _ = self.env.reset(seed=cfg.train.seed)
         # The observation normaliser first learns from the first rollout (after its update), as in the
         # cluster, where the learner never sees an env: both drivers start from the same state.
@@ -68,8 +72,9 @@ class Trainer:
         return (self.incarnation, self.updates)
 
     def collect(self) -> Rollout:
+        apply_time_limit(self.env, self.cfg, self.updates)  # the curriculum's limit for this policy version
         rollout, self.obs = collect_rollout(self.env, self.policy, self.obs, self.cfg.train.steps_per_iteration,
-                                            self.gen, self.policy_version)
+                                            self.gen, self.policy_version, terminate=self.terminator)
         return rollout
 
     def score(self, rollout: Rollout) -> tuple[torch.Tensor, torch.Tensor, float]:
@@ -106,22 +111,31 @@ class Trainer:
         self.iteration += 1
         self.samples += rollout.num_samples
         m.update({"iteration": self.iteration, "samples": self.samples, **rollout_metrics(rollout, r_style, rewards),
-                  "unseen_policy_accuracy": unseen_acc,
+                  "unseen_policy_accuracy": unseen_acc, **self.agent.strength_health(r_style, unseen_acc),
+                  "time_limit": self.env.time_limit, **self.style_terminations(),
                   "collect_seconds": t1 - t0, "update_seconds": t2 - t1,
                   "samples_per_second": rollout.num_samples / (t2 - t0), "wall_time": time.time()})
         return m
 
+    def style_terminations(self) -> dict:
+        if self.terminator is None:
+            return {}
+        n, self.terminator.ended = self.terminator.ended, 0
+        return {"style_terminations": n}
+
     # ---------------------------------------------------------------------------- state
     def state_dict(self) -> dict:
         a = self.agent
-        return {
+        extra = {} if self.terminator is None else {"style_termination": self.terminator.state_dict()}
+        return {**extra,
             "config": self.cfg.model_dump(mode="json"), **a.policy_state(), **a.disc_state(),
             "replay": self.replay.state_dict(),
             "rng": self.rng.bit_generator.state, "torch_rng": self.gen.get_state(),
             "torch_ppo_rng": a.ppo_gen.get_state(), "torch_global_rng": torch.get_rng_state(),
             "env": self.env.state_dict(), "obs": self.obs,
             "counters": {"iteration": self.iteration, "samples": self.samples, "updates": a.updates,
-                         "incarnation": self.incarnation, "monitor_streak": a.monitor.streak},
+                         "incarnation": self.incarnation, "monitor_streak": a.monitor.streak,
+                         **a.strength_counters()},
         }
 
     def load_state_dict(self, s: dict) -> None:
@@ -134,12 +148,15 @@ class Trainer:
         a.ppo_gen.set_state(s["torch_ppo_rng"])
         torch.set_rng_state(s["torch_global_rng"])
         self.env.load_state_dict(to_numpy_tree(s["env"]))
+        if self.terminator is not None and "style_termination" in s:
+            self.terminator.load_state_dict(to_numpy_tree(s["style_termination"]))
         self.obs = s["obs"].numpy().copy()
         c = s["counters"]
         self.iteration, self.samples, a.updates = int(c["iteration"]), int(c["samples"]), int(c["updates"])
         a.rounds = self.iteration if self.cfg.amp.updates_per_iteration > 0 else 0
         self.incarnation = int(c["incarnation"]) + 1
         a.monitor.streak = int(c["monitor_streak"])
+        a.load_strength_counters(c)
         a.restore_config_settings()
 
     def save(self) -> Path:
@@ -251,6 +268,7 @@ def export_iteration(telemetry, trainer: Trainer, row: dict) -> None:
     n = trainer.cfg.train.steps_per_iteration * trainer.cfg.env.num_envs
     telemetry.inc("amprl_trained_samples_total", n)
     telemetry.inc("amprl_env_steps_total", n)
+    telemetry.inc("amprl_style_terminations_total", row.get("style_terminations", 0))
     telemetry.set("amprl_policy_version_updates", trainer.policy_version[1])
     telemetry.set("amprl_policy_version_incarnation", trainer.policy_version[0])
     if trainer.cfg.amp.updates_per_iteration > 0:

@@ -31,6 +31,7 @@ from amprl.algo.rollout import rollout_metrics
 from amprl.builder import build_motion_library, model_dims
 from amprl.checkpoint import load_checkpoint, save_checkpoint
 from amprl.config import Config, resume_changes
+from amprl.env.curriculum import time_limit, trained_samples
 from amprl.errors import AmprlError
 from amprl.run_folder import (CHECKPOINT, CONFIG, MetricsLogger, RunLock, append_history, check_new_run_folder,
                               clear_run_files, read_history, reconcile_metrics, write_text_atomic)
@@ -78,7 +79,8 @@ class Learner:
         return {"driver": DRIVER, "config": self.cfg.model_dump(mode="json"), **a.policy_state(),
                 "disc": self.disc.state_dict(), "torch_rng": a.ppo_gen.get_state(),
                 "counters": {"iteration": self.iteration, "samples": self.samples, "updates": a.updates,
-                             "incarnation": self.incarnation, "monitor_streak": a.monitor.streak}}
+                             "incarnation": self.incarnation, "monitor_streak": a.monitor.streak,
+                             **a.strength_counters()}}
 
     def load_state_dict(self, s: dict) -> None:
         if s.get("driver") != DRIVER:
@@ -92,6 +94,7 @@ class Learner:
         self.iteration, self.samples, a.updates = int(c["iteration"]), int(c["samples"]), int(c["updates"])
         self.incarnation = int(c["incarnation"]) + 1
         a.monitor.streak = int(c["monitor_streak"])
+        a.load_strength_counters(c)
         a.restore_config_settings()
 
     def save(self) -> None:
@@ -142,6 +145,7 @@ class Learner:
         self.refresh_disc()
         r_style, rewards, unseen_acc = self.agent.score(rollout.amp_obs, rollout.task_rewards)
         T = rollout.task_rewards.shape[0]  # the batch is flat [T·N], env (segment) index fastest
+        limit = time_limit(self.cfg.env, trained_samples(self.cfg, self.agent.updates))  # what the actors used (lag 0)
         m = self.agent.policy_step(rollout, rewards, torch.tensor(lags).repeat(T))
         self.publish()
         t1 = time.perf_counter()
@@ -153,8 +157,8 @@ class Learner:
             d.update(self.agent.disc_health(d))
         m.update(d)
         m.update({"iteration": self.iteration, "samples": self.samples, **rollout_metrics(rollout, r_style, rewards),
-                  "unseen_policy_accuracy": unseen_acc,
-                  "collect_seconds": t_wait, "update_seconds": t1 - t0,
+                  "unseen_policy_accuracy": unseen_acc, **self.agent.strength_health(r_style, unseen_acc),
+                  "time_limit": limit, "collect_seconds": t_wait, "update_seconds": t1 - t0,
                   "samples_per_second": rollout.num_samples / max(t1 - t0 + t_wait, 1e-9),
                   "policy_lag_mean": float(np.mean(lags)), "policy_lag_max": int(max(lags)),
                   "policy_lag_counts": np.bincount(lags).tolist(), "wall_time": time.time(),

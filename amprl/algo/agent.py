@@ -24,7 +24,8 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-from amprl.algo.amp import OverpowerMonitor, discriminator_round, sample_reference, score_transitions
+from amprl.algo.amp import discriminator_round, sample_reference, score_transitions
+from amprl.algo.health import OverpowerMonitor, StrengthMonitor
 from amprl.algo.ppo import add_proximal_log_probs, policy_round, ppo_batch
 from amprl.builder import (build_disc_optimizer, build_models, build_policy_optimizers, restore_config_settings,
                            set_learning_rates, task_reward_weight)
@@ -52,6 +53,7 @@ class AMPAgent:
         self.ppo_gen = torch.Generator().manual_seed(cfg.train.seed + PPO_GEN_OFFSET)
         self.task_weight = task_reward_weight(cfg)
         self.monitor = OverpowerMonitor(cfg.amp.overpower_accuracy, optimizer=cfg.amp.optimizer)
+        self.strength = StrengthMonitor(tuple(cfg.amp.unseen_accuracy_band), cfg.amp.strength_patience)
         self.updates = 0  # policy updates (the policy version's second part)
         self.rounds = 0  # D rounds
 
@@ -66,6 +68,12 @@ class AMPAgent:
         """(style reward, the reward PPO sees) shaped like ``task_rewards``, and the scoring D's accuracy on
         these policy transitions (unseen by it)."""
         return score_transitions(self.disc, amp_obs, task_rewards, self.task_weight, self.cfg.amp)
+
+    def strength_health(self, style_rewards: torch.Tensor, unseen_accuracy: float) -> dict:
+        """The D-strength part of a scored batch's metrics row: the style reward's spread over the batch and
+        the :class:`StrengthMonitor` state (+1 too strong, −1 too weak, 0 inside amp.unseen_accuracy_band)."""
+        return {"style_reward_std": style_rewards.std().item() if style_rewards.numel() > 1 else 0.0,
+                "unseen_strength_state": self.strength.update(unseen_accuracy)}
 
     def policy_step(self, rollout, rewards: torch.Tensor, lags: torch.Tensor | None = None) -> dict:
         """GAE → PPO on one ``[T, N]`` rollout with its mixed rewards. ``lags`` ``[T·N]``: policy updates
@@ -109,6 +117,13 @@ class AMPAgent:
         self.value.load_state_dict(s["value"])
         self.policy_opt.load_state_dict(s["policy_opt"])
         self.value_opt.load_state_dict(s["value_opt"])
+
+    def strength_counters(self) -> dict:
+        return {"strength_streak": self.strength.streak, "strength_state": self.strength.state}
+
+    def load_strength_counters(self, c: dict) -> None:
+        self.strength.streak = int(c.get("strength_streak", 0))  # (checkpoints from before the monitor: 0)
+        self.strength.state = int(c.get("strength_state", 0))
 
     def disc_state(self) -> dict:
         return {"disc": self.disc.state_dict(), "disc_opt": self.disc_opt.state_dict()}

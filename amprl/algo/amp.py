@@ -195,34 +195,6 @@ def _ring_newest(ring: torch.Tensor, head: int, n: int) -> torch.Tensor:
     return ring[idx]
 
 
-class OverpowerMonitor:
-    """Warns when the discriminator's accuracy stays above ``threshold`` (style reward collapsing),
-    with what helped in our measurements for the run's D optimiser."""
-
-    HINTS = {  # BENCHMARKS.md, "Discriminator health": the six-clip suite and the walk ablations at 1.46M samples
-        "adam": "switch to the paper's amp.optimizer=sgd (walk: 0.085 m pose error vs 0.131 m with adam), or raise "
-                "amp.grad_penalty (50 gave 0.093 m with adam); fewer amp.updates_per_iteration did not help",
-        "sgd": "raise amp.grad_penalty (50 helped with adam) or lower amp.learning_rate (neither measured with "
-               "sgd); fewer amp.updates_per_iteration did not help with adam, amp.style_reward_scale=2 did not "
-               "help with sgd (walk: 0.134 m vs 0.085 m)",
-    }
-
-    def __init__(self, threshold: float = 0.99, patience: int = 10, optimizer: str = "sgd"):
-        self.threshold, self.patience, self.streak = threshold, patience, 0
-        self.hint = self.HINTS[optimizer]
-
-    def update(self, ref_acc: float, pol_acc: float) -> bool:
-        acc = 0.5 * (ref_acc + pol_acc)
-        self.streak = self.streak + 1 if acc > self.threshold else 0
-        if self.streak == self.patience:
-            log.warning("discriminator accuracy has been above %.2f for %d updates: it separates the policy from "
-                        "the reference completely, so the style reward is shaped by its margin alone. What helped "
-                        "in our benchmarks (BENCHMARKS.md, 'Discriminator health'): %s.",
-                        self.threshold, self.patience, self.hint)
-            return True
-        return False
-
-
 def update_discriminator(disc, optimizer, ref_batches, pol_batches, cfg) -> dict:
     """One optimiser step per (reference, policy) minibatch pair; returns averaged metrics."""
     sums: dict[str, float] = {}

@@ -40,8 +40,14 @@ def policy_actor(policy: GaussianPolicy, generator: torch.Generator | None = Non
     return act
 
 
-def run_policy(env: CharacterEnv, act: Actor, obs: np.ndarray, num_steps: int) -> Iterator[Step]:
-    """Step ``env`` ``num_steps`` times from ``obs`` with actions from ``act``; yields each :class:`Step`."""
+Terminator = Callable[[Step], np.ndarray]  # a step → env ids whose (still running) episodes end now
+
+
+def run_policy(env: CharacterEnv, act: Actor, obs: np.ndarray, num_steps: int,
+               terminate: Terminator | None = None) -> Iterator[Step]:
+    """Step ``env`` ``num_steps`` times from ``obs`` with actions from ``act``; yields each :class:`Step`.
+    ``terminate`` (e.g. :class:`amprl.algo.style_termination.StyleTermination`) may end more episodes
+    after each step; they count as terminated, and the env resets them."""
     for _ in range(num_steps):
         a, logp = act(obs)
         nobs, r, term, trunc, info = env.step(a)
@@ -49,8 +55,27 @@ def run_policy(env: CharacterEnv, act: Actor, obs: np.ndarray, num_steps: int) -
         if "final_obs" in info:
             ended = term | trunc
             pre_reset[ended] = info["final_obs"][ended]
-        yield Step(obs, a, logp, r, term, trunc, pre_reset, nobs, info)
-        obs = nobs
+        step = Step(obs, a, logp, r, term, trunc, pre_reset, nobs, info)
+        if terminate is not None:
+            end_early(env, step, terminate(step))
+        yield step
+        obs = step.obs_after
+
+
+def end_early(env: CharacterEnv, step: Step, ids: np.ndarray) -> None:
+    """End the episodes of ``ids`` at ``step`` (terminated, no bootstrap) and reset those envs."""
+    ids = np.asarray(ids, dtype=np.int64)
+    if not len(ids):
+        return
+    step.terminated = step.terminated.copy()
+    step.terminated[ids] = True
+    new_obs, stats = env.end_episodes(ids)
+    step.obs_after = step.obs_after.copy()
+    step.obs_after[ids] = new_obs
+    if "episodes" in step.info:
+        old = step.info["episodes"]
+        stats = {k: np.concatenate([np.asarray(old[k]), np.asarray(v)]) for k, v in stats.items()}
+    step.info = {**step.info, "episodes": stats}
 
 
 @dataclass
@@ -80,11 +105,13 @@ class Rollout:
 
 @torch.no_grad()
 def collect_rollout(env: CharacterEnv, policy: GaussianPolicy, obs: np.ndarray, num_steps: int,
-                    generator: torch.Generator, policy_version: tuple[int, int], deterministic: bool = False):
-    """→ (Rollout, last observation to continue from). Actions are sampled with ``generator``."""
+                    generator: torch.Generator, policy_version: tuple[int, int], deterministic: bool = False,
+                    terminate: Terminator | None = None):
+    """→ (Rollout, last observation to continue from). Actions are sampled with ``generator``;
+    ``terminate``: see :func:`run_policy`."""
     buf = {k: [] for k in ("obs", "actions", "log_probs", "task_rewards", "amp_obs", "next_obs", "terminated", "truncated")}
     episodes = {k: [] for k in (*EPISODE_KEYS, "env_ids")}
-    for s in run_policy(env, policy_actor(policy, generator, deterministic), obs, num_steps):
+    for s in run_policy(env, policy_actor(policy, generator, deterministic), obs, num_steps, terminate):
         if "episodes" in s.info:
             for k in episodes:
                 episodes[k].append(np.asarray(s.info["episodes"][k]))

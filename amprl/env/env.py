@@ -50,6 +50,9 @@ class CharacterEnv:
         self.task = make_task(task_cfg)
         self.rng = np.random.default_rng(seed)
         self.num_envs = cfg.num_envs
+        # The time limit in force (control steps): cfg.episode_steps, or the curriculum's value the driver
+        # sets before each rollout (amprl.env.curriculum).
+        self.time_limit = cfg.episode_steps
         c = self.character
 
         spec = mujoco.MjSpec.from_file(str(c.xml_path))
@@ -308,7 +311,7 @@ class CharacterEnv:
         cfg = self.cfg
         terminated = self.unstable.copy()
         terminated |= self.fallen & self.termination_enabled() & (self.episode_step > cfg.termination_grace_steps)
-        truncated = (self.episode_step >= cfg.episode_steps) & ~terminated
+        truncated = (self.episode_step >= self.time_limit) & ~terminated
         obs = self.observe()
         info = {"amp_obs": self.amp_hist.reshape(self.num_envs, -1).copy()}
         done = np.flatnonzero(terminated | truncated)
@@ -320,7 +323,7 @@ class CharacterEnv:
                 "env_ids": done,
                 "length": self.episode_step[done].copy(),
                 "task_return": self.episode_task_return[done].copy(),
-                "normalized_task_return": self.episode_task_return[done] / cfg.episode_steps,
+                "normalized_task_return": self.episode_task_return[done] / self.time_limit,
                 "terminated": terminated[done].copy(),
                 "unstable": self.unstable[done].copy(),
             }
@@ -336,6 +339,16 @@ class CharacterEnv:
             mid = self.reset_motion_id
             return np.where(mid >= 0, ~self.clip_contact_rich[np.maximum(mid, 0)], True)
         return np.full(self.num_envs, bool(mode))
+
+    def end_episodes(self, ids) -> tuple[np.ndarray, dict]:
+        """End the episodes of envs ``ids`` now, as terminated (a driver's decision, e.g. style termination),
+        and reset them: (their new observations, the ended episodes' stats as in ``info["episodes"]``)."""
+        ids = np.asarray(ids, dtype=np.int64)
+        stats = {"env_ids": ids, "length": self.episode_step[ids].copy(),
+                 "task_return": self.episode_task_return[ids].copy(),
+                 "normalized_task_return": self.episode_task_return[ids] / self.time_limit,
+                 "terminated": np.ones(len(ids), dtype=bool), "unstable": np.zeros(len(ids), dtype=bool)}
+        return self.reset_envs(ids), stats
 
     def reset_envs(self, ids) -> np.ndarray:
         """Reset the given envs (reference state initialisation); returns their observations."""

@@ -17,13 +17,14 @@ LEARN = '{run_id=~"$run_id", role=~"learner|trainer"}'
 DISC = '{run_id=~"$run_id", role=~"discriminator|trainer"}'
 RATE = "$__rate_interval"
 
-# (row, [(title, unit, [(legend, expr)], extra)]); extra: thresholds drawn as lines, y max
+# (row, [(title, unit, [(legend, expr)], extra)]); extra: a threshold or a band drawn as lines, y max
 ROWS = [
     ("Rewards", [
         ("Style reward r_S", "none", [("{{run_id}} {{role}}", f"amprl_style_reward{LEARN}")], {}),
         ("Task reward r_G", "none", [("{{run_id}} {{role}}", f"amprl_task_reward{LEARN}")], {}),
         ("Combined reward", "none", [("{{run_id}} {{role}}", f"amprl_total_reward{LEARN}")], {}),
-        ("Episode length", "none", [("{{run_id}} {{role}}", f"amprl_episode_length_steps{LEARN}")], {}),
+        ("Episode length", "none", [("{{run_id}} {{role}}", f"amprl_episode_length_steps{LEARN}"),
+                                    ("time limit {{run_id}}", f"amprl_time_limit_steps{LEARN}")], {}),
     ]),
     ("Throughput", [
         ("Env steps / s", "ops", [("{{run_id}} {{role}}", f"sum by (run_id, role) (rate(amprl_env_steps_total{R}[{RATE}]))")], {}),
@@ -66,6 +67,12 @@ ROWS = [
             ("reference {{run_id}}", f"amprl_disc_reference_accuracy_ratio{DISC}"),
             ("policy {{run_id}}", f"amprl_disc_policy_accuracy_ratio{DISC}"),
             ("unseen policy {{run_id}}", f"amprl_unseen_policy_accuracy_ratio{LEARN}")], {"threshold": 0.99, "max": 1.0}),
+        ("D strength on the unseen batch (band 0.3-0.95)", "percentunit", [
+            ("unseen policy {{run_id}}", f"amprl_unseen_policy_accuracy_ratio{LEARN}"),
+            ("reference {{run_id}}", f"amprl_disc_reference_accuracy_ratio{DISC}"),
+            ("state (+1 strong, -1 weak) {{run_id}}", f"amprl_disc_strength_state{LEARN}")],
+         {"band": (0.3, 0.95), "max": 1.0}),
+        ("Style reward spread over the batch", "none", [("{{run_id}}", f"amprl_style_reward_spread{LEARN}")], {}),
         ("D loss", "none", [("{{run_id}}", f"amprl_disc_loss{DISC}")], {}),
         ("D gradient penalty", "none", [("{{run_id}}", f"amprl_disc_grad_penalty{DISC}")], {}),
     ]),
@@ -93,6 +100,12 @@ def panel(pid: int, title: str, unit: str, targets: list, extra: dict, x: int, y
     if "threshold" in extra:
         defaults["thresholds"] = {"mode": "absolute", "steps": [{"color": "green", "value": None},
                                                                {"color": "red", "value": extra["threshold"]}]}
+        defaults["custom"]["thresholdsStyle"] = {"mode": "line"}
+    if "band" in extra:  # red outside [low, high]
+        lo, hi = extra["band"]
+        defaults["thresholds"] = {"mode": "absolute", "steps": [{"color": "red", "value": None},
+                                                               {"color": "green", "value": lo},
+                                                               {"color": "red", "value": hi}]}
         defaults["custom"]["thresholdsStyle"] = {"mode": "line"}
     if "max" in extra:
         defaults["max"] = extra["max"]

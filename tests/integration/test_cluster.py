@@ -74,9 +74,11 @@ def test_one_actor_with_lag_zero_matches_the_embedded_trainer(tmp_path):
     numbers match to float precision. From the second on, D differs: its policy samples come from
     the replay's own RNG stream instead of the embedded trainer's one shared stream, so later
     iterations agree only within a tolerance (the episodes still match while the policies are
-    this close)."""
+    this close). Both run the episode-length curriculum: actors take the limit from their policy
+    version, the embedded trainer from its samples, and the two agree."""
     emb, clu = tmp_path / "embedded", tmp_path / "cluster"
-    sets = [*SETS, "--set", "cluster.max_policy_lag=0"]
+    sets = [*SETS, "--set", "cluster.max_policy_lag=0", "--set", "env.episode_steps_start=5",
+            "--set", "env.episode_anneal_samples=1024"]
     e = subprocess.Popen([sys.executable, "-m", "amprl.cli.main", "train", "--out", str(emb), "--max-samples", "1024", *sets],
                          cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     amprl("cluster", "up", "--actors", "1", "--max-samples", "1024", "--out", clu, *sets, *ANY_PORT)
@@ -93,6 +95,8 @@ def test_one_actor_with_lag_zero_matches_the_embedded_trainer(tmp_path):
         assert y["policy_lag_mean"] == 0.0
         assert y["disc_sample_ahead_transitions"] == 0  # 1 actor at lag 0: D never samples ahead (the embedded order)
     assert [m["policy_version"] for m in b] == [[0, i] for i in range(4)]
+    limits = [m["time_limit"] for m in a]
+    assert [m["time_limit"] for m in b] == limits and limits[0] == 5 and limits == sorted(set(limits))
 
 
 def test_killed_actors_replay_learner_and_discriminator_recover_without_double_consumption(tmp_path):

@@ -34,6 +34,52 @@ tests:
                 Reference and policy accuracy have both stayed above 0.99 for 10+ minutes. A run on
                 amp.optimizer=adam: use the paper's sgd (the default); else raise amp.grad_penalty
                 (BENCHMARKS.md: Discriminator health).
+  # Unseen-batch accuracy: one run pinned at 0.99 (too strong), one at 0.05 (too weak), one that dips
+  # to 0.97 for 8 minutes only and is otherwise 0.8 (healthy: no alert).
+  - interval: 1m
+    input_series:
+      - series: 'amprl_unseen_policy_accuracy_ratio{run_id="strong",role="learner",instance="s:9100",job="amprl"}'
+        values: '0.99x40'
+      - series: 'amprl_unseen_policy_accuracy_ratio{run_id="weak",role="trainer",instance="w:9100",job="amprl"}'
+        values: '0.05x40'
+      - series: 'amprl_unseen_policy_accuracy_ratio{run_id="ok",role="learner",instance="o:9100",job="amprl"}'
+        values: '0.8x10 0.97x8 0.8x22'
+    alert_rule_test:
+      - eval_time: 9m
+        alertname: AmprlDiscriminatorTooStrong
+        exp_alerts: []
+      - eval_time: 9m
+        alertname: AmprlDiscriminatorTooWeak
+        exp_alerts: []
+      - eval_time: 30m
+        alertname: AmprlDiscriminatorTooStrong
+        exp_alerts:
+          - exp_labels:
+              severity: warning
+              run_id: strong
+              role: learner
+              instance: s:9100
+              job: amprl
+            exp_annotations:
+              summary: "run strong: the discriminator separates the current policy on over 95% of unseen transitions"
+              description: >-
+                The style reward is near 0 on most of the batch and carries little gradient. Lower
+                amp.learning_rate or amp.updates_per_iteration, or raise amp.grad_penalty (BENCHMARKS.md:
+                Fresher discriminator negatives).
+      - eval_time: 30m
+        alertname: AmprlDiscriminatorTooWeak
+        exp_alerts:
+          - exp_labels:
+              severity: warning
+              run_id: weak
+              role: trainer
+              instance: w:9100
+              job: amprl
+            exp_annotations:
+              summary: "run weak: the discriminator calls most of the current policy's transitions reference"
+              description: >-
+                D is grading an older policy, whose samples fill its replay. Set amp.current_batch_fraction=0.5,
+                amp.replay_fifo=true or a smaller amp.replay_iterations (BENCHMARKS.md: A longer horizon).
   # The learner iterates for 20 minutes, then stops; its process keeps being scraped.
   - interval: 1m
     input_series:

@@ -55,7 +55,7 @@ def test_an_unknown_d_optimiser_is_refused_naming_the_key():
 
 @pytest.mark.parametrize("optimizer, advice", [("adam", "amp.optimizer=sgd"), ("sgd", "amp.grad_penalty")])
 def test_overpower_warning_fires_once_after_patience_and_names_what_helped(optimizer, advice, caplog):
-    from amprl.algo.amp import OverpowerMonitor
+    from amprl.algo.health import OverpowerMonitor
 
     m = OverpowerMonitor(0.99, patience=3, optimizer=optimizer)
     with caplog.at_level("WARNING", logger="amprl"):

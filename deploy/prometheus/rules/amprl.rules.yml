@@ -18,6 +18,30 @@ groups:
             Reference and policy accuracy have both stayed above 0.99 for 10+ minutes. A run on
             amp.optimizer=adam: use the paper's sgd (the default); else raise amp.grad_penalty
             (BENCHMARKS.md: Discriminator health).
+      # D's accuracy on the batch it scores (not yet trained on) outside amp.unseen_accuracy_band's default
+      # [0.3, 0.95] for 10 minutes: too strong, the style reward is near 0 on most transitions; too weak,
+      # D grades an older policy (the trainer logs the same warning, StrengthMonitor).
+      - alert: AmprlDiscriminatorTooStrong
+        expr: amprl_unseen_policy_accuracy_ratio > 0.95
+        for: 10m
+        labels:
+          severity: warning
+        annotations:
+          summary: "run {{ $labels.run_id }}: the discriminator separates the current policy on over 95% of unseen transitions"
+          description: >-
+            The style reward is near 0 on most of the batch and carries little gradient. Lower
+            amp.learning_rate or amp.updates_per_iteration, or raise amp.grad_penalty (BENCHMARKS.md:
+            Fresher discriminator negatives).
+      - alert: AmprlDiscriminatorTooWeak
+        expr: amprl_unseen_policy_accuracy_ratio < 0.3
+        for: 10m
+        labels:
+          severity: warning
+        annotations:
+          summary: "run {{ $labels.run_id }}: the discriminator calls most of the current policy's transitions reference"
+          description: >-
+            D is grading an older policy, whose samples fill its replay. Set amp.current_batch_fraction=0.5,
+            amp.replay_fifo=true or a smaller amp.replay_iterations (BENCHMARKS.md: A longer horizon).
       # The learner (or the embedded trainer) has done no iteration for 5 minutes while its process
       # is up: actors down, replay unreachable, or the rate limiter holding it.
       - alert: AmprlLearnerStalled

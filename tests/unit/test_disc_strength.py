@@ -1,0 +1,42 @@
+"""Issue 19, part 3: D strength on the unseen batch — the monitor, its warning and the metrics row."""
+
+import pytest
+
+from amprl.algo.health import StrengthMonitor
+from amprl.config import Config
+from amprl.errors import ConfigError
+from amprl.train import Trainer
+from tests.unit.test_training_wiring import TINY
+
+
+def test_strength_state_turns_on_after_patience_on_either_side_and_off_inside_the_band(caplog):
+    m = StrengthMonitor((0.3, 0.95), patience=3)
+    with caplog.at_level("WARNING", logger="amprl"):
+        assert [m.update(0.99) for _ in range(4)] == [0, 0, 1, 1]
+        assert m.update(0.5) == 0
+        assert [m.update(0.1) for _ in range(3)] == [0, 0, -1]
+    texts = [r.getMessage() for r in caplog.records]
+    assert len(texts) == 2
+    assert "above 0.95" in texts[0] and "amp.learning_rate" in texts[0]
+    assert "below 0.30" in texts[1] and "amp.current_batch_fraction" in texts[1]
+
+
+def test_a_streak_that_changes_side_starts_again():
+    m = StrengthMonitor((0.3, 0.95), patience=2)
+    assert [m.update(x) for x in (0.99, 0.1, 0.99, 0.1)] == [0, 0, 0, 0]
+    assert m.update(0.1) == -1
+
+
+def test_band_must_be_ordered():
+    with pytest.raises(ConfigError, match="unseen_accuracy_band"):
+        Config.load(overrides=["amp.unseen_accuracy_band=[0.9, 0.3]"])
+
+
+def test_trainer_row_reports_the_style_reward_spread_and_the_strength_state(tmp_path):
+    tr = Trainer(Config.load(overrides=TINY + ["amp.strength_patience=1", "amp.unseen_accuracy_band=[0.0, 0.0001]"]),
+                 tmp_path)
+    m = tr.train_iteration()
+    assert m["style_reward_std"] > 0
+    assert m["unseen_strength_state"] == (1 if m["unseen_policy_accuracy"] > 0.0001 else 0)
+    c = tr.state_dict()["counters"]
+    assert c["strength_state"] == m["unseen_strength_state"]
