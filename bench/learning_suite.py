@@ -2,7 +2,8 @@
 budget, evaluated along the way and next to the untrained policy on the same clip.
 
     python bench/learning_suite.py [--samples 1462272] [--clips walk jog run spinkick backflip roll]
-                                   [--jobs 2] [--points 4] [--out bench/results/suite] [--set KEY=VALUE ...]
+                                   [--seeds 0 1 2] [--jobs 2] [--points 4] [--out bench/results/suite]
+                                   [--set KEY=VALUE ...]
 
 * per clip: `amprl train` in `OUT/<clip>` in ``--points`` pieces (each piece resumes the last with
   ``--resume --max-samples``), `amprl eval` after each piece (the pose-error-vs-samples curve), and
@@ -10,6 +11,9 @@ budget, evaluated along the way and next to the untrained policy on the same cli
 * runs go in parallel, ``--jobs`` at a time, each pinned to one core with one torch thread
   (the result does not depend on wall-clock speed: the budget is in samples);
 * a stopped suite continues where it was (pieces already trained are not redone);
+* ``--seeds``: each clip once per seed (``OUT/<clip>-seed<S>``), and the mean ± spread over seeds at
+  each point (the issue-19 benchmark: ``--samples 10000000 --points 10 --seeds 0 1 2 --clips walk
+  spinkick backflip --episodes 32``);
 * writes ``OUT/suite.json``, ``OUT/table.md`` and ``OUT/pose_error.png`` and prints the table;
   ``--report`` makes them from what OUT holds (``*.partial.*`` while clips are short of the budget),
   ``--report --refresh-last`` first evaluates each clip's last point again with this ``amprl eval``.
@@ -64,13 +68,13 @@ def evaluate(run: Path, episodes: int, core: int | None, log: Path) -> dict:
                           core, log))
 
 
-def untrained(clip: str, out: Path, sets: list[str]) -> Path:
+def untrained(clip: str, out: Path, sets: list[str], name: str | None = None) -> Path:
     """A run folder holding the freshly initialised policy (saved before any iteration)."""
     from amprl.config import Config
     from amprl.run_folder import CHECKPOINT
     from amprl.train import new_run
 
-    run = out / f"{clip}-untrained"
+    run = out / f"{name or clip}-untrained"
     if not (run / CHECKPOINT).exists():
         cfg = Config.load(overrides=[f'motion.clips=["{fixture(clip)}"]', "train.torch_threads=1", *sets])
         with new_run(cfg, run, overwrite=run.exists()) as trainer:
@@ -78,27 +82,44 @@ def untrained(clip: str, out: Path, sets: list[str]) -> Path:
     return run
 
 
-def suite_clip(clip: str, a, cores: queue.Queue) -> dict:
+def suite_clip(clip: str, seed: int | None, a, cores: queue.Queue) -> dict:
     core = cores.get()  # one free core for this clip's processes
     try:
-        return _suite_clip(clip, a, core)
+        return _suite_clip(clip, seed, a, core)
     finally:
         cores.put(core)
 
 
-def _suite_clip(clip: str, a, core: int) -> dict:
+def training_rows(run: Path, upto: int) -> list[dict]:
+    """The last 10 metrics rows of ``run`` at or before ``upto`` samples (none: the run folder is gone,
+    e.g. ``--report`` on a fresh clone, which keeps only the curves)."""
+    if not (run / "metrics.jsonl").exists():
+        return []
+    rows = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if x.strip()]
+    return [r for r in rows if r["samples"] <= upto][-10:]
+
+
+def unseen_accuracy(rows: list[dict]) -> float | None:
+    """D's accuracy on the batch it scores (not yet trained on); rows from before it was logged lack it."""
+    return float(np.mean([r["unseen_policy_accuracy"] for r in rows])) if rows and all(
+        "unseen_policy_accuracy" in r for r in rows) else None
+
+
+def _suite_clip(clip: str, seed: int | None, a, core: int) -> dict:
     from amprl.checkpoint import load_checkpoint
     from amprl.cli.motions import inspect_report
 
     out = Path(a.out)
-    log = out / f"{clip}.log"
-    run = out / clip
-    sets = [x for s in a.set for x in ("--set", s)]
-    curve_file = out / f"{clip}.curve.json"
+    name = clip if seed is None else f"{clip}-seed{seed}"  # (no --seeds: the config's seed, the old layout)
+    log = out / f"{name}.log"
+    run = out / name
+    extra = [] if seed is None else [f"train.seed={seed}"]
+    sets = [x for s in [*a.set, *extra] for x in ("--set", s)]
+    curve_file = out / f"{name}.curve.json"
     curve = json.loads(curve_file.read_text()) if curve_file.exists() else []
     if a.report and not curve:
         return None  # not started
-    base = untrained(clip, out, a.set)
+    base = untrained(clip, out, [*a.set, *extra], name)
     before = evaluate(base, a.episodes, core, log)
     targets = [int(round(a.samples * (k + 1) / a.points)) for k in range(a.points)]
     for target in targets if not a.report else []:
@@ -112,23 +133,57 @@ def _suite_clip(clip: str, a, core: int) -> dict:
                  "--set", "train.torch_threads=1", *sets], core, log)
         ev = evaluate(run, a.episodes, core, log)
         samples = int(load_checkpoint(run / "checkpoint.pt")["counters"]["samples"])
+        ev["unseen_policy_accuracy"] = unseen_accuracy(training_rows(run, samples))
         curve = [p for p in curve if p["target"] != target] + [{"target": target, "samples": samples, **ev}]
         curve_file.write_text(json.dumps(curve, indent=1))
     last = max(curve, key=lambda p: p["samples"])
     if a.refresh_last and int(load_checkpoint(run / "checkpoint.pt")["counters"]["samples"]) == last["samples"]:
         last.update(evaluate(run, a.episodes, core, log))  # the run folder holds the last point's weights
         curve_file.write_text(json.dumps(curve, indent=1))
-    rows = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if x.strip()]
-    rows = [r for r in rows if r["samples"] <= curve[-1]["samples"]][-10:]  # (--report: a piece may be under way)
-    violation = inspect_report(str(fixture(clip)))["joint_limit_violations_deg"]
     curve = sorted(curve, key=lambda p: p["samples"])
-    return {"clip": clip, "budget": a.samples, "untrained": before, "trained": curve[-1], "curve": sorted(curve, key=lambda p: p["samples"]),
-            "disc_ref_accuracy": float(np.mean([r["disc_ref_accuracy"] for r in rows])),
-            "disc_policy_accuracy": float(np.mean([r["disc_policy_accuracy"] for r in rows])),
-            # D's accuracy on the batch it scores (not yet trained on); rows from before it was logged lack it
-            "unseen_policy_accuracy": float(np.mean([r["unseen_policy_accuracy"] for r in rows]))
-            if rows and all("unseen_policy_accuracy" in r for r in rows) else None,
+    rows = training_rows(run, curve[-1]["samples"])  # (--report: a piece may be under way)
+    violation = inspect_report(str(fixture(clip)))["joint_limit_violations_deg"]
+    return {"clip": clip, "seed": seed, "budget": a.samples, "untrained": before, "trained": curve[-1], "curve": curve,
+            "disc_ref_accuracy": float(np.mean([r["disc_ref_accuracy"] for r in rows])) if rows else float("nan"),
+            "disc_policy_accuracy": float(np.mean([r["disc_policy_accuracy"] for r in rows])) if rows else float("nan"),
+            "unseen_policy_accuracy": unseen_accuracy(rows),
             "joint_limit_violation_deg": float(max(violation.values()) if violation else 0.0)}
+
+
+SEED_KEYS = ("pose_error_m", "pose_error_horizon_m", "fall_rate", "episode_length", "unseen_policy_accuracy")
+
+
+def over_seeds(results: list[dict]) -> list[dict]:
+    """Per clip and eval point reached by every seed of it: mean and spread (std) of :data:`SEED_KEYS`."""
+    out = []
+    for clip in dict.fromkeys(r["clip"] for r in results):
+        runs = [r for r in results if r["clip"] == clip]
+        targets = set.intersection(*({p["target"] for p in r["curve"]} for r in runs))
+        points = []
+        for t in sorted(targets):
+            ps = [next(p for p in r["curve"] if p["target"] == t) for r in runs]
+            stats = {}
+            for k in SEED_KEYS:
+                v = [p[k] for p in ps if p.get(k) is not None]
+                if v:
+                    stats[k] = {"mean": float(np.mean(v)), "std": float(np.std(v)), "n": len(v)}
+            points.append({"target": t, **stats})
+        untrained = {k: float(np.mean([r["untrained"][k] for r in runs if k in r["untrained"]]))
+                     for k in ("pose_error_m", "fall_rate", "episode_length")}
+        out.append({"clip": clip, "seeds": [r["seed"] for r in runs], "untrained": untrained, "points": points})
+    return out
+
+
+def seed_table(summary: list[dict]) -> str:
+    lines = ["| clip | seeds | samples | pose error (m), mean ± std | untrained | falls | episode length | D unseen-batch acc. |",
+             "|---|---|---|---|---|---|---|---|"]
+    for c in summary:
+        for p in c["points"]:
+            f = lambda k, d=3: (f"{p[k]['mean']:.{d}f} ± {p[k]['std']:.{d}f}" if k in p else "—")  # noqa: E731
+            lines.append(f"| {c['clip']} | {len(c['seeds'])} | {p['target'] / 1e6:g}M | {f('pose_error_m')} | "
+                         f"{c['untrained']['pose_error_m']:.3f} | {f('fall_rate', 2)} | {f('episode_length', 0)} | "
+                         f"{f('unseen_policy_accuracy', 2)} |")
+    return "\n".join(lines)
 
 
 def table(results: list[dict]) -> str:
@@ -136,7 +191,8 @@ def table(results: list[dict]) -> str:
              "|---|---|---|---|---|---|---|---|---|---|"]
     for r in results:
         u, t = r["untrained"], r["trained"]
-        clip = r["clip"] if t["samples"] >= r.get("budget", 0) else f"{r['clip']} (at {t['samples']:,} samples)"
+        clip = r["clip"] if r.get("seed") is None else f"{r['clip']} (seed {r['seed']})"
+        clip = clip if t["samples"] >= r.get("budget", 0) else f"{clip} (at {t['samples']:,} samples)"
         change = (t["pose_error_m"] - u["pose_error_m"]) / u["pose_error_m"]
         fixed = (f"{u['pose_error_horizon_m']:.3f} → {t['pose_error_horizon_m']:.3f}"  # evals from before it existed lack it
                  if "pose_error_horizon_m" in u and "pose_error_horizon_m" in t else "—")
@@ -162,11 +218,12 @@ def plot(results: list[dict], path: Path) -> None:
     for r in results:
         xs = [0] + [p["samples"] / 1e6 for p in r["curve"]]
         points = [r["untrained"], *r["curve"]]
-        line, = ax[0].plot(xs, [p["pose_error_m"] for p in points], "o-", label=r["clip"])
+        label = r["clip"] if r.get("seed") is None else f"{r['clip']} s{r['seed']}"
+        line, = ax[0].plot(xs, [p["pose_error_m"] for p in points], "o-", label=label)
         ax[0].axhline(PAPER_POSE_ERROR_M[r["clip"]], color=line.get_color(), ls="--", lw=1)
-        ax[1].plot(xs, [p["episode_length"] for p in points], "o-", label=r["clip"])
+        ax[1].plot(xs, [p["episode_length"] for p in points], "o-", label=label)
         if horizon:
-            ax[2].plot(xs, [p[key] for p in points], "o-", label=r["clip"])
+            ax[2].plot(xs, [p[key] for p in points], "o-", label=label)
     ax[0].set_ylabel("DTW pose error (m); dashed: the paper's (Table 3)")
     ax[1].set_ylabel("episode length (steps)")
     if horizon:
@@ -186,6 +243,8 @@ def main() -> int:
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="clips trained at once (one core each)")
     ap.add_argument("--cores", type=int, nargs="+", help="the cores to run on (default: the first --jobs this "
                     "process may use); two suites at once take different cores")
+    ap.add_argument("--seeds", type=int, nargs="+", help="train.seed of each run (runs OUT/<clip>-seed<S>; the table "
+                    "adds the mean and spread over seeds at each point); default: the config's seed, in OUT/<clip>")
     ap.add_argument("--points", type=int, default=4, help="evaluations along the way (the curve)")
     ap.add_argument("--episodes", type=int, default=16, help="amprl eval episodes per evaluation")
     ap.add_argument("--out", default=str(REPO / "bench" / "results" / "suite"))
@@ -204,14 +263,16 @@ def main() -> int:
     for c in (a.cores or allowed)[: a.jobs]:
         cores.put(c)
     with ThreadPoolExecutor(a.jobs) as pool:
-        futures = [pool.submit(suite_clip, c, a, cores) for c in a.clips]
+        futures = [pool.submit(suite_clip, c, s, a, cores) for s in (a.seeds or [None]) for c in a.clips]
         results = [r for r in (f.result() for f in futures) if r is not None]
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True, text=True).stdout.strip()
     doc = {"samples": a.samples, "sets": a.set, "commit": commit, "command": " ".join(sys.argv), "results": results}
-    short = any(r["trained"]["samples"] < a.samples for r in results) or len(results) < len(a.clips)
+    if a.seeds:
+        doc["over_seeds"] = over_seeds(results)
+    short = any(r["trained"]["samples"] < a.samples for r in results) or len(results) < len(a.clips) * len(a.seeds or [0])
     tag = ".partial" if a.report and short else ""  # (a report on an unfinished suite never overwrites its files)
     (out / f"suite{tag}.json").write_text(json.dumps(doc, indent=1))
-    md = table(results)
+    md = table(results) + (f"\n\nMean over seeds:\n\n{seed_table(doc['over_seeds'])}" if a.seeds else "")
     (out / f"table{tag}.md").write_text(md + "\n")
     plot(results, out / f"pose_error{tag}.png")
     print(md)
