@@ -48,7 +48,10 @@ def build_env(cfg: Config, seed: int | None = None, num_envs: int | None = None,
               motion_lib: MotionLibrary | None = None) -> CharacterEnv:
     lib = motion_lib or build_motion_library(cfg)
     env_cfg = cfg.env if num_envs is None else cfg.env.model_copy(update={"num_envs": num_envs})
-    return CharacterEnv(env_cfg, cfg.task, lib, seed=cfg.train.seed if seed is None else seed, character=lib.character)
+    cls = CharacterEnv
+    if env_cfg.backend == "warp":
+        from amprl.env.warp_env import WarpCharacterEnv as cls  # (the warp extra: imported only when asked for)
+    return cls(env_cfg, cfg.task, lib, seed=cfg.train.seed if seed is None else seed, character=lib.character)
 
 
 def model_dims(cfg: Config, character: Character) -> ModelDims:

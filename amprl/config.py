@@ -23,6 +23,11 @@ class _Strict(BaseModel):
 
 class EnvConfig(_Strict):
     num_envs: int = Field(64, ge=1, description="characters simulated together [cpu]")
+    backend: Literal["mujoco", "warp"] = Field("mujoco", description="simulator: C MuJoCo (one MjData per env) or "
+                                               "MuJoCo Warp (all envs batched on warp_device; the `warp` extra)")
+    warp_device: str = Field("cpu", description="Warp device of backend=warp: cpu, or cuda / cuda:N on a GPU")
+    warp_contacts_per_env: int = Field(64, ge=1, description="backend=warp: contacts allocated per env")
+    warp_constraints_per_env: int = Field(400, ge=1, description="backend=warp: constraint rows allocated per env")
     control_hz: float = Field(30.0, gt=0, description="policy rate [paper §8.1]")
     sim_substeps: int = Field(8, ge=1, description="physics steps per control step (model timestep 1/240 s)")
     episode_steps: int = Field(300, ge=1, description="time limit in control steps (10 s) → truncation")

@@ -293,15 +293,7 @@ class CharacterEnv:
         (rows of the others are zeros); ``info["episodes"]``: stats of the episodes that ended."""
         a = self._check_actions(actions)
         targets = self.action_mid + a * self.action_half
-        ctrl = targets[:, self._ctrl_order]
-        m, sub = self.model, self.cfg.sim_substeps
-        step1, step2 = mujoco.mj_step1, mujoco.mj_step2
-        for i, d in enumerate(self.datas):
-            d.ctrl[:] = ctrl[i]
-            for _ in range(sub):
-                step2(m, d)
-                step1(m, d)
-        self._read(self._all_ids)
+        self._simulate(targets[:, self._ctrl_order])
         self.episode_step += 1
         self.amp_hist[:, :-1] = self.amp_hist[:, 1:]
         self.amp_hist[:, -1] = self.amp_features()
@@ -331,6 +323,18 @@ class CharacterEnv:
                 self._reset_envs(done)
                 obs[done] = self.observe(done)
         return obs, reward, terminated, truncated, info
+
+    def _simulate(self, ctrl: np.ndarray) -> None:
+        """One control step of physics for every env with actuator controls ``ctrl`` ``[N, nu]``, then
+        the state buffers refreshed (``_read``). The backend's part of :meth:`step`."""
+        m, sub = self.model, self.cfg.sim_substeps
+        step1, step2 = mujoco.mj_step1, mujoco.mj_step2
+        for i, d in enumerate(self.datas):
+            d.ctrl[:] = ctrl[i]
+            for _ in range(sub):
+                step2(m, d)
+                step1(m, d)
+        self._read(self._all_ids)
 
     def termination_enabled(self) -> np.ndarray:
         """Per env: does touching the ground with a non-foot body end the current episode?"""

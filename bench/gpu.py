@@ -1,0 +1,151 @@
+"""The GPU benchmark (issue 20): one prepared script, under 5 minutes on one GPU.
+
+    python bench/gpu.py                                  # on a GPU machine: 4,096 and 8,192 worlds on cuda
+    python bench/gpu.py --device cpu --worlds 8 --steps 4 --iterations 2 --c-envs 4   # the CPU check (CI-sized)
+
+Prints, side by side, for MuJoCo Warp on ``--device`` and for C MuJoCo on this machine's CPU cores:
+
+1. sim-only physics steps/s (one physics step of one character = 1; Warp: every world at once,
+   ``sim_substeps`` steps per control step as in training; C: one MjData per env, all cores through
+   ``mujoco.rollout``);
+2. env samples/s with the policy (``collect_rollout``: policy → PD targets → physics → observations,
+   Φ, rewards; one sample = one control step of one character);
+3. end-to-end ``amprl train`` samples/s (the embedded trainer's iterations: collect, score, D, PPO);
+
+plus the GPU's name and peak memory. Writes ``--out`` (JSON) with every figure and the command.
+Warp's kernels are compiled on first use (cached in ~/.cache/warp): the first, untimed iteration
+of each measurement pays for it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+
+REPO = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(REPO))
+
+from amprl.algo.rollout import collect_rollout  # noqa: E402
+from amprl.builder import build_env, build_models, model_dims  # noqa: E402
+from amprl.config import Config  # noqa: E402
+from amprl.train import Trainer  # noqa: E402
+
+
+def config(backend: str, device: str, n: int, steps: int) -> Config:
+    return Config.load(overrides=[f"env.backend={backend}", f"env.warp_device={device}", f"env.num_envs={n}",
+                                  f"train.steps_per_iteration={steps}", f"train.torch_threads={os.cpu_count() or 1}"])
+
+
+def sim_only_warp(env, control_steps: int) -> float:
+    """Physics steps/s of the Warp worlds alone (no host copies)."""
+    wp, mjw = env.wp, env.mjw
+    with wp.ScopedDevice(env.device):
+        mjw.step2(env.m, env.d)  # (compiles)
+        mjw.step1(env.m, env.d)
+        wp.synchronize()
+        t0 = time.perf_counter()
+        for _ in range(control_steps * env.cfg.sim_substeps):
+            mjw.step2(env.m, env.d)
+            mjw.step1(env.m, env.d)
+        wp.synchronize()
+        dt = time.perf_counter() - t0
+    return control_steps * env.cfg.sim_substeps * env.num_envs / dt
+
+
+def sim_only_c(env, control_steps: int) -> float:
+    """Physics steps/s of C MuJoCo on all cores (``mujoco.rollout``, one MjData per thread)."""
+    import mujoco
+    from mujoco import rollout
+
+    n, k = env.num_envs, control_steps * env.cfg.sim_substeps
+    threads = os.cpu_count() or 1
+    datas = [mujoco.MjData(env.model) for _ in range(threads)]
+    spec = mujoco.mjtState.mjSTATE_FULLPHYSICS
+    state = np.zeros((n, mujoco.mj_stateSize(env.model, spec)))
+    for i in range(n):
+        mujoco.mj_getState(env.model, env.datas[i], state[i], spec)
+    ctrl = np.tile(env.datas[0].ctrl, (n, k, 1))
+    with rollout.Rollout(nthread=threads) as r:
+        r.rollout([env.model] * n, datas, state, ctrl[:, :1], nstep=1)  # (warm up the pool)
+        t0 = time.perf_counter()
+        r.rollout([env.model] * n, datas, state, ctrl, nstep=k)
+        dt = time.perf_counter() - t0
+    return n * k / dt
+
+
+def env_rate(env, cfg: Config, steps: int) -> float:
+    torch.manual_seed(0)
+    policy, _, _ = build_models(cfg, model_dims(cfg, env.character), env.motion_lib)
+    gen = torch.Generator().manual_seed(0)
+    obs, _ = env.reset(seed=0)
+    _, obs = collect_rollout(env, policy, obs, 1, gen, (0, 0))  # (compiles)
+    t0 = time.perf_counter()
+    _, obs = collect_rollout(env, policy, obs, steps, gen, (0, 0))
+    return steps * env.num_envs / (time.perf_counter() - t0)
+
+
+def train_rate(cfg: Config, iterations: int, out: Path) -> float:
+    tr = Trainer(cfg, out)
+    tr.train_iteration()  # (compiles)
+    t0 = time.perf_counter()
+    for _ in range(iterations):
+        tr.train_iteration()
+    return iterations * cfg.train.steps_per_iteration * cfg.env.num_envs / (time.perf_counter() - t0)
+
+
+def gpu_info() -> dict:
+    if not torch.cuda.is_available():
+        return {"gpu": None}
+    return {"gpu": torch.cuda.get_device_name(0), "torch_peak_bytes": torch.cuda.max_memory_allocated(0),
+            "device_used_bytes": torch.cuda.mem_get_info(0)[1] - torch.cuda.mem_get_info(0)[0]}
+
+
+def measure(backend: str, device: str, n: int, a) -> dict:
+    cfg = config(backend, device, n, a.steps)
+    env = build_env(cfg)
+    env.reset(seed=0)
+    row = {"backend": backend, "device": device if backend == "warp" else "cpu", "envs": n}
+    row["sim_steps_per_s"] = (sim_only_warp if backend == "warp" else sim_only_c)(env, a.steps)
+    env = build_env(cfg)
+    row["env_samples_per_s"] = env_rate(env, cfg, a.steps)
+    row["train_samples_per_s"] = train_rate(cfg, a.iterations, Path(a.tmp) / f"{backend}-{n}")
+    print(f"{backend:6s} {row['device']:7s} {n:6d} envs: sim {row['sim_steps_per_s']:12,.0f} steps/s | env "
+          f"{row['env_samples_per_s']:10,.0f} samples/s | train {row['train_samples_per_s']:10,.0f} samples/s", flush=True)
+    return row
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--device", default="cuda", help="Warp device (cuda, cuda:N, cpu)")
+    ap.add_argument("--worlds", type=int, nargs="+", default=[4096, 8192], help="Warp batch sizes")
+    ap.add_argument("--c-envs", type=int, default=64, help="envs of the C backend (the CPU default config's)")
+    ap.add_argument("--steps", type=int, default=32, help="control steps per measurement (and per iteration)")
+    ap.add_argument("--iterations", type=int, default=3, help="timed amprl train iterations")
+    ap.add_argument("--tmp", default="/tmp/amprl-gpu-bench", help="scratch run folders")
+    ap.add_argument("--out", default=str(REPO / "bench" / "results" / "gpu" / "gpu.json"))
+    a = ap.parse_args()
+    rows = [measure("warp", a.device, n, a) for n in a.worlds] + [measure("mujoco", "cpu", a.c_envs, a)]
+    doc = {"command": " ".join(sys.argv), "cpu_cores": os.cpu_count(), **gpu_info(), "rows": rows}
+    c = rows[-1]
+    for r in rows[:-1]:
+        sub = config("warp", a.device, r["envs"], a.steps).env.sim_substeps
+        r["env_over_sim"] = r["env_samples_per_s"] / (r["sim_steps_per_s"] / sub)  # both in control steps
+        r["train_vs_c"] = r["train_samples_per_s"] / c["train_samples_per_s"]
+        print(f"warp {r['envs']} envs: env stepping = {r['env_over_sim']:.2f} of the sim-only control-step rate; "
+              f"train = {r['train_vs_c']:.1f}x the C backend on {doc['cpu_cores']} cores")
+    print(json.dumps({k: v for k, v in doc.items() if k != "rows"}))
+    Path(a.out).parent.mkdir(parents=True, exist_ok=True)
+    Path(a.out).write_text(json.dumps(doc, indent=1))
+    print(f"wrote {a.out}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,111 @@
+"""env.backend=warp against the C backend, on Warp's CPU device (issue 20).
+
+Cost: the first use of MuJoCo Warp on a machine compiles its kernels (about 2 minutes on a 2-core CI
+box; cached in ~/.cache/warp afterwards); on Warp's CPU device one control step of 4 envs takes about
+0.3 s. So the tests share one pair of envs and keep to a few dozen control steps.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+pytest.importorskip("mujoco_warp", reason="the `warp` extra is not installed (make test installs it)")
+
+from amprl.builder import build_env  # noqa: E402
+from amprl.config import Config  # noqa: E402
+
+N = 4
+SETS = [f"env.num_envs={N}", "env.warp_device=cpu"]
+
+
+@pytest.fixture(scope="module")
+def envs():
+    c = build_env(Config.load(overrides=SETS), seed=3)
+    w = build_env(Config.load(overrides=[*SETS, "env.backend=warp"]), seed=3)
+    return c, w
+
+
+def actions(env, rng, scale=0.1):
+    from amprl.builder import mean_reference_action
+
+    mean = mean_reference_action(env.motion_lib)
+    return np.clip(mean + rng.normal(0.0, scale, (env.num_envs, env.action_dim)), -1, 1)
+
+
+def test_same_resets_and_actions_give_the_same_observations_features_rewards_and_episode_ends(envs):
+    c, w = envs
+    oc, ic = c.reset(seed=11)
+    ow, iw = w.reset(seed=11)
+    np.testing.assert_array_equal(oc, ow)  # resets are computed on the host: identical
+    np.testing.assert_array_equal(ic["amp_obs"], iw["amp_obs"])
+    rng = np.random.default_rng(0)
+    worst = 0.0
+    for t in range(40):
+        a = actions(c, rng)
+        rc, rw = c.step(a), w.step(a)
+        np.testing.assert_array_equal(rc[2], rw[2], err_msg=f"terminated differs at step {t}")
+        np.testing.assert_array_equal(rc[3], rw[3], err_msg=f"truncated differs at step {t}")
+        np.testing.assert_allclose(rw[1], rc[1], atol=1e-5)  # task reward (style: 0)
+        # float32 physics against float64: observations (velocities up to ~10) agree to a few 1e-4
+        np.testing.assert_allclose(rw[0], rc[0], atol=5e-3, rtol=1e-3, err_msg=f"obs at step {t}")
+        np.testing.assert_allclose(rw[4]["amp_obs"], rc[4]["amp_obs"], atol=5e-3, rtol=1e-3, err_msg=f"Φ at step {t}")
+        worst = max(worst, float(np.abs(rw[0] - rc[0]).max()))
+        if "episodes" in rc[4]:
+            np.testing.assert_array_equal(rc[4]["episodes"]["length"], rw[4]["episodes"]["length"])
+    assert 0 < worst  # (two different simulators: not a copy of one backend)
+
+
+def test_contact_falls_and_resets_match(envs):
+    """Zero PD targets make the character fold and hit the floor: early termination at the same step,
+    and the same reset states after it (the host draws them from one RNG stream)."""
+    c, w = envs
+    c.reset(seed=5)
+    w.reset(seed=5)
+    ends_c, ends_w = [], []
+    a = np.zeros((N, c.action_dim))
+    for _ in range(45):
+        rc, rw = c.step(a), w.step(a)
+        ends_c.append(rc[2].copy())
+        ends_w.append(rw[2].copy())
+        np.testing.assert_allclose(rw[0], rc[0], atol=5e-2, rtol=1e-2)
+    assert np.array_equal(ends_c, ends_w) and np.any(ends_c)
+
+
+def test_checkpoint_state_round_trips_through_the_device(envs, tmp_path):
+    c, w = envs
+    w.reset(seed=2)
+    rng = np.random.default_rng(1)
+    for _ in range(3):
+        w.step(actions(w, rng))
+    s = w.state_dict()
+    a = actions(w, rng)
+    before = w.step(a)[0]
+    w.load_state_dict(s)
+    np.testing.assert_allclose(w.step(a)[0], before, atol=1e-6)
+    c.load_state_dict(s)  # the same state format: a warp checkpoint continues on the C backend
+    np.testing.assert_allclose(c.step(a)[0], before, atol=5e-3, rtol=1e-3)
+
+
+def test_amprl_train_runs_checkpoints_and_resumes_on_the_warp_backend(tmp_path):
+    """The `amprl train` command itself, in this process (CliRunner) so that it finds Warp's kernels
+    already loaded: a first run, then --resume to a larger budget."""
+    import json
+
+    from typer.testing import CliRunner
+
+    from amprl.cli.main import app
+
+    run = tmp_path / "run"
+    tiny = ["env.backend=warp", f"env.num_envs={N}", "train.steps_per_iteration=8", "ppo.hidden=[32]", "amp.hidden=[32]",
+            "amp.batch_size=16", "amp.updates_per_iteration=1", "amp.replay_size=1000"]
+    sets = [x for s in tiny for x in ("--set", s)]
+    runner = CliRunner()
+    for args in (["train", "--out", str(run), "--max-samples", "64", *sets],
+                 ["train", "--resume", str(run), "--max-samples", "96"]):
+        r = runner.invoke(app, args)
+        assert r.exit_code == 0, (r.output, r.exception)
+    rows = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines()]
+    assert [r["samples"] for r in rows] == [32, 64, 96]
+    assert all(np.isfinite(r["policy_loss"]) and np.isfinite(r["style_reward"]) for r in rows)
+    assert "backend: warp" in (run / "config.yaml").read_text()
