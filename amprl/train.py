@@ -8,6 +8,7 @@ discriminator (style reward) and mix with the task reward → put its AMP featur
 
 from __future__ import annotations
 
+import copy
 import logging
 import shutil
 import signal
@@ -36,14 +37,18 @@ log = logging.getLogger("amprl")
 class Trainer:
     """Drives :class:`amprl.algo.agent.AMPAgent` on its own env: collect → score → D step → policy step."""
 
-    def __init__(self, cfg: Config, run_dir: str | Path):
+    def __init__(self, cfg: Config, run_dir: str | Path, device: str = "cpu"):
         self.cfg = cfg
         self.run_dir = Path(run_dir)
         torch.set_num_threads(cfg.train.torch_threads)
         self.env = build_env(cfg)
         self.dims = model_dims(cfg, self.env.character)
-        self.agent = AMPAgent(cfg, self.dims, self.env.motion_lib)
+        self.device = torch.device(device)
+        self.agent = AMPAgent(cfg, self.dims, self.env.motion_lib, self.device)
         self.policy, self.value, self.disc = self.agent.policy, self.agent.value, self.agent.disc
+        # The policy the env runs (on the host, with the action-noise stream): the learner's own on the CPU,
+        # else a CPU copy refreshed after every update, as an actor's is from the published weights.
+        self.behaviour = self.policy if self.device.type == "cpu" else copy.deepcopy(self.policy).cpu()
         self.replay = PolicyFeatureReplay(replay_capacity(cfg), self.dims.amp_obs_dim, cfg.amp.replay_keep_prob,
                                           recent_capacity=cfg.train.steps_per_iteration * cfg.env.num_envs,
                                           fifo=cfg.amp.replay_fifo)
@@ -73,9 +78,9 @@ class Trainer:
 
     def collect(self) -> Rollout:
         apply_time_limit(self.env, self.cfg, self.updates)  # the curriculum's limit for this policy version
-        rollout, self.obs = collect_rollout(self.env, self.policy, self.obs, self.cfg.train.steps_per_iteration,
+        rollout, self.obs = collect_rollout(self.env, self.behaviour, self.obs, self.cfg.train.steps_per_iteration,
                                             self.gen, self.policy_version, terminate=self.terminator)
-        return rollout
+        return rollout.to(self.device)
 
     def score(self, rollout: Rollout) -> tuple[torch.Tensor, torch.Tensor, float]:
         """(style reward, total reward) ``[T, N]`` of a rollout under the current discriminator, and
@@ -84,7 +89,7 @@ class Trainer:
 
     def update_disc(self, rollout: Rollout) -> dict:
         a = self.cfg.amp
-        self.replay.insert(rollout.amp_obs.reshape(-1, rollout.amp_obs.shape[-1]), self.rng)
+        self.replay.insert(rollout.amp_obs.reshape(-1, rollout.amp_obs.shape[-1]).cpu(), self.rng)  # (host replay)
         n = self.agent.disc_samples_per_round
         if n == 0:
             return {}
@@ -98,7 +103,13 @@ class Trainer:
         return ppo_batch(self.value, rollout, rewards, self.cfg.ppo)
 
     def update_policy(self, rollout: Rollout, rewards: torch.Tensor) -> dict:
-        return self.agent.policy_step(rollout, rewards)
+        m = self.agent.policy_step(rollout, rewards)
+        self.sync_behaviour()
+        return m
+
+    def sync_behaviour(self) -> None:
+        if self.behaviour is not self.policy:
+            self.behaviour.load_state_dict({k: v.cpu() for k, v in self.policy.state_dict().items()})
 
     def train_iteration(self) -> dict:
         t0 = time.perf_counter()
@@ -158,20 +169,21 @@ class Trainer:
         a.monitor.streak = int(c["monitor_streak"])
         a.load_strength_counters(c)
         a.restore_config_settings()
+        self.sync_behaviour()
 
     def save(self) -> Path:
         return save_checkpoint(self.state_dict(), self.run_dir / CHECKPOINT)
 
 
 @contextmanager
-def new_run(cfg: Config, run_dir: Path, overwrite: bool = False):
+def new_run(cfg: Config, run_dir: Path, overwrite: bool = False, device: str = "cpu"):
     """Start a run in ``run_dir`` and hold its lock while the ``with`` body trains: yields the Trainer.
 
     Everything that can fail on bad input (the folder, the config, the clips) fails before anything is
     written; a folder this call created is removed again if the start fails."""
     run_dir = Path(run_dir)
     check_new_run_folder(run_dir, overwrite)
-    trainer = Trainer(cfg, run_dir)  # loads the clips and builds the env: nothing written yet
+    trainer = Trainer(cfg, run_dir, device)  # loads the clips and builds the env: nothing written yet
     created = not run_dir.exists()
     try:
         run_dir.mkdir(parents=True, exist_ok=True)
@@ -199,7 +211,7 @@ def new_run(cfg: Config, run_dir: Path, overwrite: bool = False):
 
 
 @contextmanager
-def resumed_run(run_dir: Path, overrides: list[str] | None = None):
+def resumed_run(run_dir: Path, overrides: list[str] | None = None, device: str = "cpu"):
     """Continue the run in ``run_dir`` from its checkpoint: yields ``(trainer, changes)``.
 
     The config is the folder's ``config.yaml`` plus ``overrides``; keys that differ from the config
@@ -224,7 +236,7 @@ def resumed_run(run_dir: Path, overrides: list[str] | None = None):
     checked_state()  # a mistake in the request is reported even while another process holds the folder
     with RunLock(run_dir):
         state, changes = checked_state()  # again under the lock: the checkpoint may have moved on since
-        trainer = Trainer(cfg, run_dir)
+        trainer = Trainer(cfg, run_dir, device)
         trainer.load_state_dict(state)
         superseded = reconcile_metrics(run_dir, trainer.iteration)
         write_text_atomic(run_dir / CONFIG, cfg.to_yaml())

@@ -26,3 +26,13 @@ def plot_formats() -> tuple[str, ...]:
     from matplotlib.figure import Figure
 
     return tuple(sorted("." + k for k in Figure().canvas.get_supported_filetypes()))
+
+
+def check_device(device: str) -> None:
+    """``--device`` of the learner, the discriminator and ``amprl train``: cpu, cuda or cuda:N, and usable."""
+    import torch
+
+    if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
+        raise AmprlError(f"--device must be cpu or cuda, got '{device}'")
+    if device.startswith("cuda") and not torch.cuda.is_available():
+        raise AmprlError("--device cuda: no CUDA device is available to this torch build")

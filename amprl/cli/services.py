@@ -13,6 +13,7 @@ from pathlib import Path
 
 import typer
 
+from amprl.cli.outputs import check_device
 from amprl.errors import AmprlError
 
 REDIS_HELP = "Redis URL, redis://[:password@]host:port/db (weights, heartbeats, the run registry)."
@@ -146,7 +147,7 @@ def learner_cmd(
     from learner.service import serve
 
     _setup_logging()
-    _check_device(device)
+    check_device(device)
     sets = list(overrides or []) + ([f"train.max_samples={max_samples}"] if max_samples else [])
     if resume_existing:
         if out is None or resume is not None:
@@ -183,7 +184,7 @@ def discriminator_cmd(
     from discriminator.service import serve
 
     _setup_logging()
-    _check_device(device)
+    check_device(device)
     store = _store(redis_url, run_id)
     cfg, _ = store.get_config(timeout=120.0)
     serve(store, replay, device=device, port=port, cfg=_security(cfg, token_file, tls_cert, tls_key, tls_ca),
@@ -217,15 +218,6 @@ def health_cmd(
     typer.echo(f"{address}: SERVING")
 
 
-def _check_device(device: str) -> None:
-    import torch
-
-    if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
-        raise AmprlError(f"--device must be cpu or cuda, got '{device}'")
-    if device.startswith("cuda") and not torch.cuda.is_available():
-        raise AmprlError("--device cuda: no CUDA device is available to this torch build")
-
-
 @cluster_app.command("up")
 def cluster_up(
     motion: list[str] = typer.Option(None, "--motion", "-m", help="Clip files, folders or names (builtin:walk, deepmimic:walk); repeatable. Default: builtin:walk."),
@@ -249,7 +241,7 @@ def cluster_up(
     from amprl.config import Config
     from cluster.launcher import Cluster
 
-    _check_device(device)
+    check_device(device)
     sets = list(overrides or [])
     if resume and (motion or task or config):
         raise AmprlError("--resume continues a run with its saved clips, task and config; only --set, --max-samples "

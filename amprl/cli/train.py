@@ -24,6 +24,8 @@ def train(
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace the run already in --out (its checkpoint, metrics and TensorBoard events) with a new one."),
     metrics_port: int = typer.Option(None, "--metrics-port", envvar="AMPRL_METRICS_PORT", min=0, max=65535, help="Serve Prometheus metrics on this port while training (0: any free port; default: none)."),
     metrics_host: str = typer.Option("127.0.0.1", "--metrics-host", help="Interface the metrics server binds to."),
+    device: str = typer.Option("cpu", "--device", envvar="AMPRL_DEVICE", help="Device of the policy, value and D "
+                               "updates: cpu or cuda (the env and its policy copy stay on the host)."),
 ):
     """Train a character with AMP in one process (no servers): rollouts → style reward → PPO + D."""
     from amprl.cli.progress import TrainProgress
@@ -31,7 +33,10 @@ def train(
     from amprl.run_folder import CHECKPOINT, CONFIG, HISTORY, METRICS, TB, MetricsLogger
     from amprl.train import new_run, resumed_run, run_training
 
+    from amprl.cli.outputs import check_device
+
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
+    check_device(device)
     sets = list(overrides or [])
     if motion:
         sets.append("motion.clips=" + repr(list(motion)).replace("'", '"'))
@@ -48,12 +53,12 @@ def train(
     if resume is not None:
         if motion or task or config or out or overwrite or seed is not None:
             raise AmprlError("--resume continues a run with its saved config; only --set and --max-samples may go with it")
-        opened = resumed_run(resume, sets)
+        opened = resumed_run(resume, sets, device)
         run_dir = resume
     else:
         cfg = Config.load(config, sets)
         run_dir = out or Path("runs") / f"{cfg.task.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-        opened = new_run(cfg, run_dir, overwrite=overwrite)
+        opened = new_run(cfg, run_dir, overwrite=overwrite, device=device)
     with contextlib.ExitStack() as stack:
         got = stack.enter_context(opened)
         trainer, changes = got if isinstance(got, tuple) else (got, {})

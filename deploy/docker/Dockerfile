@@ -4,6 +4,7 @@
 #
 #   CPU (default):  docker build -f deploy/docker/Dockerfile -t amprl:latest .
 #   CUDA learner:   docker build -f deploy/docker/Dockerfile --build-arg TORCH_INDEX=https://download.pytorch.org/whl/cu128 -t amprl:cuda .
+#   GPU simulation: add --build-arg AMPRL_EXTRAS=warp (MuJoCo Warp, for env.backend=warp)
 #
 # No secrets are baked in: the bearer token comes at run time (AMPRL_TOKEN or AMPRL_TOKEN_FILE).
 ARG PYTHON_VERSION=3.11
@@ -12,6 +13,8 @@ FROM python:${PYTHON_VERSION}-slim-bookworm AS build
 # torch is pinned like everywhere else in amprl; the index decides CPU or CUDA wheels
 ARG TORCH_VERSION=2.13.0
 ARG TORCH_INDEX=https://download.pytorch.org/whl/cpu
+# optional extras of the amprl package: "warp" brings mujoco-warp (env.backend=warp)
+ARG AMPRL_EXTRAS=
 RUN python -m venv /opt/amprl
 ENV PATH=/opt/amprl/bin:$PATH PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
 RUN pip install --index-url "${TORCH_INDEX}" "torch==${TORCH_VERSION}"
@@ -22,7 +25,7 @@ COPY learner /src/learner
 COPY discriminator /src/discriminator
 COPY replay /src/replay
 COPY cluster /src/cluster
-RUN pip install /src
+RUN pip install "/src${AMPRL_EXTRAS:+[${AMPRL_EXTRAS}]}"
 
 FROM python:${PYTHON_VERSION}-slim-bookworm AS runtime
 # EGL + Mesa for `amprl render` (MuJoCo offscreen); nothing else beyond Python

@@ -155,3 +155,28 @@ def test_current_batch_fraction_one_trains_d_on_this_iterations_rollout_only(tmp
         assert all((feats == row).all(-1).any() for row in pol)
     older = rollouts[0].amp_obs.reshape(-1, rollouts[0].amp_obs.shape[-1])
     assert not any((older == row).all(-1).any() for row in seen[1])
+
+
+def test_a_behaviour_copy_of_the_policy_synced_after_each_update_trains_exactly_like_the_policy_itself(tmp_path):
+    """`amprl train --device cuda` runs the env with a host copy of the policy, refreshed after every
+    update (and on resume). Forced here on the CPU, it must reproduce the shared-policy run exactly."""
+    import copy
+
+    a = tiny_trainer(tmp_path / "a")
+    b = tiny_trainer(tmp_path / "b")
+    b.behaviour = copy.deepcopy(b.policy)
+    for _ in range(3):
+        ma, mb = a.train_iteration(), b.train_iteration()
+        for k in ("style_reward", "policy_loss", "value_loss", "approx_kl", "episode_length"):
+            assert ma[k] == mb[k] or (ma[k] != ma[k] and mb[k] != mb[k]), k
+    for x, y in zip(b.behaviour.parameters(), b.policy.parameters()):
+        assert torch.equal(x, y)
+
+
+def test_train_refuses_a_device_it_cannot_use(tmp_path):
+    from typer.testing import CliRunner
+
+    from amprl.cli.main import app
+
+    r = CliRunner().invoke(app, ["train", "--out", str(tmp_path / "r"), "--device", "tpu"])
+    assert r.exit_code != 0 and "--device must be cpu or cuda" in (r.output + str(r.exception))
