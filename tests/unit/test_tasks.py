@@ -173,3 +173,24 @@ def test_strike_body_must_be_a_character_body(lib):
 
     with pytest.raises(ConfigError, match="strike_body 'strike_target'"):
         make(lib, "strike", strike_body="strike_target")
+
+
+@pytest.mark.parametrize("task_name", ["heading", "location"])
+def test_goals_are_resampled_after_a_random_number_of_steps_within_the_configured_range(lib, task_name):
+    """Goals change at reset and then every resample_steps_min..max control steps (paper: heading
+    and location change during an episode), never in between; each env has its own timer."""
+    env = make(lib, task_name, n=8, resample_steps_min=5, resample_steps_max=9)
+    env.cfg.early_termination = False
+    env.reset(seed=0)
+    goal = lambda: (env.task.direction.copy() if task_name == "heading" else env.task.target.copy())  # noqa: E731
+    last, changes = goal(), [[] for _ in range(env.num_envs)]
+    zero = np.zeros((env.num_envs, env.action_dim))
+    for t in range(1, 40):
+        env.step(zero)
+        now = goal()
+        for i in np.flatnonzero(np.any(now != last, axis=1)):
+            changes[i].append(t)
+        last = now
+    gaps = [b - a for c in changes for a, b in zip([0, *c], c)]
+    assert min(gaps) >= 5 and max(gaps) <= 9, gaps
+    assert len({tuple(c) for c in changes}) > 1  # timers differ between envs
