@@ -54,8 +54,8 @@ class StrengthMonitor:
     HINTS = {  # BENCHMARKS.md, "Fresher discriminator negatives" and "A longer horizon" (walk, spinkick)
         +1: "D separates the current policy from the clips on almost every transition it has not trained on, so "
             "the style reward is near 0 on most of the batch and carries little gradient. Weaken it: lower "
-            "amp.learning_rate or amp.updates_per_iteration, or raise amp.grad_penalty (walk with fresh "
-            "negatives: w_gp 50 kept it at 0.97-0.99)",
+            "amp.learning_rate (with fresh negatives, 2.5e-6 instead of 1e-5 kept walk and spinkick at 0.6-0.9; "
+            "w_gp 50 kept walk at 0.97-0.99)",
         -1: "D calls the current policy's transitions 'reference': it is grading an older policy, whose samples "
             "fill its replay. Give it fresher negatives: amp.current_batch_fraction=0.5 (walk: accuracy 0.01-0.22 "
             "→ 0.86-0.89), amp.replay_fifo=true or a smaller amp.replay_iterations",
