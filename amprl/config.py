@@ -110,7 +110,10 @@ class PPOConfig(_Strict):
 class AmpConfig(_Strict):
     loss: Literal["lsgan", "bce"] = Field("lsgan", description="lsgan = the paper's Eq. 8; bce = most anchors")
     hidden: list[int] = Field(default_factory=lambda: [1024, 512], description="discriminator MLP [paper]")
-    learning_rate: float = Field(1e-5, gt=0, description="D step size [paper 1e-5]")
+    learning_rate: float = Field(2.5e-6, gt=0, description="D step size [paper 1e-5; measured, BENCHMARKS.md 'The "
+                                 "new discriminator defaults': with the fresh negatives below, 1e-5 made D separate "
+                                 "the policy completely (unseen-batch accuracy 0.98-0.99, walk 0.212 m at 3M); 2.5e-6 "
+                                 "kept it at 0.6-0.9 and walk reached 0.064 m at 3M]")
     optimizer: Literal["adam", "sgd"] = Field("sgd", description="D optimiser: sgd with amp.momentum [paper: SGD, "
                                               "momentum 0.9; measured: BENCHMARKS.md 'Discriminator health', walk "
                                               "0.085 m vs 0.131 m with adam at 1.46M samples], or adam")
@@ -122,20 +125,22 @@ class AmpConfig(_Strict):
                                 "BENCHMARKS.md 'Discriminator health']")
     logit_reg: float = Field(0.05, ge=0, description="on the last layer's weights [code]")
     weight_decay: float = Field(1e-4, ge=0, description="on all D weights [code: 5e-4 with SGD]")
-    replay_size: int = Field(200_000, ge=1, description="policy-feature replay for D [anchors; measured: at 10M "
-                             "samples on walk 61 % of the replay is still the first 200k samples (computed) and D scores 93-99 % of "
-                             "the current policy as reference, BENCHMARKS.md 'A longer horizon']")
-    replay_keep_prob: float = Field(0.01, gt=0, le=1, description="once full, chance a new sample replaces an old "
-                                    "one [anchors; DeepMimic: 1.0 with 100k, BENCHMARKS.md 'Discriminator health']")
+    replay_size: int = Field(100_000, ge=1, description="policy-feature replay for D [DeepMimic: 100k with keep "
+                             "probability 1, mostly the last ~25 iterations; measured: the anchors' 200k at 0.01 still "
+                             "held 61 % of the first 200k samples at 10M (computed) and D scored 93-99 % of the current "
+                             "policy as reference, BENCHMARKS.md 'A longer horizon']")
+    replay_keep_prob: float = Field(1.0, gt=0, le=1, description="once full, chance a new sample replaces a random "
+                                    "old one [DeepMimic: 1.0; the IsaacGym anchors: 0.01 with 200k, the old default]")
     replay_fifo: bool = Field(False, description="once full, each new policy sample replaces the oldest (a ring: the "
                               "replay holds exactly the last replay_size samples) instead of a random one with "
                               "replay_keep_prob [issue 19: recency-biased negatives; not yet measured]")
     replay_iterations: int | None = Field(None, ge=1, description="replay size in iterations (× steps_per_iteration "
                                           "× num_envs transitions); overrides replay_size when set")
-    current_batch_fraction: float = Field(0.0, ge=0, le=1, description="share of each D round's policy samples "
-                                          "drawn from the newest batch instead of the replay [IsaacGym AMP: 0.5; measured on walk: 0.5 made D's "
-                                          "accuracy on the batch it scores 0.86-0.89 (default 0.01-0.22) but not pose error lower, "
-                                          "BENCHMARKS.md 'Discriminator health']")
+    current_batch_fraction: float = Field(0.5, ge=0, le=1, description="share of each D round's policy samples "
+                                          "drawn from the newest batch instead of the replay [IsaacGym AMP: 0.5; measured "
+                                          "on walk with the old replay: D's accuracy on the batch it scores 0.86-0.89 "
+                                          "(0.0: 0.01-0.22); with the defaults here, BENCHMARKS.md 'The new discriminator "
+                                          "defaults']")
     style_reward_scale: float = Field(1.0, gt=0, description="r_S multiplier [the paper has none; measured: 2 was worse "
                                       "on walk, 0.134 m vs 0.085 m at 1.46M samples, BENCHMARKS.md 'Discriminator health']")
     task_reward_weight: float | None = Field(None, ge=0, le=1, description="w_G (default: the task's; 0.5 tasks, 0 style); w_S = 1 − w_G")

@@ -55,10 +55,10 @@ def test_resume_applies_changed_learning_rates_std_and_d_updates_and_records_the
     r = amprl("train", "--resume", run, "--max-samples", "768", "--set", "amp.learning_rate=3e-3",
               "--set", "ppo.policy_lr=2e-3", "--set", "ppo.value_lr=1e-3", "--set", "ppo.log_std=-2.0",
               "--set", "amp.updates_per_iteration=0", "--set", "amp.grad_penalty=5")
-    assert "changed amp.learning_rate: 1e-05 → 0.003" in r.stdout
+    assert "changed amp.learning_rate: 2.5e-06 → 0.003" in r.stdout
     s = torch.load(run / "checkpoint.pt", weights_only=True)
     assert s["counters"]["samples"] == 768  # the new max_samples
-    assert s["disc_opt"]["param_groups"][0]["lr"] == pytest.approx(3e-3)  # not the restored 1e-5
+    assert s["disc_opt"]["param_groups"][0]["lr"] == pytest.approx(3e-3)  # not the restored 2.5e-6
     assert s["policy_opt"]["param_groups"][0]["lr"] == pytest.approx(2e-3)
     assert s["value_opt"]["param_groups"][0]["lr"] == pytest.approx(1e-3)
     assert torch.allclose(s["policy"]["log_std"], torch.full_like(s["policy"]["log_std"], -2.0))
@@ -68,7 +68,7 @@ def test_resume_applies_changed_learning_rates_std_and_d_updates_and_records_the
     hist = read_history(run)
     assert [h["event"] for h in hist] == ["start", "resume"]
     assert hist[1]["samples"] == 512 and hist[1]["incarnation"] == 1
-    assert hist[1]["changes"]["amp.learning_rate"] == {"old": 1e-5, "new": 3e-3}
+    assert hist[1]["changes"]["amp.learning_rate"] == {"old": 2.5e-6, "new": 3e-3}
     assert hist[1]["changes"]["amp.grad_penalty"] == {"old": 10.0, "new": 5.0}
     assert [m["iteration"] for m in metrics(run)] == [1, 2, 3]
 
