@@ -10,10 +10,19 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-pytest.importorskip("mujoco_warp", reason="the `warp` extra is not installed (make test installs it)")
+from amprl.builder import build_env
+from amprl.config import Config
 
-from amprl.builder import build_env  # noqa: E402
-from amprl.config import Config  # noqa: E402
+try:
+    import mujoco_warp  # noqa: F401
+except ImportError:  # a missing dependency fails its tests with the step to take (nothing is skipped)
+    mujoco_warp = None
+
+
+@pytest.fixture(autouse=True)
+def _needs_warp():
+    if mujoco_warp is None:
+        pytest.fail("MuJoCo Warp is not installed: pip install -e '.[test,warp]' (make test does)")
 
 N = 4
 SETS = [f"env.num_envs={N}", "env.warp_device=cpu"]
