@@ -244,10 +244,6 @@ class DiscFollower:
             self.disc.load_state_dict(state)
             self.version = (head["incarnation"], head["updates"])
 
-    def take_count(self) -> int:
-        n, self.terminator.ended = self.terminator.ended, 0
-        return n
-
 
 def pack(segments: list[pb.Segment], target_bytes: int) -> list[list[pb.Segment]]:
     """Group segments into messages of about ``target_bytes`` each (at least one segment per message)."""
@@ -372,7 +368,7 @@ def _serve(store, replay_address, num_envs, seed, max_rollouts, cfg, telemetry, 
                 rollout, obs = collect_rollout(env, policy, obs, cfg.train.steps_per_iteration, gen, version,
                                                terminate=follower and follower.terminator)
                 if follower is not None:
-                    tm.inc("amprl_style_terminations_total", follower.take_count())
+                    tm.inc("amprl_style_terminations_total", follower.terminator.take_ended())
                 rollouts += 1
                 steps += rollout.num_samples
                 tm.inc("amprl_env_steps_total", rollout.num_samples)

@@ -131,8 +131,7 @@ class Trainer:
     def style_terminations(self) -> dict:
         if self.terminator is None:
             return {}
-        n, self.terminator.ended = self.terminator.ended, 0
-        return {"style_terminations": n}
+        return {"style_terminations": self.terminator.take_ended()}
 
     # ---------------------------------------------------------------------------- state
     def state_dict(self) -> dict:

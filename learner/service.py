@@ -31,7 +31,7 @@ from amprl.algo.rollout import rollout_metrics
 from amprl.builder import build_motion_library, model_dims
 from amprl.checkpoint import load_checkpoint, save_checkpoint
 from amprl.config import Config, resume_changes
-from amprl.env.curriculum import time_limit, trained_samples
+from amprl.env.curriculum import version_time_limit
 from amprl.errors import AmprlError
 from amprl.run_folder import (CHECKPOINT, CONFIG, MetricsLogger, RunLock, append_history, check_new_run_folder,
                               clear_run_files, read_history, reconcile_metrics, write_text_atomic)
@@ -145,7 +145,7 @@ class Learner:
         self.refresh_disc()
         r_style, rewards, unseen_acc = self.agent.score(rollout.amp_obs, rollout.task_rewards)
         T = rollout.task_rewards.shape[0]  # the batch is flat [T·N], env (segment) index fastest
-        limit = time_limit(self.cfg.env, trained_samples(self.cfg, self.agent.updates))  # what the actors used (lag 0)
+        limit = version_time_limit(self.cfg, self.agent.updates)  # what the actors used (lag 0)
         m = self.agent.policy_step(rollout, rewards, torch.tensor(lags).repeat(T))
         self.publish()
         t1 = time.perf_counter()

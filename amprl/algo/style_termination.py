@@ -37,6 +37,11 @@ class StyleTermination:
         self.ended += len(ids)
         return ids
 
+    def take_ended(self) -> int:
+        """Episodes ended since the last call."""
+        n, self.ended = self.ended, 0
+        return n
+
     def state_dict(self) -> dict:
         return {"low_steps": self.low_steps.copy()}
 

@@ -30,7 +30,12 @@ def time_limit(env_cfg: EnvConfig, samples: int) -> int:
     return int(round(start + (end - start) * samples / env_cfg.episode_anneal_samples))
 
 
+def version_time_limit(cfg: Config, updates: int) -> int:
+    """The time limit of rollouts by the policy of version ``(_, updates)``."""
+    return time_limit(cfg.env, trained_samples(cfg, updates))
+
+
 def apply_time_limit(env, cfg: Config, updates: int) -> int:
     """Set ``env``'s time limit for a rollout by the policy of version ``(_, updates)``; returns it."""
-    env.time_limit = time_limit(cfg.env, trained_samples(cfg, updates))
+    env.time_limit = version_time_limit(cfg, updates)
     return env.time_limit
