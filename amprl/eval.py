@@ -13,6 +13,11 @@
   (the policy still acting, the episode's other numbers no longer counting) and its pose on the
   ground is compared like any other. Policies that fall at different times are then scored over the
   same stretch, which ``pose_error_m`` (over each episode's own length) does not do.
+* ``nearest_pose_m``: a style measure that needs no reference timing and no discriminator (tasks,
+  where the character does not follow one clip): each simulated frame until the episode ended
+  against the nearest recorded frame of any clip of the dataset, with Eq. 10's cost on body positions
+  relative to the root *in its heading frame* (the task turns the character; the clips face their
+  own way), averaged over frames. 0 when every pose the character takes is a pose of the dataset.
 """
 
 from __future__ import annotations
@@ -22,6 +27,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from amprl import rotations as rot
 from amprl.algo.amp import style_reward
 from amprl.algo.rollout import policy_actor, run_policy
 from amprl.builder import load_trained_run
@@ -30,6 +36,32 @@ from amprl.builder import load_trained_run
 def root_relative(xpos: np.ndarray) -> np.ndarray:
     """``[T, B, 3]`` body positions → positions relative to the root (body 0)."""
     return xpos - xpos[:, :1, :]
+
+
+def heading_relative(xpos: np.ndarray, root_quat: np.ndarray) -> np.ndarray:
+    """``[..., B, 3]`` body positions (root first), ``[..., 4]`` root quaternions → positions relative
+    to the root, rotated into its heading frame (x along the heading, z up)."""
+    inv = rot.about_z(-rot.heading_angle(root_quat))
+    return rot.rotate(inv[..., None, :], xpos - xpos[..., :1, :])
+
+
+def dataset_poses(env) -> np.ndarray:
+    """Every recorded frame of every clip of ``env``'s motion library as :func:`heading_relative`
+    poses ``[F, B, 3]`` (the world body left out, as in ``env.xpos``)."""
+    c = env.character
+    poses = []
+    for m in env.motion_lib.motions:
+        xpos, _ = c.forward_kinematics(m.qpos[:, :3], m.qpos[:, 3:7], m.qpos[:, 7:])
+        poses.append(heading_relative(xpos[:, 1:], m.qpos[:, 3:7]))
+    return np.concatenate(poses)
+
+
+def nearest_pose_distance(sim: np.ndarray, data: np.ndarray, chunk: int = 1024) -> np.ndarray:
+    """Per simulated pose ``[T, B, 3]``: Eq. 10's cost to the nearest of the ``data`` poses ``[F, B, 3]``."""
+    out = np.empty(len(sim))
+    for i in range(0, len(sim), chunk):
+        out[i : i + chunk] = pose_error_matrix(sim[i : i + chunk], data).min(axis=1)
+    return out
 
 
 def pose_error_matrix(sim_rel: np.ndarray, ref_rel: np.ndarray) -> np.ndarray:
@@ -81,6 +113,7 @@ def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = No
         act = lambda o: (policy_override(o), None)  # noqa: E731
     horizon = min(horizon, env.cfg.episode_steps)
     lengths, falls, task_returns, styles, pose_errors, horizon_errors = [], [], [], [], [], []
+    dataset, nearest = dataset_poses(env), []
     done_total = 0
     batch = 0
     while done_total < episodes:
@@ -93,12 +126,16 @@ def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = No
         ended_at = np.full(n, env.cfg.episode_steps)
         term_flag = np.zeros(n, dtype=bool)
         ret = np.zeros(n)
+        counted = np.zeros(n, dtype=bool)
+        counted[: episodes - done_total] = True  # (the envs of this batch whose episodes are reported)
+        near = [heading_relative(env.xpos, env.qpos[:, 3:7])[counted]]
         for t, step in enumerate(run_policy(env, act, obs, env.cfg.episode_steps)):
             r, term, trunc, info = step.reward, step.terminated, step.truncated, step.info
             rs = style_reward(disc, torch.from_numpy(info["amp_obs"]), cfg.amp).numpy()
             style_sum += np.where(active, rs, 0.0)
             ret += np.where(active, r, 0.0)
             traj.append(env.xpos.copy())
+            near.append(heading_relative(env.xpos, env.qpos[:, 3:7])[active & counted])  # until its episode ends
             newly = active & (term | trunc)
             ended_at[newly] = t + 1
             term_flag[newly] = term[newly]
@@ -106,6 +143,7 @@ def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = No
             if not active.any() and t + 1 >= horizon:
                 break
         traj = np.stack(traj, axis=1)  # [N, T+1, B, 3]
+        nearest.append(nearest_pose_distance(np.concatenate(near), dataset))
         for i in range(n):
             if done_total >= episodes:
                 break
@@ -130,4 +168,5 @@ def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = No
         "pose_error_m": float(np.mean(pose_errors)) if pose_errors else float("nan"),
         "pose_error_horizon_m": float(np.mean(horizon_errors)) if horizon_errors else float("nan"),
         "horizon_steps": horizon,
+        "nearest_pose_m": float(np.mean(np.concatenate(nearest))),
     }

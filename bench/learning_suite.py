@@ -68,18 +68,49 @@ def evaluate(run: Path, episodes: int, core: int | None, log: Path) -> dict:
                           core, log))
 
 
-def untrained(clip: str, out: Path, sets: list[str], name: str | None = None) -> Path:
-    """A run folder holding the freshly initialised policy (saved before any iteration)."""
+def fresh_run(run: Path, overrides: list[str]) -> Path:
+    """A run folder holding the freshly initialised policy of this config (saved before any iteration)."""
     from amprl.config import Config
     from amprl.run_folder import CHECKPOINT
     from amprl.train import new_run
 
-    run = out / f"{name or clip}-untrained"
     if not (run / CHECKPOINT).exists():
-        cfg = Config.load(overrides=[f'motion.clips=["{fixture(clip)}"]', "train.torch_threads=1", *sets])
+        cfg = Config.load(overrides=["train.torch_threads=1", *overrides])
         with new_run(cfg, run, overwrite=run.exists()) as trainer:
             trainer.save()
     return run
+
+
+def untrained(clip: str, out: Path, sets: list[str], name: str | None = None) -> Path:
+    return fresh_run(out / f"{name or clip}-untrained", [f'motion.clips=["{fixture(clip)}"]', *sets])
+
+
+def samples_of(run: Path) -> int:
+    from amprl.checkpoint import load_checkpoint
+
+    return int(load_checkpoint(run / "checkpoint.pt")["counters"]["samples"]) if (run / "checkpoint.pt").exists() else 0
+
+
+def train_in_pieces(run: Path, targets: list[int], first: list[str], episodes: int, core: int | None, log: Path,
+                    curve_file: Path, report: bool = False) -> list[dict]:
+    """Train ``run`` to each target in turn (the first piece with the ``amprl train`` arguments ``first``,
+    the rest with ``--resume``), evaluating after each; the curve (one point per target) is kept in
+    ``curve_file`` after every point, and points already there are not redone. ``report``: train nothing."""
+    curve = json.loads(curve_file.read_text()) if curve_file.exists() else []
+    for target in targets if not report else []:
+        if samples_of(run) >= target and any(p["target"] == target for p in curve):
+            continue
+        if (run / "checkpoint.pt").exists():
+            cli(["train", "--resume", str(run), "--max-samples", str(target)], core, log)
+        else:
+            cli(["train", *first, "--out", str(run), "--overwrite", "--max-samples", str(target),
+                 "--set", "train.torch_threads=1"], core, log)
+        ev = evaluate(run, episodes, core, log)
+        samples = samples_of(run)
+        ev["unseen_policy_accuracy"] = unseen_accuracy(training_rows(run, samples))
+        curve = [p for p in curve if p["target"] != target] + [{"target": target, "samples": samples, **ev}]
+        curve_file.write_text(json.dumps(curve, indent=1))
+    return sorted(curve, key=lambda p: p["samples"])
 
 
 def suite_clip(clip: str, seed: int | None, a, cores: queue.Queue) -> dict:
@@ -106,7 +137,6 @@ def unseen_accuracy(rows: list[dict]) -> float | None:
 
 
 def _suite_clip(clip: str, seed: int | None, a, core: int) -> dict:
-    from amprl.checkpoint import load_checkpoint
     from amprl.cli.motions import inspect_report
 
     out = Path(a.out)
@@ -116,31 +146,17 @@ def _suite_clip(clip: str, seed: int | None, a, core: int) -> dict:
     extra = [] if seed is None else [f"train.seed={seed}"]
     sets = [x for s in [*a.set, *extra] for x in ("--set", s)]
     curve_file = out / f"{name}.curve.json"
-    curve = json.loads(curve_file.read_text()) if curve_file.exists() else []
-    if a.report and not curve:
+    if a.report and not curve_file.exists():
         return None  # not started
     base = untrained(clip, out, [*a.set, *extra], name)
     before = evaluate(base, a.episodes, core, log)
     targets = [int(round(a.samples * (k + 1) / a.points)) for k in range(a.points)]
-    for target in targets if not a.report else []:
-        done = int(load_checkpoint(run / "checkpoint.pt")["counters"]["samples"]) if (run / "checkpoint.pt").exists() else 0
-        if done >= target and any(p["target"] == target for p in curve):
-            continue
-        if (run / "checkpoint.pt").exists():
-            cli(["train", "--resume", str(run), "--max-samples", str(target)], core, log)
-        else:
-            cli(["train", "--motion", str(fixture(clip)), "--out", str(run), "--overwrite", "--max-samples", str(target),
-                 "--set", "train.torch_threads=1", *sets], core, log)
-        ev = evaluate(run, a.episodes, core, log)
-        samples = int(load_checkpoint(run / "checkpoint.pt")["counters"]["samples"])
-        ev["unseen_policy_accuracy"] = unseen_accuracy(training_rows(run, samples))
-        curve = [p for p in curve if p["target"] != target] + [{"target": target, "samples": samples, **ev}]
-        curve_file.write_text(json.dumps(curve, indent=1))
-    last = max(curve, key=lambda p: p["samples"])
-    if a.refresh_last and int(load_checkpoint(run / "checkpoint.pt")["counters"]["samples"]) == last["samples"]:
+    curve = train_in_pieces(run, targets, ["--motion", str(fixture(clip)), *sets], a.episodes, core, log, curve_file,
+                            a.report)
+    last = curve[-1]
+    if a.refresh_last and samples_of(run) == last["samples"]:
         last.update(evaluate(run, a.episodes, core, log))  # the run folder holds the last point's weights
         curve_file.write_text(json.dumps(curve, indent=1))
-    curve = sorted(curve, key=lambda p: p["samples"])
     rows = training_rows(run, curve[-1]["samples"])  # (--report: a piece may be under way)
     violation = inspect_report(str(fixture(clip)))["joint_limit_violations_deg"]
     return {"clip": clip, "seed": seed, "budget": a.samples, "untrained": before, "trained": curve[-1], "curve": curve,

@@ -72,4 +72,32 @@ def test_fixed_horizon_pose_error_counts_the_frames_after_a_fall(tmp_path):
     fell = evaluate(run, episodes=4, horizon=120, policy_override=limp)
     assert fell["fall_rate"] == 1.0 and fell["episode_length"] < 60
     assert fell["pose_error_horizon_m"] > fell["pose_error_m"] + 0.05  # the fallen frames count, and they are far off
+    # the style measure: the first 5 steps from RSI (dataset poses going limp, 0.21 m) are nearer the dataset
+    # than the whole fall and the lying on the floor (0.36 m)
+    assert 0 < short["nearest_pose_m"] < fell["nearest_pose_m"]
     assert evaluate(run, episodes=1, horizon=1000)["horizon_steps"] == 120  # at most the time limit
+
+
+def test_nearest_pose_is_zero_for_a_dataset_pose_turned_and_moved_anywhere(walk_env):
+    from amprl import rotations as rot
+    from amprl.eval import dataset_poses, heading_relative, nearest_pose_distance
+
+    m = walk_env.motion_lib.motions[0]
+    xpos, _ = walk_env.character.forward_kinematics(m.qpos[:, :3], m.qpos[:, 3:7], m.qpos[:, 7:])
+    yaw = np.random.default_rng(0).uniform(-np.pi, np.pi, len(xpos))
+    turn = rot.about_z(yaw)
+    moved = rot.rotate(turn[:, None, :], xpos[:, 1:]) + np.array([3.0, -2.0, 0.0])  # turned about z, then moved
+    sim = heading_relative(moved, rot.mul(turn, m.qpos[:, 3:7]))
+    assert nearest_pose_distance(sim, dataset_poses(walk_env)) == pytest.approx(0.0, abs=1e-9)
+
+
+def test_nearest_pose_is_the_smallest_eq10_cost_over_all_dataset_frames(walk_env):
+    from amprl.eval import dataset_poses, nearest_pose_distance
+
+    data = dataset_poses(walk_env)
+    rng = np.random.default_rng(1)
+    sim = data[rng.integers(0, len(data), 5)] * 1.2 + rng.normal(0, 0.02, (5, data.shape[1], 3))  # not in the data
+    brute = [min(np.linalg.norm(s - d, axis=-1).mean() for d in data) for s in sim]
+    got = nearest_pose_distance(sim, data, chunk=2)
+    assert np.all(got > 0.01)
+    np.testing.assert_allclose(got, brute, rtol=1e-12)
