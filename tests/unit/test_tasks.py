@@ -194,3 +194,42 @@ def test_goals_are_resampled_after_a_random_number_of_steps_within_the_configure
     gaps = [b - a for c in changes for a, b in zip([0, *c], c)]
     assert min(gaps) >= 5 and max(gaps) <= 9, gaps
     assert len({tuple(c) for c in changes}) > 1  # timers differ between envs
+
+
+def test_every_task_reward_is_one_at_its_optimum_so_a_perfect_episode_normalises_to_one():
+    """Table 1's normalisation needs r_G ≤ 1 with 1 reachable: each reward at its best case."""
+    x = np.array([[1.0, 0.0]])
+    assert heading_reward(x, np.array([2.0]), np.array([[2.0, 0.0, 0.3]]))[0] == pytest.approx(1.0)  # obstacles too
+    assert location_reward(np.zeros((1, 2)), np.zeros((1, 2)), np.zeros((1, 3)), 1.0)[0] == pytest.approx(1.0)
+    assert location_reward(np.array([[0.4, 0.0]]), np.zeros((1, 2)), np.zeros((1, 3)), 1.0)[0] < 1.0  # only at x*
+    # character at the ball moving to it at v*, the ball at the target moving on at v*
+    r, _ = dribble_reward(np.array([[-0.1, 0.0]]), np.zeros((1, 2)), np.array([[1.0, 0.0, 0.0]]), np.zeros((1, 2)),
+                          np.array([[1.0, 0.0, 0.0]]), np.array([[1e-9, 0.0]]))
+    assert r[0] == pytest.approx(1.0, abs=1e-9)
+    target = np.array([[1.0, 0.0, 1.0]])
+    best_unhit = strike_reward(np.array([False]), np.zeros((1, 2)), np.zeros((1, 3)), target, target,
+                               np.array([[9.0, 0.0, 0.0]]), 1.375)[0]
+    assert best_unhit == pytest.approx(0.6) and strike_reward(
+        np.array([True]), np.zeros((1, 2)), np.zeros((1, 3)), target, target, np.zeros((1, 3)), 1.375)[0] == 1.0
+
+
+@pytest.mark.parametrize("task_name", ["heading", "location", "strike"])
+def test_normalised_task_return_is_the_episode_reward_sum_over_the_time_limit(lib, task_name):
+    """Falls count against the return (÷ the time limit, not the episode's length); truncated
+    episodes that earned r_G every step would score Σ r_G / T."""
+    env = CharacterEnv(EnvConfig(num_envs=4, episode_steps=25), TaskConfig(name=task_name), lib, seed=0)
+    env.reset(seed=2)
+    rng = np.random.default_rng(2)
+    running, seen = np.zeros(4), {"fell": 0, "truncated": 0}
+    for _ in range(150):
+        _, r, te, tr, info = env.step(rng.uniform(-1, 1, (4, env.action_dim)))
+        running += r
+        if "episodes" in info:
+            ep = info["episodes"]
+            ids = ep["env_ids"]
+            np.testing.assert_allclose(ep["normalized_task_return"], running[ids] / 25, rtol=1e-12)
+            assert np.all(ep["normalized_task_return"] <= ep["length"] / 25 + 1e-12)
+            seen["fell"] += int(ep["terminated"].sum())
+            seen["truncated"] += int((~ep["terminated"]).sum())
+            running[ids] = 0.0
+    assert seen["fell"] and seen["truncated"], seen
