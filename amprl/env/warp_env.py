@@ -51,35 +51,41 @@ class WarpCharacterEnv(CharacterEnv):
                                        nconmax=cfg.warp_contacts_per_env, njmax=cfg.warp_constraints_per_env)
         self._nb1 = self.num_bodies + 1
         self._ctrl = np.zeros((self.num_envs, self.model.nu), dtype=np.float32)
+        # torch views of the per-world state (no copy; on the device): resets scatter their rows into them
+        self._state = {name: self.wp.to_torch(getattr(self.d, name)) for name in (*STATE_FIELDS, "time")}
 
     # ------------------------------------------------------------------------------- host ↔ device
     def _upload(self, ids) -> None:
-        """Copy the host MjData of envs ``ids`` into their worlds, then recompute every world's
-        position-dependent quantities (``step1``: a world not uploaded gets the values it had)."""
+        """Copy the host MjData of envs ``ids`` into their worlds (only those rows move), then recompute
+        every world's position-dependent quantities (``step1``: a world not uploaded gets the values it had)."""
+        import torch
+
         ids = np.asarray(ids, dtype=np.int64)
         if not len(ids):
             return
-        for name in (*STATE_FIELDS, "time"):
-            arr = getattr(self.d, name)
-            host = arr.numpy()
-            for i in ids:
-                host[i] = getattr(self.datas[i], name)
-            arr.assign(host)
+        for name, view in self._state.items():
+            rows = np.array([getattr(self.datas[i], name) for i in ids], dtype=np.float32)
+            view[torch.from_numpy(ids).to(view.device)] = torch.from_numpy(rows).to(view.device).reshape(
+                (len(ids), *view.shape[1:]))
         with self.wp.ScopedDevice(self.device):
             self.mjw.step1(self.m, self.d)
 
     def _download(self, ids) -> None:
         """Copy the worlds of envs ``ids`` into their host MjData (checkpoints, rendering, tools)."""
         import mujoco
+        import torch
 
-        values = {name: getattr(self.d, name).numpy() for name in (*STATE_FIELDS, "time")}
-        for i in np.asarray(ids, dtype=np.int64):
+        ids = np.asarray(ids, dtype=np.int64)
+        self.wp.synchronize_device(self.device)
+        values = {name: view[torch.from_numpy(ids).to(view.device)].cpu().double().numpy()
+                  for name, view in self._state.items()}
+        for k, i in enumerate(ids):
             d = self.datas[i]
             for name, v in values.items():
                 if name == "time":
-                    d.time = float(v[i])
+                    d.time = float(v[k])
                 else:
-                    getattr(d, name)[:] = v[i]
+                    getattr(d, name)[:] = v[k]
             mujoco.mj_step1(self.model, d)
 
     def _read_device(self) -> None:
