@@ -305,15 +305,18 @@ def _serve(store, replay_address, num_envs, seed, max_rollouts, cfg, telemetry, 
         while not stop.wait(c.heartbeat_seconds):
             try:
                 store.heartbeat(actor_id, c.heartbeat_ttl_seconds, pid=os.getpid(), host=socket.gethostname(),
-                                num_envs=n, env_steps=steps, policy_version=list(version or (0, 0)),
+                                num_envs=n, backend=backend, env_steps=steps, policy_version=list(version or (0, 0)),
                                 steps_per_second=steps / max(time.perf_counter() - t0, 1e-9), acked=sender.acked,
                                 reconnects=sender.reconnects, rejected=sender.rejected, metrics=tm.address)
             except REDIS_DOWN as e:  # (the main loop meets the same outage and decides; keep beating meanwhile)
                 log.warning("actor %s: heartbeat not written: Redis unreachable (%s)", actor_id, e)
 
-    store.heartbeat(actor_id, c.heartbeat_ttl_seconds, pid=os.getpid(), num_envs=n, env_steps=0, metrics=tm.address)
+    backend = cfg.env.backend if cfg.env.backend == "mujoco" else f"warp:{cfg.env.warp_device}"
+    store.heartbeat(actor_id, c.heartbeat_ttl_seconds, pid=os.getpid(), num_envs=n, backend=backend, env_steps=0,
+                    metrics=tm.address)
     threading.Thread(target=beat, name="heartbeat", daemon=True).start()
-    print(f"actor {actor_id}: {n} envs, seed {seed}, replay {replay_address}, run {store.run_id}", flush=True)
+    print(f"actor {actor_id}: {n} envs on {backend}, seed {seed}, replay {replay_address}, run {store.run_id}",
+          flush=True)
     version_wait = WaitLog(f"actor {actor_id}: policy weights in Redis")
     obs, _ = env.reset(seed=seed)
     rollouts = 0

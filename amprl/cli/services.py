@@ -93,11 +93,22 @@ def replay_cmd(
     serve(_security(cfg, token_file, tls_cert, tls_key, tls_ca), store, port, metrics_port=metrics_port, host=host)
 
 
+def actor_env(cfg, backend: str | None, warp_device: str | None):
+    """The run's config with this actor's own simulator (the learner and D never step an env)."""
+    env = cfg.env.model_copy(update={k: v for k, v in (("backend", backend), ("warp_device", warp_device)) if v})
+    return cfg.model_copy(update={"env": env})
+
+
 def actor_cmd(
     redis_url: str = _opt_redis(), run_id: str = _opt_run_id(), replay: str = _opt_replay(),
     num_envs: int = typer.Option(None, "--num-envs", envvar="AMPRL_NUM_ENVS", help="Envs in this actor (default: cluster.actor_num_envs or env.num_envs / cluster.actors)."),
     seed: int = typer.Option(None, "--seed", envvar="AMPRL_SEED", help="Env and action seed (default: derived from "
                              "this actor's id, so replicas never share a stream; set it to reproduce one)."),
+    backend: str = typer.Option(None, "--backend", envvar="AMPRL_ENV_BACKEND", help="Simulator of this actor: mujoco "
+                                "or warp (default: the run's env.backend); a GPU actor is --backend warp "
+                                "--warp-device cuda --num-envs 4096 beside CPU actors of the same run."),
+    warp_device: str = typer.Option(None, "--warp-device", envvar="AMPRL_WARP_DEVICE",
+                                    help="Warp device of a --backend warp actor (default: the run's env.warp_device)."),
     metrics_port: int = _opt_metrics(), host: str = _opt_host(),
     token_file: Path = _opt_token(), tls_cert: Path = _opt_tls("cert"), tls_key: Path = _opt_tls("key"),
     tls_ca: Path = _opt_tls("ca"),
@@ -110,10 +121,13 @@ def actor_cmd(
     _setup_logging()
     if num_envs is not None and num_envs < 1:
         raise AmprlError(f"--num-envs must be >= 1, got {num_envs}")
+    if backend is not None and backend not in ("mujoco", "warp"):
+        raise AmprlError(f"--backend must be mujoco or warp, got {backend!r}")
     stops = StopSignals().install()  # first: a SIGTERM while waiting for Redis or the run's config ends it too
     try:
         store = _store(redis_url, run_id)
         cfg, _ = store.get_config(timeout=120.0)
+        cfg = actor_env(cfg, backend, warp_device)
         tm = Telemetry("actor", run_id)
         if metrics_port is not None:
             tm.serve(metrics_port, host or cfg.cluster.host)

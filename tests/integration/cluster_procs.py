@@ -138,3 +138,16 @@ class Procs:
             p.wait()
         if self.redis_url == REDIS_URL:  # (a test's own redis-server goes with its keys)
             self.store.clear_run()
+
+
+def wait_for(cond, timeout: float, what: str, proc: subprocess.Popen | None = None, log: Path | None = None):
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        got = cond()
+        if got:
+            return got
+        if proc is not None and proc.poll() is not None:
+            raise AssertionError(f"exited {proc.returncode} while waiting for {what}: "
+                                 f"{log.read_text()[-2000:] if log else ''}")
+        time.sleep(0.05)
+    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}: {log.read_text()[-2000:] if log else ''}")

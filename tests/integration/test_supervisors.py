@@ -17,7 +17,7 @@ import numpy as np
 import pytest
 
 from tests.conftest import REPO
-from tests.integration.cluster_procs import REDIS_URL, TINY, Procs, free_port
+from tests.integration.cluster_procs import REDIS_URL, TINY, Procs, free_port, wait_for
 from tests.integration.compose_local import LocalCompose
 from tests.integration.test_replay_wire import openssl, pki  # noqa: F401  (pki: a CA and certificates made here)
 
@@ -36,19 +36,6 @@ def publish_run(store, run_dir: Path, *sets: str):
     store.put_config(cfg, str(run_dir))
     store.publish("policy", (0, 0), policy.state_dict())
     return cfg
-
-
-def wait_for(cond, timeout: float, what: str, proc: subprocess.Popen | None = None, log: Path | None = None):
-    deadline = time.monotonic() + timeout
-    while time.monotonic() < deadline:
-        got = cond()
-        if got:
-            return got
-        if proc is not None and proc.poll() is not None:
-            raise AssertionError(f"exited {proc.returncode} while waiting for {what}: "
-                                 f"{log.read_text()[-2000:] if log else ''}")
-        time.sleep(0.05)
-    raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}: {log.read_text()[-2000:] if log else ''}")
 
 
 def sigterm_and_time(p: subprocess.Popen) -> float:
