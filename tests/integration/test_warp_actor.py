@@ -1,30 +1,49 @@
-"""A MuJoCo Warp actor in the cluster (issue 20, part 4), on Warp's CPU device: started like any actor with
-``--backend warp``, beside a C-MuJoCo actor of the same run, it streams transitions the learner trains on."""
+"""Actors of one run with simulators and settings of their own, as a cluster with a GPU actor runs them:
+
+* a MuJoCo Warp actor (issue 20, part 4; here on Warp's CPU device), started like any actor with
+  ``--backend warp``, streams beside a C-MuJoCo actor of the same run while the learner trains;
+* style termination (issue 19, part 2) in both: each actor follows D from Redis and ends the episodes
+  whose style reward stays below ``amp.style_termination_reward`` (the embedded trainer's rule,
+  tests/unit/test_curriculum.py), and counts them on its metrics endpoint.
+"""
+
+import re
+import urllib.request
 
 from tests.integration.cluster_procs import Procs, wait_for
 
+# a threshold above any LSGAN style reward (≤ 1): every episode ends after exactly 3 steps
+SETS = ["amp.style_termination_reward=1.5", "amp.style_termination_steps=3", "env.early_termination=false"]
 
-def test_a_warp_actor_beside_a_c_actor_of_the_same_run_streams_acked_rollouts_while_training_goes_on(tmp_path):
-    c = Procs(tmp_path)
+
+def terminations(address: str) -> float:
+    with urllib.request.urlopen(f"http://{address}/metrics", timeout=5) as r:
+        m = re.search(r"^amprl_style_terminations_total(?:\{[^}]*\})? (\S+)$", r.read().decode(), re.M)
+    return float(m.group(1)) if m else 0.0
+
+
+def test_a_warp_actor_beside_a_c_actor_streams_and_both_end_episodes_by_style_termination(tmp_path):
+    c = Procs(tmp_path, sets=SETS)
     try:
         c.learner()
         c.wait_healthy("learner")
         c.replay_server()
         c.wait_healthy("replay")
         c.discriminator()
-        c.actor("actor-warp", "--backend", "warp", "--warp-device", "cpu", "--num-envs", "6")
-        c.actor("actor-c")
+        c.actor("actor-warp", "--backend", "warp", "--warp-device", "cpu", "--num-envs", "6", "--metrics-port", "0")
+        c.actor("actor-c", "--metrics-port", "0")
         warp = c.procs["actor-warp"]
         # (a first Warp run on a machine compiles its kernels: about 2 min on this box)
-        wait_for(lambda: any(b.get("acked") for a, b in c.store.live_actors().items() if b["backend"] != "mujoco"),
+        wait_for(lambda: any(b.get("acked") for b in c.store.live_actors().values() if b["backend"] != "mujoco"),
                  400, "the Warp actor's first acked rollout", warp, c.logs / "actor-warp.log")
-        n = len(c.rows())
-        c.wait_rows(n + 3)
+        rows = c.wait_rows(len(c.rows()) + 3)
         beats = c.store.live_actors()
         assert sorted((b["backend"], b["num_envs"]) for b in beats.values()) == [("mujoco", 4), ("warp:cpu", 6)]
         assert "6 envs on warp:cpu" in c.log("actor-warp")
-        info = c.replay_info()
-        assert info.double_consumed_total == 0
-        assert all(b["acked"] > 0 for b in beats.values()), beats
+        assert c.replay_info().double_consumed_total == 0
+        assert all(r["episode_length"] == 3 for r in rows), [r["episode_length"] for r in rows]
+        for b in beats.values():  # every env ends an episode every 3 steps of each 32-step rollout
+            wait_for(lambda: terminations(b["metrics"]) >= b["num_envs"] * (32 // 3), 60,
+                     f"the style-termination count of the {b['backend']} actor")
     finally:
         c.close()
