@@ -96,12 +96,25 @@ def _ghost_model(env):
     return model, int(model.joint("ghost_root").qposadr[0])
 
 
+def draw_markers(scene: mujoco.MjvScene, markers) -> None:
+    """Add the task's :class:`~amprl.tasks.base.Marker` geoms to a scene already updated for this frame."""
+    for m in markers:
+        if scene.ngeom >= scene.maxgeom:
+            return
+        mujoco.mjv_initGeom(scene.geoms[scene.ngeom], m.type, np.asarray(m.size, float), np.asarray(m.pos, float),
+                            np.asarray(m.mat, float).reshape(9), np.asarray(m.rgba, np.float32))
+        scene.ngeom += 1
+
+
 def render_run(run_dir, out, *, steps: int = 300, ghost: bool | None = None, width: int = 640, height: int = 360,
-               seed: int = 0, ghost_offset: float = 1.0) -> Path:
+               seed: int = 0, ghost_offset: float = 1.0, still: str | Path | None = None,
+               still_step: int | None = None) -> Path:
     """Play the run's policy (deterministic) from a reference start and film it with a tracking camera.
 
     For style-only runs the reference clip, played from the same start time, walks beside it as a
-    translucent ghost (``ghost_offset`` m to its left); ``ghost`` forces it on or off."""
+    translucent ghost (``ghost_offset`` m to its left); ``ghost`` forces it on or off. The task's goal
+    is drawn where the scene has no object for it (heading: an arrow along d*, its length ∝ v*;
+    location: a disc at x*). ``still``: also save the frame of ``still_step`` (default: the middle) as PNG."""
     from amprl.algo.rollout import policy_actor, run_policy
     from amprl.builder import load_trained_run
 
@@ -117,7 +130,7 @@ def render_run(run_dir, out, *, steps: int = 300, ghost: bool | None = None, wid
         model, gadr = env.model, None
     data = mujoco.MjData(model)
     renderer = make_renderer(model, width, height)
-    camera = Camera()
+    camera = Camera(elevation=-12.0 if cfg.task.name == "style" else -30.0)  # (tasks: goals on the ground show)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     nq = env.model.nq
@@ -134,7 +147,12 @@ def render_run(run_dir, out, *, steps: int = 300, ghost: bool | None = None, wid
                     data.qpos[gadr : gadr + env.character.nq] = q
                 mujoco.mj_forward(model, data)
                 renderer.update_scene(data, camera=camera.follow(env.datas[0].qpos[:3]))
-                writer.append_data(renderer.render())
+                draw_markers(renderer.scene, env.task.markers(env, 0))
+                frame = renderer.render()
+                writer.append_data(frame)
+                if still is not None and t == (steps // 2 if still_step is None else min(still_step, steps)):
+                    Path(still).parent.mkdir(parents=True, exist_ok=True)
+                    imageio.imwrite(still, frame)
                 if t == steps:
                     break
                 next(steps_iter)

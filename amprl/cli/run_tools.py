@@ -54,17 +54,24 @@ def render_cmd(
     width: int = typer.Option(640, help="Video width in pixels."),
     height: int = typer.Option(360, help="Video height in pixels."),
     seed: int = typer.Option(0, help="Seed of the reference start."),
+    still: Path = typer.Option(None, "--still", help="Also save one frame as PNG (the middle one, or --still-step)."),
+    still_step: int = typer.Option(None, "--still-step", min=0, help="Control step of the --still frame."),
     force: bool = typer.Option(False, "--force", help=FORCE_HELP),
 ):
-    """Film the trained character with a tracking camera (offscreen, MUJOCO_GL=egl)."""
+    """Film the trained character with a tracking camera (offscreen, MUJOCO_GL=egl); the task's goal is
+    drawn (heading: an arrow, location: a disc; strike, dribble and obstacles show their objects)."""
     from amprl.render import render_run
 
     check_output_file(out, "-o", (".mp4",), force)
+    if still is not None:
+        check_output_file(still, "--still", (".png",), force)
     for name, v in (("--steps", steps), ("--width", width), ("--height", height)):
         if v < 1:
             raise AmprlError(f"{name} must be >= 1, got {v}")
 
-    print(f"wrote {render_run(run, out, steps=steps, ghost=ghost, width=width, height=height, seed=seed)}")
+    render_run(run, out, steps=steps, ghost=ghost, width=width, height=height, seed=seed, still=still,
+               still_step=still_step)
+    print(f"wrote {out}" + (f" and {still}" if still is not None else ""))
 
 
 def plot_cmd(

@@ -8,6 +8,7 @@ maximum"): every task reward is in [0, 1] per step, so an episode's normalised r
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import mujoco
@@ -51,6 +52,29 @@ class Task:
 
     def reward(self, env: "CharacterEnv") -> np.ndarray:
         return np.zeros(env.num_envs)
+
+    def markers(self, env: "CharacterEnv", i: int) -> list["Marker"]:
+        """What ``amprl render`` draws for env ``i``'s goal that the scene does not show by itself."""
+        return []
+
+
+@dataclass(frozen=True)
+class Marker:
+    """A decoration geom for the renderer (``mjv_initGeom``): not part of the simulated scene."""
+
+    type: int  # mujoco.mjtGeom
+    size: tuple[float, float, float]
+    pos: np.ndarray  # [3]
+    mat: np.ndarray  # [3, 3] rotation: the geom's local axes as columns
+    rgba: tuple[float, float, float, float]
+
+
+def arrow_marker(start: np.ndarray, direction_xy: np.ndarray, length: float, rgba) -> Marker:
+    """A horizontal arrow from ``start`` along ``direction_xy`` (a MuJoCo arrow points along its local z)."""
+    z = np.array([direction_xy[0], direction_xy[1], 0.0]) / max(np.linalg.norm(direction_xy), 1e-9)
+    x = np.array([0.0, 0.0, 1.0])
+    return Marker(int(mujoco.mjtGeom.mjGEOM_ARROW), (0.06, 0.06, length), np.asarray(start, float),
+                  np.stack([x, np.cross(z, x), z], axis=1), rgba)
 
 
 def heading_frame(env: "CharacterEnv") -> tuple[np.ndarray, np.ndarray]:

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from amprl.tasks.base import ResampledGoalTask, to_local_xy
+from amprl.tasks.base import ResampledGoalTask, arrow_marker, to_local_xy
 
 
 def heading_reward(direction_xy: np.ndarray, speed: np.ndarray, com_vel: np.ndarray) -> np.ndarray:
@@ -38,3 +38,8 @@ class HeadingTask(ResampledGoalTask):
 
     def reward(self, env):
         return heading_reward(self.direction, self.speed, env.com_vel)
+
+    def markers(self, env, i):
+        """An arrow on the ground from under the root along d*, 0.4 m per m/s of v*."""
+        start = np.array([env.qpos[i, 0], env.qpos[i, 1], 0.05])
+        return [arrow_marker(start, self.direction[i], 0.4 * float(self.speed[i]), (0.2, 0.85, 0.3, 1.0))]

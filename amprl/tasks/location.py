@@ -8,9 +8,10 @@ Reward: ``0.7 exp(−0.5 ‖x* − x_root‖²) + 0.3 exp(−max(0, v* − d*·�
 
 from __future__ import annotations
 
+import mujoco
 import numpy as np
 
-from amprl.tasks.base import ResampledGoalTask, to_local_xy
+from amprl.tasks.base import Marker, ResampledGoalTask, to_local_xy
 
 ARRIVED_DISTANCE = 0.5  # m
 
@@ -47,3 +48,9 @@ class LocationTask(ResampledGoalTask):
 
     def reward(self, env):
         return location_reward(self.target, env.qpos[:, :2], env.com_vel, self.cfg.location_speed)
+
+    def markers(self, env, i):
+        """A red disc on the ground at x*, the size of the 0.5 m 'arrived' radius."""
+        pos = np.array([self.target[i, 0], self.target[i, 1], 0.01])
+        return [Marker(int(mujoco.mjtGeom.mjGEOM_CYLINDER), (ARRIVED_DISTANCE, 0.01, 0.0), pos, np.eye(3),
+                       (0.9, 0.2, 0.2, 0.8))]

@@ -6,6 +6,7 @@ import subprocess
 import sys
 import time
 
+import imageio.v2 as imageio
 import imageio_ffmpeg
 import pytest
 import torch
@@ -16,7 +17,7 @@ from tests.conftest import REPO
 SMALL = ["--set", "env.num_envs=8", "--set", "train.steps_per_iteration=32", "--set", "ppo.hidden=[64,64]",
          "--set", "amp.hidden=[64,64]", "--set", "amp.replay_size=5000", "--set", "train.checkpoint_every=2"]
 EVAL_KEYS = {"episode_length", "fall_rate", "task_return", "style_reward", "pose_error_m", "pose_error_horizon_m",
-             "horizon_steps"}
+             "horizon_steps", "nearest_pose_m"}
 
 
 @pytest.fixture(scope="module")
@@ -52,12 +53,15 @@ def test_eval_json(run):
     assert res["task_return"] == 0.0  # style task
     assert 0 <= res["style_reward"] <= 1 and 0 < res["pose_error_m"] < 1 and 0 < res["pose_error_horizon_m"] < 1
     assert res["horizon_steps"] == 60
+    assert 0 < res["nearest_pose_m"] < res["pose_error_horizon_m"]  # the nearest frame of any clip, not the timed one
 
 
 def test_render_plot_export(run, tmp_path):
-    amprl("render", run, "-o", tmp_path / "v.mp4", "--steps", "20", "--width", "160", "--height", "120")
+    amprl("render", run, "-o", tmp_path / "v.mp4", "--steps", "20", "--width", "160", "--height", "120",
+          "--still", tmp_path / "s.png", "--still-step", "20")
     reader = imageio_ffmpeg.read_frames(str(tmp_path / "v.mp4"))
     assert next(reader)["size"] == (160, 120) and sum(1 for _ in reader) == 21
+    assert imageio.imread(tmp_path / "s.png").shape == (120, 160, 3)
     amprl("plot", run, "-o", tmp_path / "c.png")
     assert (tmp_path / "c.png").stat().st_size > 10_000
     r = amprl("export", run, "--onnx", tmp_path / "p.onnx")

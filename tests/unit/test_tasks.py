@@ -233,3 +233,29 @@ def test_normalised_task_return_is_the_episode_reward_sum_over_the_time_limit(li
             seen["truncated"] += int((~ep["terminated"]).sum())
             running[ids] = 0.0
     assert seen["fell"] and seen["truncated"], seen
+
+
+def test_render_markers_show_the_heading_and_the_location_goal(lib):
+    """amprl render draws the goals the scene has no object for: heading's arrow along d* with a
+    length ∝ v*, location's disc on the ground at x*; drawn into a real MuJoCo scene."""
+    import mujoco
+
+    from amprl.render import draw_markers
+
+    env = make(lib, "heading", n=2)
+    env.reset(seed=3)
+    (arrow,) = env.task.markers(env, 1)
+    np.testing.assert_allclose(arrow.mat[:2, 2], env.task.direction[1], atol=1e-12)  # the arrow's axis is d*
+    assert arrow.size[2] == pytest.approx(0.4 * env.task.speed[1])
+    np.testing.assert_allclose(arrow.mat.T @ arrow.mat, np.eye(3), atol=1e-12)
+    loc = make(lib, "location", n=2)
+    loc.reset(seed=3)
+    (disc,) = loc.task.markers(loc, 0)
+    np.testing.assert_allclose(disc.pos[:2], loc.task.target[0])
+    scene = mujoco.MjvScene(env.model, maxgeom=100)
+    mujoco.mjv_updateScene(env.model, env.datas[1], mujoco.MjvOption(), None, mujoco.MjvCamera(),
+                           mujoco.mjtCatBit.mjCAT_ALL, scene)
+    n = scene.ngeom
+    draw_markers(scene, [arrow, disc])
+    assert scene.ngeom == n + 2 and scene.geoms[n].type == mujoco.mjtGeom.mjGEOM_ARROW
+    np.testing.assert_allclose(scene.geoms[n].size, arrow.size, rtol=1e-6)
