@@ -168,6 +168,11 @@ class TrainConfig(_Strict):
     max_samples: int = Field(2_000_000, ge=1, description="stop after this many env steps (≈ 25 min on 2 CPU cores)")
     checkpoint_every: int = Field(25, ge=1, description="iterations between checkpoints")
     torch_threads: int = Field(2, ge=1, description="CPU threads for the learner's torch ops")
+    rollout_policy: Literal["device", "host"] = Field(
+        "device", description="amprl train --device cuda: where the env's policy runs. device: the learner's own "
+        "(each control step sends the observations there and the means back, ~1 MB per 1,000 envs; noise is drawn on "
+        "the host); host: a CPU copy refreshed after every update, as an actor's is (no per-step transfer, the MLP on "
+        "the CPU cores) [unmeasured on a GPU: bench/gpu.py times both]")
 
 
 class ClusterConfig(_Strict):

@@ -46,9 +46,10 @@ class Trainer:
         self.device = torch.device(device)
         self.agent = AMPAgent(cfg, self.dims, self.env.motion_lib, self.device)
         self.policy, self.value, self.disc = self.agent.policy, self.agent.value, self.agent.disc
-        # The policy the env runs (on the host, with the action-noise stream): the learner's own on the CPU,
-        # else a CPU copy refreshed after every update, as an actor's is from the published weights.
-        self.behaviour = self.policy if self.device.type == "cpu" else copy.deepcopy(self.policy).cpu()
+        # The policy the env runs (the action-noise stream is on the host either way): the learner's own, or
+        # with train.rollout_policy=host a CPU copy refreshed after every update, as an actor's is.
+        host_copy = self.device.type != "cpu" and cfg.train.rollout_policy == "host"
+        self.behaviour = copy.deepcopy(self.policy).cpu() if host_copy else self.policy
         self.replay = PolicyFeatureReplay(replay_capacity(cfg), self.dims.amp_obs_dim, cfg.amp.replay_keep_prob,
                                           recent_capacity=cfg.train.steps_per_iteration * cfg.env.num_envs,
                                           fifo=cfg.amp.replay_fifo)

@@ -80,9 +80,10 @@ def sim_only_c(env, control_steps: int) -> float:
     return n * k / dt
 
 
-def env_rate(env, cfg: Config, steps: int) -> float:
+def env_rate(env, cfg: Config, steps: int, device: str = "cpu") -> float:
     torch.manual_seed(0)
     policy, _, _ = build_models(cfg, model_dims(cfg, env.character), env.motion_lib)
+    policy.to(device)  # (train.rollout_policy=device: observations go to it, means come back)
     gen = torch.Generator().manual_seed(0)
     obs, _ = env.reset(seed=0)
     _, obs = collect_rollout(env, policy, obs, 1, gen, (0, 0))  # (compiles)
@@ -91,8 +92,8 @@ def env_rate(env, cfg: Config, steps: int) -> float:
     return steps * env.num_envs / (time.perf_counter() - t0)
 
 
-def train_rate(cfg: Config, iterations: int, out: Path) -> float:
-    tr = Trainer(cfg, out)
+def train_rate(cfg: Config, iterations: int, out: Path, device: str = "cpu") -> float:
+    tr = Trainer(cfg, out, device)
     tr.train_iteration()  # (compiles)
     t0 = time.perf_counter()
     for _ in range(iterations):
@@ -114,10 +115,16 @@ def measure(backend: str, device: str, n: int, a) -> dict:
     row = {"backend": backend, "device": device if backend == "warp" else "cpu", "envs": n}
     row["sim_steps_per_s"] = (sim_only_warp if backend == "warp" else sim_only_c)(env, a.steps)
     env = build_env(cfg)
-    row["env_samples_per_s"] = env_rate(env, cfg, a.steps)
-    row["train_samples_per_s"] = train_rate(cfg, a.iterations, Path(a.tmp) / f"{backend}-{n}")
+    learner = "cuda" if backend == "warp" and device.startswith("cuda") else "cpu"  # amprl train --device
+    row["env_samples_per_s"] = env_rate(env, cfg, a.steps, learner)
+    row["train_samples_per_s"] = train_rate(cfg, a.iterations, Path(a.tmp) / f"{backend}-{n}", learner)
+    if learner != "cpu":  # the other place for the env's policy (train.rollout_policy)
+        host = cfg.model_copy(update={"train": cfg.train.model_copy(update={"rollout_policy": "host"})})
+        row["train_host_policy_samples_per_s"] = train_rate(host, a.iterations, Path(a.tmp) / f"{backend}-{n}-h", learner)
+    other = row.get("train_host_policy_samples_per_s")
     print(f"{backend:6s} {row['device']:7s} {n:6d} envs: sim {row['sim_steps_per_s']:12,.0f} steps/s | env "
-          f"{row['env_samples_per_s']:10,.0f} samples/s | train {row['train_samples_per_s']:10,.0f} samples/s", flush=True)
+          f"{row['env_samples_per_s']:10,.0f} samples/s | train {row['train_samples_per_s']:10,.0f} samples/s"
+          + (f" (policy on the host: {other:,.0f})" if other else ""), flush=True)
     return row
 
 

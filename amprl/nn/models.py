@@ -47,13 +47,16 @@ class GaussianPolicy(nn.Module):
     @torch.no_grad()
     def act(self, obs: torch.Tensor, generator: torch.Generator | None = None,
             deterministic: bool = False) -> tuple[torch.Tensor, torch.Tensor]:
-        """(action ``[B, A]``, its log-probability ``[B]``): a sample with ``generator``, or the mean."""
-        mu = self.mean(obs)
+        """(action ``[B, A]``, its log-probability ``[B]``): a sample with ``generator``, or the mean.
+        The mean is computed where the policy is; noise, action and log-probability are made where ``obs``
+        is (a host ``obs`` keeps the host action-noise stream, whichever device the policy is on)."""
+        mu = self.mean(obs.to(self.log_std.device)).to(obs.device)
+        log_std = self.log_std.to(obs.device)
         if deterministic:
             a = mu
         else:
-            a = mu + self.log_std.exp() * torch.randn(mu.shape, generator=generator)
-        return a, gaussian_log_prob(mu, self.log_std, a)
+            a = mu + log_std.exp() * torch.randn(mu.shape, generator=generator, device=obs.device)
+        return a, gaussian_log_prob(mu, log_std, a)
 
     def log_prob(self, obs: torch.Tensor, actions: torch.Tensor) -> torch.Tensor:
         return gaussian_log_prob(self.mean(obs), self.log_std, actions)
