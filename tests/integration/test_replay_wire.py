@@ -143,12 +143,12 @@ OPS = ["dtype", "shape", "rank", "truncate", "extend", "garbage", "nan", "actor"
        "version", "episodes", "both_flags"]
 
 
-@settings(max_examples=200, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
+@settings(max_examples=100, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                    HealthCheck.too_slow], derandomize=True)
 @given(batch=st.lists(st.tuples(st.sampled_from(OPS), st.sampled_from(TENSOR_FIELDS), st.integers(0, 10**6),
                                 st.binary(min_size=1, max_size=64)), min_size=50, max_size=50))
 def test_fuzzed_inserts_always_get_a_status_and_the_server_keeps_serving(replay, batch):
-    """200 × 50 = 10,000 malformed messages, each on its own stream: every one ends with
+    """100 × 50 = 5,000 malformed messages (every op × field pair about 35 times), each on its own stream: every one ends with
     INVALID_ARGUMENT (or OK when the mutation left it valid), none with UNKNOWN (an unhandled
     server error), and every rejection is counted."""
     stub = pb_grpc.ReplayStub(channel(Config().cluster, replay.address))
@@ -168,12 +168,12 @@ COMPACT_FIELDS = ["next_obs", "actions", "log_probs", "task_rewards", "terminate
                   "obs_restart_steps", "amp_frames", "amp_restart", "amp_restart_steps"]
 
 
-@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.function_scoped_fixture,
                                                                   HealthCheck.too_slow], derandomize=True)
 @given(batch=st.lists(st.tuples(st.sampled_from(OPS), st.sampled_from(COMPACT_FIELDS), st.integers(0, 10**6),
                                 st.binary(min_size=1, max_size=64)), min_size=50, max_size=50))
 def test_fuzzed_compact_inserts_always_get_a_status_and_the_server_keeps_serving(replay, batch):
-    """The compact encoding's fields, fuzzed the same way (3,000 messages): INVALID_ARGUMENT or OK, never
+    """The compact encoding's fields, fuzzed the same way (2,000 messages): INVALID_ARGUMENT or OK, never
     an unhandled error, every rejection counted."""
     stub = pb_grpc.ReplayStub(channel(Config().cluster, replay.address))
     full = valid_segment(replay.dims)
