@@ -108,7 +108,7 @@ MUTANTS = [
       [("- log_std - 0.5 * math.log(2 * math.pi)).sum(-1)", "- log_std - 0.5 * math.log(2 * math.pi)).mean(-1)")],
       PPO + WIRING),
     m("P7", "behaviour log-prob of the mean action, not the sampled one", "amprl/nn/models.py",
-      [("return a, gaussian_log_prob(mu, self.log_std, a)", "return a, gaussian_log_prob(mu, self.log_std, mu)")], WIRING),
+      [("return a, gaussian_log_prob(mu, log_std, a)", "return a, gaussian_log_prob(mu, log_std, mu)")], WIRING),
     # ------------------------------------------------------------------ wiring
     m("W1", "w_G / w_S swapped", "amprl/algo/amp.py",
       [("return task_weight * task_rewards + (1.0 - task_weight) * style_rewards",
