@@ -198,7 +198,7 @@ def test_discriminator_separates_reference_from_random_policy(character):
     d = Discriminator(env.amp_obs_dim)
     opt = torch.optim.Adam(d.net.parameters(), lr=1e-4)
     cfg = AmpConfig()
-    for _ in range(15):  # 15 × 20 = 300 updates
+    for _ in range(5):  # 5 × 20 = 100 updates
         ref = torch.from_numpy(lib.sample_amp_obs(20 * 256, 2, env.dt, rng))
         pb = pol[torch.from_numpy(rng.integers(0, len(pol), 20 * 256))]
         d.amp_norm.update(torch.cat([ref, pb]))
@@ -206,7 +206,7 @@ def test_discriminator_separates_reference_from_random_policy(character):
     ref = torch.from_numpy(lib.sample_amp_obs(2000, 2, env.dt, rng))
     with torch.no_grad():
         acc = 0.5 * ((d(ref) > 0).float().mean() + (d(pol) < 0).float().mean()).item()
-    assert acc > 0.95, m
+    assert acc > 0.95, m  # (0.995 after these 100 updates; 300 took three times as long for the same answer)
 
 
 def test_policy_log_std_fixed_by_default_and_learnable_on_request():
