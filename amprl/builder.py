@@ -133,12 +133,16 @@ def load_run_config(run_dir: str | Path) -> tuple[Config, dict]:
 
 
 def load_trained_run(run_dir: str | Path, num_envs: int = 1, seed: int | None = None,
-                     episode_steps: int | None = None, reference_poses: str | None = None) -> TrainedRun:
+                     episode_steps: int | None = None, reference_poses: str | None = None,
+                     backend: str = "mujoco") -> TrainedRun:
     """Load a run folder → build its env and networks → load the trained weights (eval, render, export).
 
     ``reference_poses``: build the clips as_recorded / reachable instead of as the run did (the reset
-    states and the reference a run is scored against; the networks do not depend on it)."""
+    states and the reference a run is scored against; the networks do not depend on it). ``backend``:
+    the simulator the trained policy is run on, C MuJoCo by default whatever the run trained with (the two
+    agree, tests/unit/test_warp_backend.py), so a run trained on a GPU evaluates and renders anywhere."""
     cfg, state = load_run_config(run_dir)
+    cfg.env = cfg.env.model_copy(update={"backend": backend})
     if episode_steps is not None:
         cfg.env.episode_steps = episode_steps
     if reference_poses is not None:

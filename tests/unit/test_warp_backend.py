@@ -118,3 +118,14 @@ def test_amprl_train_runs_checkpoints_and_resumes_on_the_warp_backend(tmp_path):
     assert [r["samples"] for r in rows] == [32, 64, 96]
     assert all(np.isfinite(r["policy_loss"]) and np.isfinite(r["style_reward"]) for r in rows)
     assert "backend: warp" in (run / "config.yaml").read_text()
+    # eval and render run a trained policy on C MuJoCo, so a run trained on a GPU evaluates on a machine
+    # without one: here its config says the worlds were on cuda
+    from amprl.builder import load_trained_run
+    from amprl.env.env import CharacterEnv
+    from amprl.eval import evaluate
+
+    cfg_file = run / "config.yaml"
+    cfg_file.write_text(cfg_file.read_text().replace("warp_device: cpu", "warp_device: cuda"))
+    assert "warp_device: cuda" in cfg_file.read_text()
+    assert type(load_trained_run(run).env) is CharacterEnv
+    assert evaluate(run, episodes=2, max_steps=10)["episode_length"] > 0
