@@ -371,6 +371,6 @@ def _print_status(run_id: str, redis_url: str, as_json: bool) -> None:
         print(f"  restarts       {role}: {r['count']} (last: {r.get('reason', '?')})")
     print(f"  live actors    {len(st['actors'])}")
     for aid, a in sorted(st["actors"].items()):
-        print(f"    {aid}  {a.get('num_envs')} envs, {a.get('env_steps', 0):,} steps, "
+        print(f"    {aid}  {a.get('num_envs')} envs on {a.get('backend', 'mujoco')}, {a.get('env_steps', 0):,} steps, "
               f"{a.get('steps_per_second', 0):,.0f}/s, policy {a.get('policy_version')}"
               + (f", metrics {a['metrics']}" if a.get("metrics") else ""))
