@@ -27,9 +27,16 @@ class Camera:
         self.cam = mujoco.MjvCamera()
         self.cam.type = mujoco.mjtCamera.mjCAMERA_FREE
         self.cam.distance, self.cam.elevation, self.cam.azimuth = distance, elevation, azimuth
+        self.base_distance = distance
 
-    def follow(self, root_pos: np.ndarray) -> mujoco.MjvCamera:
-        self.cam.lookat[:] = [root_pos[0], root_pos[1], 0.9]
+    def follow(self, root_pos: np.ndarray, focus: np.ndarray | None = None) -> mujoco.MjvCamera:
+        """Look at the root; with ``focus`` (a task's goal), at the middle of the two, far enough for both."""
+        if focus is None:
+            self.cam.lookat[:] = [root_pos[0], root_pos[1], 0.9]
+            return self.cam
+        mid = 0.5 * (np.asarray(root_pos[:2]) + np.asarray(focus[:2]))
+        self.cam.lookat[:] = [mid[0], mid[1], 0.7]
+        self.cam.distance = max(self.base_distance, 1.3 * float(np.linalg.norm(np.asarray(focus[:2]) - root_pos[:2])))
         return self.cam
 
 
@@ -130,7 +137,7 @@ def render_run(run_dir, out, *, steps: int = 300, ghost: bool | None = None, wid
         model, gadr = env.model, None
     data = mujoco.MjData(model)
     renderer = make_renderer(model, width, height)
-    camera = Camera(elevation=-12.0 if cfg.task.name == "style" else -30.0)  # (tasks: goals on the ground show)
+    camera = Camera(elevation=-12.0 if cfg.task.name in ("style", "obstacles") else -30.0)  # (goals on the ground show)
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
     nq = env.model.nq
@@ -146,7 +153,7 @@ def render_run(run_dir, out, *, steps: int = 300, ghost: bool | None = None, wid
                     q[1] += ghost_offset
                     data.qpos[gadr : gadr + env.character.nq] = q
                 mujoco.mj_forward(model, data)
-                renderer.update_scene(data, camera=camera.follow(env.datas[0].qpos[:3]))
+                renderer.update_scene(data, camera=camera.follow(env.datas[0].qpos[:3], env.task.focus(env, 0)))
                 draw_markers(renderer.scene, env.task.markers(env, 0))
                 frame = renderer.render()
                 writer.append_data(frame)

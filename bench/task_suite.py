@@ -13,7 +13,8 @@
 * ``--samples``: one budget for every run instead of its own (the 3M ablations on heading);
   ``--set``: overrides for every run (the ablation), written into the summary;
 * writes ``OUT/tasks.json`` and ``OUT/table.md`` (``*.partial.*`` while runs are short of their
-  budget) and prints the table.
+  budget) and prints the table; ``--frames PNG``: one rendered frame of each run's latest policy (the
+  untrained one where a run has not started), its goal drawn, in one picture.
 
 Columns: normalised task return (Σ r_G / time limit, in [0, 1]; mean ± std over seeds) untrained →
 trained, falls, episode length, the style measure ``nearest_pose_m`` (each simulated pose against the
@@ -171,6 +172,39 @@ def table(summary: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def frames(a, path: Path) -> None:
+    """``amprl render --still`` of each run's newest checkpoint, 1.5 s into an episode, side by side."""
+    import imageio.v2 as imageio
+    from PIL import Image, ImageDraw
+
+    out, tiles = Path(a.out), []
+    for name in a.runs:
+        spec, seed = RUNS[name], (a.seeds or RUNS[name].seeds)[0]
+        run = out / f"{name}-seed{seed}"
+        if not (run / "checkpoint.pt").exists():
+            clips = clip_args(spec.dataset)
+            paths = json.dumps([clips[i + 1] for i in range(0, len(clips), 2)])
+            run = fresh_run(out / f"{name}-seed{seed}-untrained",
+                            [f"task.name={spec.task}", f"motion.clips={paths}", *spec.sets, *a.set, f"train.seed={seed}"])
+        from learning_suite import samples_of
+
+        still = out / "frames" / f"{name}.png"
+        still.parent.mkdir(exist_ok=True)
+        subprocess.run([sys.executable, "-m", "amprl.cli.main", "render", str(run), "-o", str(still.with_suffix(".mp4")),
+                        "--steps", "45", "--still", str(still), "--still-step", "45", "--width", "480", "--height", "272",
+                        "--force"], check=True, capture_output=True)
+        tile = Image.fromarray(imageio.imread(still))
+        ImageDraw.Draw(tile).text((8, 6), f"{name}, {samples_of(run) / M:g}M samples", fill=(255, 255, 255))
+        tiles.append(tile)
+    cols = min(3, len(tiles))
+    rows = -(-len(tiles) // cols)
+    sheet = Image.new("RGB", (480 * cols, 272 * rows))
+    for k, t in enumerate(tiles):
+        sheet.paste(t, (480 * (k % cols), 272 * (k // cols)))
+    sheet.save(path)
+    print(f"wrote {path}")
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--runs", nargs="+", default=DEFAULT_RUNS, choices=list(RUNS), help="task-on-dataset runs")
@@ -183,9 +217,13 @@ def main() -> int:
     ap.add_argument("--out", default=str(REPO / "bench" / "results" / "tasks"))
     ap.add_argument("--set", action="append", default=[], help="config override for every run (KEY=VALUE)")
     ap.add_argument("--report", action="store_true", help="train nothing: the table of what OUT holds")
+    ap.add_argument("--frames", type=Path, help="train nothing: render one frame per run into this PNG")
     a = ap.parse_args()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
+    if a.frames:
+        frames(a, a.frames)
+        return 0
     allowed = sorted(os.sched_getaffinity(0))
     if a.cores and not set(a.cores) <= set(allowed):
         ap.error(f"--cores {a.cores}: this process may use only {allowed}")

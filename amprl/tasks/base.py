@@ -53,6 +53,10 @@ class Task:
     def reward(self, env: "CharacterEnv") -> np.ndarray:
         return np.zeros(env.num_envs)
 
+    def focus(self, env: "CharacterEnv", i: int) -> np.ndarray | None:
+        """A world point ``amprl render`` keeps in view beside the character (the goal), or None."""
+        return None
+
     def markers(self, env: "CharacterEnv", i: int) -> list["Marker"]:
         """What ``amprl render`` draws for env ``i``'s goal that the scene does not show by itself."""
         return []

@@ -89,3 +89,6 @@ class DribbleTask(Task):
         r, _ = dribble_reward(env.qpos[:, :2], env.com[:, :2], env.com_vel, self.ball_pos(env)[:, :2],
                               self.ball_vel(env), self.target)
         return r
+
+    def focus(self, env, i):
+        return self.target[i]

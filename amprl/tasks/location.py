@@ -54,3 +54,6 @@ class LocationTask(ResampledGoalTask):
         pos = np.array([self.target[i, 0], self.target[i, 1], 0.01])
         return [Marker(int(mujoco.mjtGeom.mjGEOM_CYLINDER), (ARRIVED_DISTANCE, 0.01, 0.0), pos, np.eye(3),
                        (0.9, 0.2, 0.2, 0.8))]
+
+    def focus(self, env, i):
+        return self.target[i]

@@ -87,3 +87,6 @@ class StrikeTask(Task):
     def reward(self, env):
         pos, vel = self.effector(env)
         return strike_reward(self.hit, env.qpos[:, :2], env.com_vel, self.target, pos, vel, self.cfg.near_distance)
+
+    def focus(self, env, i):
+        return self.target[i]

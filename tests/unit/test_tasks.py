@@ -252,6 +252,12 @@ def test_render_markers_show_the_heading_and_the_location_goal(lib):
     loc.reset(seed=3)
     (disc,) = loc.task.markers(loc, 0)
     np.testing.assert_allclose(disc.pos[:2], loc.task.target[0])
+    from amprl.render import Camera  # the camera frames the character and a far goal together
+
+    assert env.task.focus(env, 0) is None
+    cam = Camera().follow(loc.qpos[0, :3], loc.task.focus(loc, 0))
+    np.testing.assert_allclose(cam.lookat[:2], 0.5 * (loc.qpos[0, :2] + loc.task.target[0]))
+    assert cam.distance >= 1.3 * np.linalg.norm(loc.task.target[0] - loc.qpos[0, :2])
     scene = mujoco.MjvScene(env.model, maxgeom=100)
     mujoco.mjv_updateScene(env.model, env.datas[1], mujoco.MjvOption(), None, mujoco.MjvCamera(),
                            mujoco.mjtCatBit.mjCAT_ALL, scene)
