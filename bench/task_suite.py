@@ -159,10 +159,10 @@ def table(summary: list[dict]) -> str:
             f = lambda k, d=3: f"{p[k]['mean']:.{d}f}" + (f" ± {p[k]['std']:.{d}f}" if len(s["seeds"]) > 1 else "") \
                 if k in p else "—"  # noqa: E731
             u = s["untrained"]
-            final = p["target"] >= s["budget"]
+            final = p["target"] >= spec.samples  # the goal is set at the run's own budget (a --samples run: not yet)
             met = "" if spec.goal is None or spec.task == "style" else (
                 ("met" if p["task_return"]["mean"] >= spec.goal else f"missed ({spec.goal:.2f})") if final
-                else f"{spec.goal:.2f} at {s['budget'] / M:g}M")
+                else f"{spec.goal:.2f} at {spec.samples / M:g}M")
             ratio = f"{p['style_ratio']:.2f}" if "style_ratio" in p else "—"
             paper = "—" if spec.paper is None or spec.task == "style" else f"{spec.paper:.2f}"
             lines.append(

@@ -38,7 +38,7 @@ def test_points_are_the_targets_every_seed_reached_with_mean_and_spread_and_the_
     assert "style_ratio" not in summary["style-locomotion"]["points"][0]
     md = ts.table(list(summary.values()))
     assert "0.300 ± 0.100" in md and "| 1.40 |" in md
-    assert "0.60 at 2M" in md  # the goal is judged at the budget, not before
+    assert "0.60 at 10M" in md  # the goal is judged at the run's own budget, not at a shorter --samples one
 
 
 def test_the_goal_is_met_or_missed_by_how_much_at_the_budget():
