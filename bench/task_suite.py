@@ -194,7 +194,9 @@ def frames(a, path: Path) -> None:
                         "--steps", "45", "--still", str(still), "--still-step", "45", "--width", "480", "--height", "272",
                         "--force"], check=True, capture_output=True)
         tile = Image.fromarray(imageio.imread(still))
-        ImageDraw.Draw(tile).text((8, 6), f"{name}, {samples_of(run) / M:g}M samples", fill=(255, 255, 255))
+        n = samples_of(run)
+        ImageDraw.Draw(tile).text((8, 6), f"{name}, " + (f"{n / M:.1f}M samples" if n else "untrained"),
+                                  fill=(255, 255, 255))
         tiles.append(tile)
     cols = min(3, len(tiles))
     rows = -(-len(tiles) // cols)
