@@ -41,8 +41,8 @@ def root_relative(xpos: np.ndarray) -> np.ndarray:
 def heading_relative(xpos: np.ndarray, root_quat: np.ndarray) -> np.ndarray:
     """``[..., B, 3]`` body positions (root first), ``[..., 4]`` root quaternions → positions relative
     to the root, rotated into its heading frame (x along the heading, z up)."""
-    inv = rot.about_z(-rot.heading_angle(root_quat))
-    return rot.rotate(inv[..., None, :], xpos - xpos[..., :1, :])
+    c, s = rot.heading_cos_sin(root_quat)  # (the policy observation's heading frame, observations.py)
+    return rot.unyaw(c[..., None], s[..., None], xpos - xpos[..., :1, :])
 
 
 def dataset_poses(env) -> np.ndarray:
