@@ -38,7 +38,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from learning_suite import REPO, evaluate, fresh_run, train_in_pieces  # noqa: E402
+from learning_suite import REPO, evaluate, fresh_run, samples_of, train_in_pieces  # noqa: E402
 
 FIXTURES = Path(os.environ.get("AMPRL_FIXTURES", REPO.parent / "shared" / "fixtures"))
 DM, MORE, POSELIB = "deepmimic/motions/humanoid3d_", "deepmimic/more_motions/humanoid3d_", "amp_humanoid/motions/amp_humanoid_"
@@ -102,6 +102,14 @@ def run_one(name: str, seed: int, a, cores: queue.Queue) -> dict | None:
         cores.put(core)
 
 
+def untrained_run(name: str, seed: int, a) -> Path:
+    """``OUT/<run>-seed<S>-untrained``: the run's config, saved before its first iteration."""
+    spec, clips = RUNS[name], clip_args(RUNS[name].dataset)
+    paths = json.dumps([clips[i + 1] for i in range(0, len(clips), 2)])
+    return fresh_run(Path(a.out) / f"{name}-seed{seed}-untrained",
+                     [f"task.name={spec.task}", f"motion.clips={paths}", *spec.sets, *a.set, f"train.seed={seed}"])
+
+
 def _run_one(name: str, seed: int, a, core: int) -> dict | None:
     spec, out = RUNS[name], Path(a.out)
     tag = f"{name}-seed{seed}"
@@ -109,13 +117,10 @@ def _run_one(name: str, seed: int, a, core: int) -> dict | None:
     if a.report and not curve_file.exists():
         return None
     sets = [*spec.sets, *a.set, f"train.seed={seed}"]
-    clips = clip_args(spec.dataset)
-    paths = json.dumps([clips[i + 1] for i in range(0, len(clips), 2)])
-    base = fresh_run(out / f"{tag}-untrained", [f"task.name={spec.task}", f"motion.clips={paths}", *sets])
-    before = evaluate(base, a.episodes, core, log)
+    before = evaluate(untrained_run(name, seed, a), a.episodes, core, log)
     n = budget(spec, a)
     targets = [min(n, k * a.every) for k in range(1, -(-n // a.every) + 1)]
-    first = ["--task", spec.task, *clips, *[x for s in sets for x in ("--set", s)]]
+    first = ["--task", spec.task, *clip_args(spec.dataset), *[x for s in sets for x in ("--set", s)]]
     curve = train_in_pieces(run, targets, first, a.episodes, core, log, curve_file, a.report)
     return {"run": name, "seed": seed, "task": spec.task, "dataset": spec.dataset, "budget": n,
             "untrained": before, "curve": curve}
@@ -179,15 +184,10 @@ def frames(a, path: Path) -> None:
 
     out, tiles = Path(a.out), []
     for name in a.runs:
-        spec, seed = RUNS[name], (a.seeds or RUNS[name].seeds)[0]
+        seed = (a.seeds or RUNS[name].seeds)[0]
         run = out / f"{name}-seed{seed}"
         if not (run / "checkpoint.pt").exists():
-            clips = clip_args(spec.dataset)
-            paths = json.dumps([clips[i + 1] for i in range(0, len(clips), 2)])
-            run = fresh_run(out / f"{name}-seed{seed}-untrained",
-                            [f"task.name={spec.task}", f"motion.clips={paths}", *spec.sets, *a.set, f"train.seed={seed}"])
-        from learning_suite import samples_of
-
+            run = untrained_run(name, seed, a)
         still = out / "frames" / f"{name}.png"
         still.parent.mkdir(exist_ok=True)
         subprocess.run([sys.executable, "-m", "amprl.cli.main", "render", str(run), "-o", str(still.with_suffix(".mp4")),
