@@ -63,10 +63,10 @@ class WarpCharacterEnv(CharacterEnv):
         ids = np.asarray(ids, dtype=np.int64)
         if not len(ids):
             return
+        at = torch.from_numpy(ids).to(self._state["qpos"].device)
         for name, view in self._state.items():
             rows = np.array([getattr(self.datas[i], name) for i in ids], dtype=np.float32)
-            view[torch.from_numpy(ids).to(view.device)] = torch.from_numpy(rows).to(view.device).reshape(
-                (len(ids), *view.shape[1:]))
+            view[at] = torch.from_numpy(rows).to(view.device).reshape((len(ids), *view.shape[1:]))
         with self.wp.ScopedDevice(self.device):
             self.mjw.step1(self.m, self.d)
 
@@ -77,8 +77,8 @@ class WarpCharacterEnv(CharacterEnv):
 
         ids = np.asarray(ids, dtype=np.int64)
         self.wp.synchronize_device(self.device)
-        values = {name: view[torch.from_numpy(ids).to(view.device)].cpu().double().numpy()
-                  for name, view in self._state.items()}
+        at = torch.from_numpy(ids).to(self._state["qpos"].device)
+        values = {name: view[at].cpu().double().numpy() for name, view in self._state.items()}
         for k, i in enumerate(ids):
             d = self.datas[i]
             for name, v in values.items():
