@@ -130,6 +130,14 @@ class Procs:
 
         wait_healthy(channel(ClusterConfig(), f"127.0.0.1:{self.ports[role]}"), timeout=timeout)
 
+    def servers(self) -> None:
+        """Learner, replay and discriminator, each healthy before the next (the order compose starts them in)."""
+        self.learner()
+        self.wait_healthy("learner")
+        self.replay_server()
+        self.wait_healthy("replay")
+        self.discriminator()
+
     def close(self) -> None:
         for p in self.procs.values():
             if p.poll() is None:

@@ -102,11 +102,7 @@ def test_one_actor_with_lag_zero_matches_the_embedded_trainer(tmp_path):
 def test_killed_actors_replay_learner_and_discriminator_recover_without_double_consumption(tmp_path):
     c = Procs(tmp_path, sets=["train.checkpoint_every=2", "cluster.checkpoint_every_rounds=2"])
     try:
-        c.learner()
-        c.wait_healthy("learner")
-        c.replay_server()
-        c.wait_healthy("replay")
-        c.discriminator()
+        c.servers()
         c.actor("actor-0")
         c.actor("actor-1")
         c.wait_rows(2)

@@ -25,11 +25,7 @@ def terminations(address: str) -> float:
 def test_a_warp_actor_beside_a_c_actor_streams_and_both_end_episodes_by_style_termination(tmp_path):
     c = Procs(tmp_path, sets=SETS)
     try:
-        c.learner()
-        c.wait_healthy("learner")
-        c.replay_server()
-        c.wait_healthy("replay")
-        c.discriminator()
+        c.servers()
         c.actor("actor-warp", "--backend", "warp", "--warp-device", "cpu", "--num-envs", "6", "--metrics-port", "0")
         c.actor("actor-c", "--metrics-port", "0")
         warp = c.procs["actor-warp"]
