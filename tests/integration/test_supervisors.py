@@ -82,23 +82,27 @@ def test_two_actor_replicas_started_with_the_compose_environment_send_different_
             procs.append(subprocess.Popen(c.command("actor"), cwd=tmp_path, env=env,
                                           stdout=open(tmp_path / "logs" / f"actor-{i}.log", "w"), stderr=subprocess.STDOUT))
         per_actor = cfg.env.num_envs // cfg.cluster.actors * cfg.train.steps_per_iteration
-        resp = sample_batch(f"127.0.0.1:{c.ports['replay'][50051]}", 2 * per_actor)
+        dims = model_dims(cfg, load_character())
+        by_actor: dict[str, dict[int, list]] = {}
+        deadline = time.monotonic() + 120
+        # one replica may fill a batch before the other has sent: sample until both have been seen
+        while len(by_actor) < 2 and time.monotonic() < deadline:
+            resp = sample_batch(f"127.0.0.1:{c.ports['replay'][50051]}", per_actor)
+            for s in (segment_from_proto(s, dims, cfg.train.steps_per_iteration) for s in resp.segments):
+                by_actor.setdefault(s.actor_id, {}).setdefault(s.env_index, []).append(s)
     finally:
         for p in procs:
             p.kill()
             p.wait()
         store.clear_run()
-    dims = model_dims(cfg, load_character())
-    segs = [segment_from_proto(s, dims, cfg.train.steps_per_iteration) for s in resp.segments]
-    by_actor: dict[str, dict[int, object]] = {}
-    for s in segs:
-        by_actor.setdefault(s.actor_id, {})[s.env_index] = s
     assert len(by_actor) == 2, sorted(by_actor)
     a, b = by_actor.values()
     assert sorted(a) == sorted(b)
-    for k in a:  # env k of one replica vs env k of the other: different reset states and action noise
-        assert not np.array_equal(a[k].obs[0], b[k].obs[0]), k
-        assert not np.array_equal(a[k].actions, b[k].actions), k
+    for k in a:  # env k of one replica vs env k of the other, every segment seen: different states and noise
+        for sa in a[k]:
+            for sb in b[k]:
+                assert not np.array_equal(sa.obs[0], sb.obs[0]), k
+                assert not np.array_equal(sa.actions, sb.actions), k
 
 
 # ---------------------------------------------------------------------------------------- learner restarts
