@@ -2,7 +2,8 @@
 
 Cost: the first use of MuJoCo Warp on a machine compiles its kernels (about 2 minutes on a 2-core CI
 box; cached in ~/.cache/warp afterwards); on Warp's CPU device one control step of 4 envs takes about
-0.3 s. So the tests share one pair of envs and keep to a few dozen control steps.
+0.3 s. So the tests share one pair of envs; the parity test takes 300 control steps (about 80 s),
+the others a few dozen.
 """
 
 from __future__ import annotations
@@ -42,27 +43,56 @@ def actions(env, rng, scale=0.1):
     return np.clip(mean + rng.normal(0.0, scale, (env.num_envs, env.action_dim)), -1, 1)
 
 
-def test_same_resets_and_actions_give_the_same_observations_features_rewards_and_episode_ends(envs):
+FALL_WINDOW = 20  # control steps before an episode ends in which a fall is under way
+
+
+@pytest.mark.slow
+def test_three_hundred_steps_give_the_same_episode_ends_and_the_same_observations_and_features_outside_falls(envs):
+    """300 control steps (10 s, nine or ten episodes per env) of near-reference actions on the walk clip.
+    Episode ends (terminated, truncated, lengths) agree at every step. Observations and Φ agree to float32
+    tolerance at every step of most episodes, and in every episode except in the last FALL_WINDOW steps before it
+    ends: a fall in progress
+    amplifies float32-vs-float64 differences (measured 2026-12-18: up to 30 in a velocity slot, from 10–18
+    steps before the end), and the next reset, drawn on the host, brings both backends back together."""
     c, w = envs
     oc, ic = c.reset(seed=11)
     ow, iw = w.reset(seed=11)
     np.testing.assert_array_equal(oc, ow)  # resets are computed on the host: identical
     np.testing.assert_array_equal(ic["amp_obs"], iw["amp_obs"])
     rng = np.random.default_rng(0)
-    worst = 0.0
-    for t in range(40):
+    T = 300
+    err = np.zeros((T, N))
+    phi_err = np.zeros((T, N))
+    ends = np.zeros((T, N), dtype=bool)
+    for t in range(T):
         a = actions(c, rng)
         rc, rw = c.step(a), w.step(a)
         np.testing.assert_array_equal(rc[2], rw[2], err_msg=f"terminated differs at step {t}")
         np.testing.assert_array_equal(rc[3], rw[3], err_msg=f"truncated differs at step {t}")
         np.testing.assert_allclose(rw[1], rc[1], atol=1e-5)  # task reward (style: 0)
-        # float32 physics against float64: observations (velocities up to ~10) agree to a few 1e-4
-        np.testing.assert_allclose(rw[0], rc[0], atol=5e-3, rtol=1e-3, err_msg=f"obs at step {t}")
-        np.testing.assert_allclose(rw[4]["amp_obs"], rc[4]["amp_obs"], atol=5e-3, rtol=1e-3, err_msg=f"Φ at step {t}")
-        worst = max(worst, float(np.abs(rw[0] - rc[0]).max()))
         if "episodes" in rc[4]:
             np.testing.assert_array_equal(rc[4]["episodes"]["length"], rw[4]["episodes"]["length"])
-    assert 0 < worst  # (two different simulators: not a copy of one backend)
+        # float32 physics against float64: observations (velocities up to ~10) agree to a few 1e-4
+        err[t] = (np.abs(rw[0] - rc[0]) / (5e-3 + 1e-3 * np.abs(rc[0]))).max(axis=1)
+        phi_err[t] = (np.abs(rw[4]["amp_obs"] - rc[4]["amp_obs"]) / (5e-3 + 1e-3 * np.abs(rc[4]["amp_obs"]))).max(axis=1)
+        ends[t] = rc[2] | rc[3]
+    assert ends.sum() >= 3 * N  # every env ended episodes: resets are part of what is compared
+    # steps until each env's next episode end (T - t when none follows)
+    to_end = np.full((T, N), T)
+    nxt = np.full(N, T)
+    for t in range(T - 1, -1, -1):
+        nxt = np.where(ends[t], t, nxt)
+        to_end[t] = nxt - t
+    calm = to_end >= FALL_WINDOW
+    # and most episodes agree at every one of their steps, the fall included (measured: 3 of 35 did not)
+    episode = np.cumsum(np.vstack([np.zeros((1, N), dtype=bool), ends[:-1]]), axis=0) * N + np.arange(N)
+    ended = np.isin(episode, episode[ends])
+    off = np.unique(episode[ended & ((err > 1) | (phi_err > 1))])
+    assert len(off) <= 0.25 * ends.sum(), f"{len(off)} of {ends.sum()} episodes leave float32 tolerance"
+    worst = np.unravel_index(np.argmax(np.where(calm, err, 0)), err.shape)
+    assert err[calm].max() <= 1, f"obs differ by more than 5e-3 + 1e-3·|x| at step {worst[0]} of env {worst[1]}"
+    assert phi_err[calm].max() <= 1, "Φ differ by more than 5e-3 + 1e-3·|x| outside a fall"
+    assert 0 < err.max()  # (two different simulators: not a copy of one backend)
 
 
 def test_contact_falls_and_resets_match(envs):
