@@ -153,12 +153,24 @@ class AmpConfig(_Strict):
                                                       "it scores (unseen by it) stays outside [low, high] [issue 19: "
                                                       "the band where the style reward keeps a gradient]")
     strength_patience: int = Field(20, ge=1, description="batches outside unseen_accuracy_band before the warning")
+    target_policy_accuracy: float | None = Field(None, gt=0, lt=1, description="steer D's step size so that its "
+                                                 "accuracy on each round's policy samples, measured before it trains "
+                                                 "on them, stays near this (None: off, the fixed amp.learning_rate) "
+                                                 "[issue 19: D drifts above unseen_accuracy_band late in training; the "
+                                                 "sign rule of StyleGAN2-ADA's adaptive augmentation; not yet measured]")
+    lr_adapt_rate: float = Field(0.02, gt=0, le=1, description="with target_policy_accuracy: the step size changes by "
+                                 "a factor exp(±rate) per D round (×10 in 115 rounds)")
+    lr_scale_bounds: tuple[float, float] = Field((0.01, 10.0), description="with target_policy_accuracy: the step "
+                                                 "size stays within [low, high] × amp.learning_rate")
 
     @model_validator(mode="after")
     def _band(self):
         lo, hi = self.unseen_accuracy_band
         if not 0 <= lo < hi <= 1:
             raise ValueError(f"unseen_accuracy_band must be 0 <= low < high <= 1, got [{lo}, {hi}]")
+        lo, hi = self.lr_scale_bounds
+        if not 0 < lo <= 1 <= hi:
+            raise ValueError(f"lr_scale_bounds must be 0 < low <= 1 <= high, got [{lo}, {hi}]")
         return self
 
 

@@ -50,6 +50,8 @@ METRICS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "amprl_disc_strength_state": ("gauge", "D strength on the unseen batch: 1 too strong (above "
                                   "amp.unseen_accuracy_band for amp.strength_patience batches), -1 too weak "
                                   "(below it), 0 inside", ()),
+    "amprl_disc_learning_rate": ("gauge", "D's step size in its last round (amp.learning_rate, or as "
+                                 "amp.target_policy_accuracy steers it)", ()),
     "amprl_disc_grad_penalty": ("gauge", "Mean squared gradient norm of D on reference samples (the penalty's term)", ()),
     "amprl_disc_rounds_total": ("counter", "Discriminator update rounds completed", ()),
     # weight versions
@@ -108,7 +110,7 @@ ROW_GAUGES = {
     "disc_policy_accuracy": "amprl_disc_policy_accuracy_ratio", "disc_grad_penalty": "amprl_disc_grad_penalty",
     "unseen_policy_accuracy": "amprl_unseen_policy_accuracy_ratio",
     "style_reward_std": "amprl_style_reward_spread", "unseen_strength_state": "amprl_disc_strength_state",
-    "time_limit": "amprl_time_limit_steps",
+    "time_limit": "amprl_time_limit_steps", "disc_learning_rate": "amprl_disc_learning_rate",
 }
 DISC_ROW_KEYS = frozenset(k for k in ROW_GAUGES if k.startswith("disc_"))
 

@@ -9,11 +9,16 @@
   are stale, it grades an old policy (walk from 2M samples with the default replay).
 
 Both warn once per streak with what our measurements say helps, and report a flag in the metrics row.
+:class:`StepSizeController` steers instead (``amp.target_policy_accuracy``): it scales D's step size so that
+D's accuracy on the policy samples of its next round, before it trains on them, stays near a target.
 """
 
 from __future__ import annotations
 
 import logging
+import math
+
+import torch
 
 log = logging.getLogger("amprl")
 
@@ -82,3 +87,34 @@ class StrengthMonitor:
                             self.high if side > 0 else self.low, self.patience, unseen_accuracy, self.HINTS[side])
             self.state = side
         return self.state
+
+
+class StepSizeController:
+    """Holds D's pre-round accuracy on its policy samples near ``target`` by scaling its step size.
+
+    Before each D round: D (as it is) classifies the round's policy samples; above the target the scale
+    shrinks by ``exp(-rate)``, below it grows by ``exp(rate)``, within ``bounds`` × the configured rate
+    (the sign rule StyleGAN2-ADA uses for its augmentation strength). Those samples are half the newest
+    batch, which D has not trained on, with the default ``amp.current_batch_fraction``: the signal is
+    computed the same way in the embedded trainer and the discriminator service, from what D is given."""
+
+    def __init__(self, target: float, rate: float, bounds: tuple[float, float], base_lr: float):
+        self.target, self.rate, self.base_lr = target, rate, base_lr
+        self.low, self.high = math.log(bounds[0]), math.log(bounds[1])
+        self.log_scale = 0.0
+
+    @property
+    def learning_rate(self) -> float:
+        return self.base_lr * math.exp(self.log_scale)
+
+    def apply(self, optimizer) -> None:
+        for group in optimizer.param_groups:
+            group["lr"] = self.learning_rate
+
+    @torch.no_grad()
+    def before_round(self, disc, pol: torch.Tensor, optimizer) -> dict:
+        acc = (disc(pol) < 0).float().mean().item()
+        step = self.rate if acc < self.target else -self.rate if acc > self.target else 0.0
+        self.log_scale = min(self.high, max(self.low, self.log_scale + step))
+        self.apply(optimizer)
+        return {"disc_pre_round_policy_accuracy": acc}

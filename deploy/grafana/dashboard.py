@@ -75,6 +75,7 @@ ROWS = [
         ("Style reward spread over the batch", "none", [("{{run_id}}", f"amprl_style_reward_spread{LEARN}")], {}),
         ("D loss", "none", [("{{run_id}}", f"amprl_disc_loss{DISC}")], {}),
         ("D gradient penalty", "none", [("{{run_id}}", f"amprl_disc_grad_penalty{DISC}")], {}),
+        ("D step size", "none", [("{{run_id}}", f"amprl_disc_learning_rate{DISC}")], {}),
     ]),
     ("PPO", [
         ("Policy loss", "none", [("{{run_id}}", f"amprl_ppo_policy_loss{LEARN}")], {}),
