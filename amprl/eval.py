@@ -18,6 +18,10 @@
   against the nearest recorded frame of any clip of the dataset, with Eq. 10's cost on body positions
   relative to the root *in its heading frame* (the task turns the character; the clips face their
   own way), averaged over frames. 0 when every pose the character takes is a pose of the dataset.
+* ``still_task_return``: the normalised task return of a character that stays at rest where each of
+  the same episodes began (:func:`still_task_return`), goals drawn and resampled as in training. What
+  a task return above it is worth: a character that only stays up scores it (heading with v* = 1 m/s:
+  exp(−0.25) = 0.78 per step; with v* ~ U[1, 5]: about 0.21).
 """
 
 from __future__ import annotations
@@ -98,6 +102,23 @@ def reference_body_positions(env, motion_id: int, t0: float, num_frames: int) ->
 
 
 @torch.no_grad()
+def still_task_return(env, seed: int, rounds: int = 8) -> float:
+    """Mean normalised task return of characters held at rest in their reset states for a whole time limit
+    (``rounds`` resets of all of ``env``'s envs): no physics, the task's goal timers and reward only,
+    nothing falls. Several rounds, because one goal draw per env leaves a spread of ±0.03 (heading)."""
+    returns = []
+    for k in range(rounds):
+        env.reset(seed=seed + k)
+        for i in range(env.num_envs):
+            env.set_state(i, env.datas[i].qpos.copy(), np.zeros(env.model.nv))
+        total = np.zeros(env.num_envs)
+        for _ in range(env.time_limit):
+            env.task.post_step(env)
+            total += env.task.reward(env)
+        returns.append(total / env.time_limit)
+    return float(np.mean(returns))
+
+
 def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = None, seed: int = 1234,
              policy_override=None, reference_poses: str | None = None, horizon: int = 60) -> dict:
     """Run ``episodes`` deterministic episodes (RSI starts) of the run's policy; see module docstring.
@@ -169,4 +190,5 @@ def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = No
         "pose_error_horizon_m": float(np.mean(horizon_errors)) if horizon_errors else float("nan"),
         "horizon_steps": horizon,
         "nearest_pose_m": float(np.mean(np.concatenate(nearest))),
+        "still_task_return": still_task_return(env, seed),
     }

@@ -126,6 +126,8 @@ def _run_one(name: str, seed: int, a, core: int) -> dict | None:
             "untrained": before, "curve": curve}
 
 
+# a return within this of the at-rest one (amprl eval's still_task_return) is not counted as the task learned
+STILL_MARGIN = 0.02
 KEYS = ("task_return", "fall_rate", "episode_length", "nearest_pose_m", "style_reward", "unseen_policy_accuracy")
 
 
@@ -141,7 +143,8 @@ def summarise(results: list[dict]) -> list[dict]:
             ps = [next(p for p in r["curve"] if p["target"] == t) for r in runs]
             points.append({"target": t, **{k: {"mean": float(np.mean(v)), "std": float(np.std(v))} for k in KEYS
                                              if (v := [p[k] for p in ps if p.get(k) is not None])}})
-        untrained = {k: float(np.mean([r["untrained"][k] for r in runs])) for k in KEYS[:4]}
+        untrained = {k: float(np.mean([r["untrained"][k] for r in runs])) for k in (*KEYS[:4], "still_task_return")
+                     if all(k in r["untrained"] for r in runs)}  # (still: evaluations from before it was measured lack it)
         out.append({"run": name, **{k: runs[0][k] for k in ("task", "dataset", "budget")},
                     "seeds": [r["seed"] for r in runs], "untrained": untrained, "points": points})
     style = {s["dataset"]: {p["target"]: p["nearest_pose_m"]["mean"] for p in s["points"]}
@@ -155,9 +158,9 @@ def summarise(results: list[dict]) -> list[dict]:
 
 
 def table(summary: list[dict]) -> str:
-    lines = ["| run | seeds | samples | task return untrained → trained | falls | episode length | nearest pose (m) "
-             "untrained → trained | ÷ style-only | eval style reward | D unseen acc. | paper | goal |",
-             "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+    lines = ["| run | seeds | samples | task return untrained → trained | at rest | falls | episode length | nearest pose "
+             "(m) untrained → trained | ÷ style-only | eval style reward | D unseen acc. | paper | goal |",
+             "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
     for s in summary:
         spec = RUNS[s["run"]]
         for p in s["points"]:
@@ -165,13 +168,18 @@ def table(summary: list[dict]) -> str:
                 if k in p else "—"  # noqa: E731
             u = s["untrained"]
             final = p["target"] >= spec.samples  # the goal is set at the run's own budget (a --samples run: not yet)
+            still = u.get("still_task_return")
+            ret = p["task_return"]["mean"]
             met = "" if spec.goal is None or spec.task == "style" else (
-                ("met" if p["task_return"]["mean"] >= spec.goal else f"missed ({spec.goal:.2f})") if final
-                else f"{spec.goal:.2f} at {spec.samples / M:g}M")
+                (f"missed ({spec.goal:.2f})" if ret < spec.goal else
+                 f"≥ {spec.goal:.2f}, but no more than at rest" if still is not None and ret <= still + STILL_MARGIN
+                 else "met") if final else f"{spec.goal:.2f} at {spec.samples / M:g}M")
+            rest = "—" if still is None or spec.task == "style" else f"{still:.3f}"
             ratio = f"{p['style_ratio']:.2f}" if "style_ratio" in p else "—"
             paper = "—" if spec.paper is None or spec.task == "style" else f"{spec.paper:.2f}"
             lines.append(
                 f"| {s['run']} | {len(s['seeds'])} | {p['target'] / M:g}M | {u['task_return']:.3f} → {f('task_return')} | "
+                f"{rest} | "
                 f"{f('fall_rate', 2)} | {f('episode_length', 0)} | {u['nearest_pose_m']:.3f} → {f('nearest_pose_m')} | "
                 f"{ratio} | {f('style_reward')} | {f('unseen_policy_accuracy', 2)} | {paper} | {met or '—'} |")
     return "\n".join(lines)

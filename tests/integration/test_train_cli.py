@@ -17,7 +17,7 @@ from tests.conftest import REPO
 SMALL = ["--set", "env.num_envs=8", "--set", "train.steps_per_iteration=32", "--set", "ppo.hidden=[64,64]",
          "--set", "amp.hidden=[64,64]", "--set", "amp.replay_size=5000", "--set", "train.checkpoint_every=2"]
 EVAL_KEYS = {"episode_length", "fall_rate", "task_return", "style_reward", "pose_error_m", "pose_error_horizon_m",
-             "horizon_steps", "nearest_pose_m"}
+             "horizon_steps", "nearest_pose_m", "still_task_return"}
 
 
 @pytest.fixture(scope="module")
@@ -50,7 +50,7 @@ def test_eval_json(run):
     # did not fall ran to the 300-step limit
     assert res["fall_rate"] * 3 == pytest.approx(round(res["fall_rate"] * 3))
     assert (res["fall_rate"] == 0) == (res["episode_length"] == 300)
-    assert res["task_return"] == 0.0  # style task
+    assert res["task_return"] == 0.0 and res["still_task_return"] == 0.0  # style task
     assert 0 <= res["style_reward"] <= 1 and 0 < res["pose_error_m"] < 1 and 0 < res["pose_error_horizon_m"] < 1
     assert res["horizon_steps"] == 60
     assert 0 < res["nearest_pose_m"] < res["pose_error_horizon_m"]  # the nearest frame of any clip, not the timed one

@@ -15,11 +15,11 @@ def point(target, ret, near, falls=0.0):
             "nearest_pose_m": near, "style_reward": 0.7, "unseen_policy_accuracy": 0.8}
 
 
-def result(run, seed, curve, budget):
+def result(run, seed, curve, budget, still=0.1):
     spec = ts.RUNS[run]
     return {"run": run, "seed": seed, "task": spec.task, "dataset": spec.dataset, "budget": budget,
-            "untrained": {"task_return": 0.01, "fall_rate": 1.0, "episode_length": 30.0, "nearest_pose_m": 0.2},
-            "curve": curve}
+            "untrained": {"task_return": 0.01, "fall_rate": 1.0, "episode_length": 30.0, "nearest_pose_m": 0.2,
+                          "still_task_return": still}, "curve": curve}
 
 
 def test_points_are_the_targets_every_seed_reached_with_mean_and_spread_and_the_style_ratio():
@@ -46,6 +46,9 @@ def test_the_goal_is_met_or_missed_by_how_much_at_the_budget():
     met = ts.table(ts.summarise([result("location-locomotion", 0, [point(5 * M, 0.36, 0.1)], 5 * M)]))
     missed = ts.table(ts.summarise([result("location-locomotion", 0, [point(5 * M, 0.20, 0.1)], 5 * M)]))
     assert "| met |" in met and "missed (0.35)" in missed
+    # a return above the goal that a character at rest also gets is not the task learned (heading, v* = 1 m/s)
+    rest = ts.table(ts.summarise([result("heading-zombie", 0, [point(5 * M, 0.779, 0.06)], 5 * M, still=0.779)]))
+    assert "≥ 0.50, but no more than at rest" in rest and "| 0.779 |" in rest
 
 
 def test_every_dataset_of_the_suite_is_in_the_fixtures():

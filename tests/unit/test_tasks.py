@@ -265,3 +265,19 @@ def test_render_markers_show_the_heading_and_the_location_goal(lib):
     draw_markers(scene, [arrow, disc])
     assert scene.ngeom == n + 2 and scene.geoms[n].type == mujoco.mjtGeom.mjGEOM_ARROW
     np.testing.assert_allclose(scene.geoms[n].size, arrow.size, rtol=1e-6)
+
+
+def test_a_character_at_rest_scores_the_heading_reward_of_zero_speed_and_nothing_on_the_style_task(lib):
+    """The still-character baseline of ``amprl eval``: heading with v* = 1 m/s gives exp(−0.25) every step
+    (what a policy that only stays up earns), with v* ~ U[1, 5] the mean of exp(−0.25 v*²) over the
+    resampled goals; location, far from its target and not moving, little; the style task 0."""
+    from amprl.eval import still_task_return
+
+    slow = make(lib, "heading", n=8, speed_min=1.0, speed_max=1.0)
+    assert still_task_return(slow, seed=0) == pytest.approx(math.exp(-0.25), abs=1e-6)
+    wide = make(lib, "heading", n=32)
+    grid = np.linspace(1, 5, 100_001)
+    assert still_task_return(wide, seed=0) == pytest.approx(np.exp(-0.25 * grid**2).mean(), abs=0.02)
+    assert wide.task.speed.std() > 0.5  # (the goals were drawn: speeds spread over [1, 5])
+    assert still_task_return(make(lib, "location", n=8), seed=0) < 0.2
+    assert still_task_return(make(lib, "style", n=2), seed=0) == 0.0
