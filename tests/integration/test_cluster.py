@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 import os
 import subprocess
 import sys
@@ -10,6 +11,7 @@ import time
 from pathlib import Path
 
 import pytest
+import yaml
 import torch
 
 from tests.conftest import REPO
@@ -78,7 +80,9 @@ def test_one_actor_with_lag_zero_matches_the_embedded_trainer(tmp_path):
     version, the embedded trainer from its samples, and the two agree."""
     emb, clu = tmp_path / "embedded", tmp_path / "cluster"
     sets = [*SETS, "--set", "cluster.max_policy_lag=0", "--set", "env.episode_steps_start=5",
-            "--set", "env.episode_anneal_samples=1024"]
+            "--set", "env.episode_anneal_samples=1024",
+            # D's step size steered in both (a target below any pre-round accuracy here: it shrinks every round)
+            "--set", "amp.target_policy_accuracy=0.01", "--set", "amp.lr_adapt_rate=0.5"]
     e = subprocess.Popen([sys.executable, "-m", "amprl.cli.main", "train", "--out", str(emb), "--max-samples", "1024", *sets],
                          cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     amprl("cluster", "up", "--actors", "1", "--max-samples", "1024", "--out", clu, *sets, *ANY_PORT)
@@ -97,6 +101,14 @@ def test_one_actor_with_lag_zero_matches_the_embedded_trainer(tmp_path):
     assert [m["policy_version"] for m in b] == [[0, i] for i in range(4)]
     limits = [m["time_limit"] for m in a]
     assert [m["time_limit"] for m in b] == limits and limits[0] == 5 and limits == sorted(set(limits))
+    # the steered D step: round k's is e^(−0.5 k) × amp.learning_rate in the embedded trainer; the cluster's
+    # rows report the discriminator service's newest round (k or k − 1 at lag 0, none yet in the first row),
+    # on the same ladder
+    base = yaml.safe_load((emb / "config.yaml").read_text())["amp"]["learning_rate"]
+    ladder = [base * math.exp(-0.5 * k) for k in range(5)]
+    assert [m["disc_learning_rate"] for m in a] == pytest.approx(ladder[1:])
+    steps = [round(-math.log(m.get("disc_learning_rate", base) / base) / 0.5, 6) for m in b]  # (none: no round yet)
+    assert steps == sorted(steps) and set(steps) <= {0.0, 1.0, 2.0, 3.0, 4.0} and steps[-1] >= 3, steps
 
 
 def test_killed_actors_replay_learner_and_discriminator_recover_without_double_consumption(tmp_path):
