@@ -50,6 +50,9 @@ class EnvConfig(_Strict):
 
 class TaskConfig(_Strict):
     name: Literal["style", "heading", "location", "dribble", "strike", "obstacles"] = "style"
+    observe_goal: bool = Field(True, description="give the policy the task's goal features; false: zeros in "
+                               "their place, same observation size (issue 21's ablation: what the goal "
+                               "observation is worth)")
     # heading / obstacles
     speed_min: float = Field(1.0, ge=0, description="target speed range, m/s [paper: 1–5]")
     speed_max: float = Field(5.0, ge=0)

@@ -179,6 +179,8 @@ class CharacterEnv:
         com, _ = self._com_and_xipos(idx)
         body = policy_body_obs(self.xpos[idx], self.xquat[idx], self.cvel[idx], com)
         goal = self.task.goal_obs(self)[idx]
+        if not self.task.cfg.observe_goal:  # the ablation: the policy acts without seeing its goal
+            goal = np.zeros_like(goal)
         return np.concatenate([body, goal.astype(np.float32)], axis=1)
 
     # ------------------------------------------------------------------------------- reset

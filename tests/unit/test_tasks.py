@@ -281,3 +281,14 @@ def test_a_character_at_rest_scores_the_heading_reward_of_zero_speed_and_nothing
     assert wide.task.speed.std() > 0.5  # (the goals were drawn: speeds spread over [1, 5])
     assert still_task_return(make(lib, "location", n=8), seed=0) < 0.2
     assert still_task_return(make(lib, "style", n=2), seed=0) == 0.0
+
+
+def test_without_the_goal_observation_the_goal_slots_are_zeros_and_the_reward_still_follows_the_goal(lib):
+    seen, blind = make(lib, "heading", n=4), make(lib, "heading", n=4, observe_goal=False)
+    a, _ = seen.reset(seed=3)
+    b, _ = blind.reset(seed=3)
+    body = a.shape[1] - seen.task.goal_dim
+    assert a.shape == b.shape and np.array_equal(a[:, :body], b[:, :body])
+    assert np.abs(a[:, body:]).min() > 0 and not b[:, body:].any()
+    act = np.zeros((4, seen.action_dim))
+    np.testing.assert_array_equal(seen.step(act)[1], blind.step(act)[1])  # the same goals, the same reward
