@@ -129,7 +129,7 @@ def load_run_config(run_dir: str | Path) -> tuple[Config, dict]:
     run_dir = Path(run_dir)
     if not (run_dir / CONFIG).exists():
         raise AmprlError(f"{run_dir}: not a run folder (no {CONFIG})")
-    return Config.load(run_dir / CONFIG), load_checkpoint(run_dir / CHECKPOINT)
+    return Config.load_run(run_dir / CONFIG), load_checkpoint(run_dir / CHECKPOINT)
 
 
 def load_trained_run(run_dir: str | Path, num_envs: int = 1, seed: int | None = None,

@@ -56,6 +56,10 @@ class TaskConfig(_Strict):
     # heading / obstacles
     speed_min: float = Field(1.0, ge=0, description="target speed range, m/s [paper: 1–5]")
     speed_max: float = Field(5.0, ge=0)
+    zero_reward_unless_advancing: bool = Field(True, description="heading and obstacles: r_G = 0 while the CoM "
+                                               "speed along d* is <= 0 [code; Eq. 11 as written (false) pays a "
+                                               "character at rest exp(-0.25 v*^2): 0.78 at v* = 1 m/s, and the "
+                                               "Zombie policy learned to stand, BENCHMARKS.md 'Heading on Zombie']")
     resample_steps_min: int = Field(150, ge=1, description="goal re-sampled after a random number of control steps")
     resample_steps_max: int = Field(300, ge=1)
     # location / dribble / strike
@@ -268,9 +272,35 @@ class Config(_Strict):
     def load(cls, path=None, overrides=None) -> "Config":
         return load_model(cls, path, overrides)
 
+    @classmethod
+    def load_run(cls, path, overrides=None) -> "Config":
+        """A run folder's ``config.yaml`` (a full dump of the config it was started with), plus ``overrides``.
+        A key the dump lacks was added to amprl after the run started: it takes the value that reproduces
+        what the run trained with (:data:`RUN_CONFIG_BEFORE`), not today's default."""
+        cfg = load_model(cls, path, overrides)
+        return cfg.as_saved(yaml.safe_load(Path(path).read_text()) or {}, {o.split("=", 1)[0] for o in overrides or ()})
+
+    @classmethod
+    def from_saved(cls, data: dict) -> "Config":
+        """The config a checkpoint saved (``model_dump``), read as :meth:`load_run` reads a config.yaml."""
+        return cls.model_validate(data).as_saved(data)
+
+    def as_saved(self, raw: dict, given=frozenset()) -> "Config":
+        for key, old in RUN_CONFIG_BEFORE.items():
+            section, name = key.split(".")
+            if isinstance(raw.get(section), dict) and name not in raw[section] and key not in given:
+                setattr(getattr(self, section), name, old)
+        return self
+
     def to_yaml(self) -> str:
         return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False)
 
+
+# Keys added after runs had been saved whose default is not what those runs trained with: the value a
+# run folder's config.yaml without the key means (Config.load_run).
+RUN_CONFIG_BEFORE = {
+    "task.zero_reward_unless_advancing": False,  # 2026-12-18: Eq. 11 as written until then
+}
 
 # What ``amprl train --resume RUN --set key=value`` may change. These take effect from the next
 # iteration (learning rates are written into the restored optimisers); every other key shapes the
@@ -283,7 +313,7 @@ RESUME_MAY_CHANGE = frozenset({
     "amp.learning_rate", "amp.updates_per_iteration", "amp.batch_size", "amp.grad_penalty", "amp.logit_reg",
     "amp.weight_decay", "amp.replay_keep_prob", "amp.current_batch_fraction", "amp.style_reward_scale", "amp.task_reward_weight",
     "amp.overpower_accuracy", "amp.unseen_accuracy_band", "amp.strength_patience", "amp.style_termination_reward",
-    "amp.style_termination_steps",
+    "amp.style_termination_steps", "amp.target_policy_accuracy", "amp.lr_adapt_rate", "amp.lr_scale_bounds",
     "train.steps_per_iteration", "train.max_samples", "train.checkpoint_every", "train.torch_threads",
     "env.episode_steps", "env.episode_steps_start", "env.episode_anneal_samples",
     *(f"cluster.{k}" for k in ClusterConfig.model_fields),  # where the services run is not part of the state

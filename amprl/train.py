@@ -221,14 +221,14 @@ def resumed_run(run_dir: Path, overrides: list[str] | None = None, device: str =
     run_dir = Path(run_dir)
     if not is_run_folder(run_dir):
         raise AmprlError(f"{run_dir}: not a run folder (no {CONFIG})")
-    cfg = Config.load(run_dir / CONFIG, overrides)
+    cfg = Config.load_run(run_dir / CONFIG, overrides)
 
     def checked_state() -> tuple[dict, dict]:
         state = load_checkpoint(run_dir / CHECKPOINT)
         if state.get("driver") == "cluster":
             raise AmprlError(f"{run_dir} was trained by the cluster; continue it with amprl cluster up --resume --out {run_dir}")
         try:
-            saved = Config.model_validate(state["config"])
+            saved = Config.from_saved(state["config"])
         except Exception as e:
             raise AmprlError(f"{run_dir / CHECKPOINT}: its saved config is not valid for this amprl: {e}") from None
         return state, resume_changes(saved, cfg)

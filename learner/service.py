@@ -185,7 +185,7 @@ def open_learner(cfg: Config, run_dir: Path, store: Store, resume: bool, overwri
     if resume and (run_dir / CHECKPOINT).exists():
         state = load_checkpoint(run_dir / CHECKPOINT)
         # the same rules as `amprl train --resume`: what may change is applied, the rest refused
-        changes = resume_changes(Config.model_validate(state["config"]), cfg)
+        changes = resume_changes(Config.from_saved(state["config"]), cfg)
         learner = Learner(cfg, run_dir, store, device)
         learner.load_state_dict(state)
         learner.incarnation = next_incarnation(store, learner.incarnation)

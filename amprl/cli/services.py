@@ -175,7 +175,7 @@ def learner_cmd(
             raise AmprlError("--resume continues a run with its saved config; only --set and --max-samples go with it")
         if not (resume / "config.yaml").exists():
             raise AmprlError(f"{resume}: not a run folder (no config.yaml)")
-        cfg, run_dir = Config.load(resume / "config.yaml", sets), resume
+        cfg, run_dir = Config.load_run(resume / "config.yaml", sets), resume
     else:
         if out is None:
             raise AmprlError("--out (the run folder) is required unless --resume is given")
@@ -276,7 +276,7 @@ def cluster_up(
     if resume:
         if not (run_dir / "config.yaml").exists():
             raise AmprlError(f"--resume: {run_dir} is not a run folder (no config.yaml)")
-        cfg = Config.load(run_dir / "config.yaml", sets)
+        cfg = Config.load_run(run_dir / "config.yaml", sets)
     else:
         cfg = Config.load(config, sets)
     spawner = None

@@ -2,7 +2,9 @@
 
 Goal (3): d* in the heading frame (x, y) and v* (m/s). v* ~ U[speed_min, speed_max] (paper [1, 5]);
 d* a uniformly random direction; both re-sampled after a random number of control steps.
-Reward: ``exp(-0.25 (v* − d*·ẋ_com)²)`` with ẋ_com the character's centre-of-mass velocity.
+Reward: ``exp(-0.25 (v* − d*·ẋ_com)²)`` with ẋ_com the character's centre-of-mass velocity, and 0 while
+the character does not advance along d* (``task.zero_reward_unless_advancing``, the authors' code; Eq. 11
+as written gives a character at rest exp(−0.25 v*²), 0.78 at v* = 1 m/s).
 """
 
 from __future__ import annotations
@@ -12,9 +14,13 @@ import numpy as np
 from amprl.tasks.base import ResampledGoalTask, arrow_marker, to_local_xy
 
 
-def heading_reward(direction_xy: np.ndarray, speed: np.ndarray, com_vel: np.ndarray) -> np.ndarray:
+def heading_reward(direction_xy: np.ndarray, speed: np.ndarray, com_vel: np.ndarray,
+                   zero_unless_advancing: bool = False) -> np.ndarray:
+    """Eq. 11; ``zero_unless_advancing``: 0 where the CoM does not move along d* (speed along it ≤ 0), as
+    the authors' code does, so that standing still earns nothing instead of exp(−0.25 v*²)."""
     along = np.einsum("ni,ni->n", direction_xy, com_vel[:, :2])
-    return np.exp(-0.25 * (speed - along) ** 2)
+    r = np.exp(-0.25 * (speed - along) ** 2)
+    return np.where(along > 0, r, 0.0) if zero_unless_advancing else r
 
 
 class HeadingTask(ResampledGoalTask):
@@ -37,7 +43,7 @@ class HeadingTask(ResampledGoalTask):
         return np.concatenate([local, self.speed[:, None]], axis=1)
 
     def reward(self, env):
-        return heading_reward(self.direction, self.speed, env.com_vel)
+        return heading_reward(self.direction, self.speed, env.com_vel, self.cfg.zero_reward_unless_advancing)
 
     def markers(self, env, i):
         """An arrow on the ground from under the root along d*, 0.4 m per m/s of v*."""
