@@ -164,7 +164,9 @@ class AmpConfig(_Strict):
                                                  "accuracy on each round's policy samples, measured before it trains "
                                                  "on them, stays near this (None: off, the fixed amp.learning_rate) "
                                                  "[issue 19: D drifts above unseen_accuracy_band late in training; the "
-                                                 "sign rule of StyleGAN2-ADA's adaptive augmentation; not yet measured]")
+                                                 "sign rule of StyleGAN2-ADA's adaptive augmentation; measured at 0.8 "
+                                                 "on walk: it oscillated, 0.149 m at 3M vs the default's 0.109, "
+                                                 "BENCHMARKS.md 'D's step size steered']")
     lr_adapt_rate: float = Field(0.02, gt=0, le=1, description="with target_policy_accuracy: the step size changes by "
                                  "a factor exp(±rate) per D round (×10 in 115 rounds)")
     lr_scale_bounds: tuple[float, float] = Field((0.01, 10.0), description="with target_policy_accuracy: the step "
