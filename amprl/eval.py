@@ -101,7 +101,6 @@ def reference_body_positions(env, motion_id: int, t0: float, num_frames: int) ->
     return xpos[:, 1:]
 
 
-@torch.no_grad()
 def still_task_return(env, seed: int, rounds: int = 8) -> float:
     """Mean normalised task return of characters held at rest in their reset states for a whole time limit
     (``rounds`` resets of all of ``env``'s envs): no physics, the task's goal timers and reward only,
@@ -119,6 +118,7 @@ def still_task_return(env, seed: int, rounds: int = 8) -> float:
     return float(np.mean(returns))
 
 
+@torch.no_grad()
 def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = None, seed: int = 1234,
              policy_override=None, reference_poses: str | None = None, horizon: int = 60) -> dict:
     """Run ``episodes`` deterministic episodes (RSI starts) of the run's policy; see module docstring.
