@@ -26,6 +26,10 @@ class EnvConfig(_Strict):
     backend: Literal["mujoco", "warp"] = Field("mujoco", description="simulator: C MuJoCo (one MjData per env) or "
                                                "MuJoCo Warp (all envs batched on warp_device; the `warp` extra)")
     warp_device: str = Field("cpu", description="Warp device of backend=warp: cpu, or cuda / cuda:N on a GPU")
+    warp_loop: Literal["auto", "host", "device"] = Field(
+        "auto", description="backend=warp, embedded trainer: where observations, Φ, rewards, terminations and resets "
+        "run: on the Warp device with no host copy per step (style and heading tasks; amprl.env.device_loop) or on "
+        "the host (every task); auto: device when warp_device is a GPU the learner (--device) is on")
     warp_contacts_per_env: int = Field(64, ge=1, description="backend=warp: contacts allocated per env")
     warp_constraints_per_env: int = Field(400, ge=1, description="backend=warp: constraint rows allocated per env")
     control_hz: float = Field(30.0, gt=0, description="policy rate [paper §8.1]")

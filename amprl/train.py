@@ -21,12 +21,13 @@ import torch
 from amprl.algo.agent import AMPAgent
 from amprl.algo.amp import PolicyFeatureReplay, replay_capacity
 from amprl.algo.ppo import ppo_batch
-from amprl.algo.rollout import Rollout, collect_rollout, rollout_metrics
+from amprl.algo.rollout import Rollout, collect_device_rollout, collect_rollout, rollout_metrics
 from amprl.algo.style_termination import StyleTermination
 from amprl.builder import build_env, model_dims
 from amprl.checkpoint import load_checkpoint, save_checkpoint, to_numpy_tree
 from amprl.config import Config, resume_changes
 from amprl.env.curriculum import apply_time_limit
+from amprl.env.device_loop import make_device_loop
 from amprl.errors import AmprlError
 from amprl.run_folder import (CHECKPOINT, CONFIG, RunLock, append_history, check_new_run_folder, clear_run_files,
                               is_run_folder, reconcile_metrics, write_text_atomic)
@@ -54,13 +55,18 @@ class Trainer:
                                           recent_capacity=cfg.train.steps_per_iteration * cfg.env.num_envs,
                                           fifo=cfg.amp.replay_fifo)
         self.rng = self.agent.rng  # one stream for the replay and D's reference samples (the replay's order)
-        self.gen = torch.Generator().manual_seed(cfg.train.seed + 2)  # action noise (an actor's stream)
+        self.obs, _ = self.env.reset(seed=cfg.train.seed)
+        # env.warp_loop=device: the env's whole step on the Warp device, the action noise too (no host copy per step)
+        self.loop = make_device_loop(self.env, cfg, self.device)
+        noise_device = self.loop.device if self.loop is not None else "cpu"
+        self.gen = torch.Generator(device=noise_device).manual_seed(cfg.train.seed + 2)  # action noise (an actor's stream)
+        if self.loop is not None:
+            self.obs = self.loop.observe()
         self.iteration = 0
         self.samples = 0
         self.incarnation = 0
         self.terminator = (StyleTermination(self.disc, cfg.amp, cfg.env.num_envs)
                            if cfg.amp.style_termination_reward is not None else None)
-        self.obs, _ = self.env.reset(seed=cfg.train.seed)
         # The observation normaliser first learns from the first rollout (after its update), as in the
         # cluster, where the learner never sees an env: both drivers start from the same state.
 
@@ -79,6 +85,10 @@ class Trainer:
 
     def collect(self) -> Rollout:
         apply_time_limit(self.env, self.cfg, self.updates)  # the curriculum's limit for this policy version
+        if self.loop is not None:
+            rollout, self.obs = collect_device_rollout(self.loop, self.behaviour, self.obs,
+                                                       self.cfg.train.steps_per_iteration, self.gen, self.policy_version)
+            return rollout
         rollout, self.obs = collect_rollout(self.env, self.behaviour, self.obs, self.cfg.train.steps_per_iteration,
                                             self.gen, self.policy_version, terminate=self.terminator)
         return rollout.to(self.device)
@@ -138,12 +148,15 @@ class Trainer:
     def state_dict(self) -> dict:
         a = self.agent
         extra = {} if self.terminator is None else {"style_termination": self.terminator.state_dict()}
+        if self.loop is not None:
+            self.loop.push()  # the device loop's buffers into the host env, whose checkpoint holds them
+            extra["device_loop_rng"] = self.loop.gen.get_state()
         return {**extra,
             "config": self.cfg.model_dump(mode="json"), **a.policy_state(), **a.disc_state(),
             "replay": self.replay.state_dict(),
             "rng": self.rng.bit_generator.state, "torch_rng": self.gen.get_state(),
             "torch_ppo_rng": a.ppo_gen.get_state(), "torch_global_rng": torch.get_rng_state(),
-            "env": self.env.state_dict(), "obs": self.obs,
+            "env": self.env.state_dict(), "obs": torch.as_tensor(self.obs).cpu(),
             "counters": {"iteration": self.iteration, "samples": self.samples, "updates": a.updates,
                          "incarnation": self.incarnation, "monitor_streak": a.monitor.streak,
                          **a.strength_counters()},
@@ -162,6 +175,11 @@ class Trainer:
         if self.terminator is not None and "style_termination" in s:
             self.terminator.load_state_dict(to_numpy_tree(s["style_termination"]))
         self.obs = s["obs"].numpy().copy()
+        if self.loop is not None:
+            self.loop.pull()
+            if "device_loop_rng" in s:
+                self.loop.gen.set_state(s["device_loop_rng"])
+            self.obs = torch.as_tensor(self.obs, device=self.loop.device)
         c = s["counters"]
         self.iteration, self.samples, a.updates = int(c["iteration"]), int(c["samples"]), int(c["updates"])
         a.rounds = self.iteration if self.cfg.amp.updates_per_iteration > 0 else 0

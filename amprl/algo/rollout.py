@@ -140,3 +140,29 @@ def rollout_metrics(rollout: Rollout, style_rewards: torch.Tensor, rewards: torc
         "total_reward": rewards.mean().item(), "episode_length": mean("length"), "episodes_ended": int(ended),
         "fall_rate": mean("terminated"), "normalized_task_return": mean("normalized_task_return"),
     }
+
+
+@torch.no_grad()
+def collect_device_rollout(loop, policy: GaussianPolicy, obs: torch.Tensor, num_steps: int,
+                           generator: torch.Generator, policy_version: tuple[int, int], deterministic: bool = False):
+    """:func:`collect_rollout` on :class:`amprl.env.device_loop.DeviceLoop`: the policy, the action noise
+    (``generator`` on the loop's device) and every array stay on the device; the ended episodes'
+    statistics come back once, at the end."""
+    loop.prepare()
+    keys = ("obs", "actions", "log_probs", "task_rewards", "amp_obs", "next_obs", "terminated", "truncated")
+    buf = {k: [] for k in (*keys, "length", "task_return")}
+    for _ in range(num_steps):
+        a, logp = policy.act(obs, generator, deterministic)
+        nobs, next_obs, r, term, trunc, amp, length, ret = loop.step(a)
+        for k, v in zip(keys, (obs, a, logp, r, amp, next_obs, term, trunc)):
+            buf[k].append(v)
+        buf["length"].append(length)
+        buf["task_return"].append(ret)
+        obs = nobs
+    loop.finish()
+    stacked = {k: torch.stack(v) for k, v in buf.items()}
+    ended = (stacked["terminated"] | stacked["truncated"]).cpu().numpy()
+    host = {k: stacked.pop(k).cpu().numpy()[ended] for k in ("length", "task_return")}
+    episodes = {**host, "normalized_task_return": host["task_return"] / loop.env.time_limit,
+                "terminated": stacked["terminated"].cpu().numpy()[ended], "env_ids": np.nonzero(ended)[1]}
+    return Rollout(**stacked, policy_version=policy_version, episodes=episodes), obs

@@ -96,6 +96,7 @@ class CharacterEnv:
         self._body_ipos = m.body_ipos[1 : c.model.nbody].copy()
         self._pool: tuple | None = None
         self._pool_next = 0
+        self.pool_size = max(1024, 4 * self.num_envs)  # reference states drawn per refill of the reset pool
         self._neutral = c.neutral_qpos()
 
         # State buffers, refreshed from MjData after every step / reset.
@@ -201,7 +202,7 @@ class CharacterEnv:
         lifted when the pose is deeper than ``RESET_MAX_PENETRATION`` in the floor (a lift changes
         only Φ's root-height slot, which is corrected)."""
         lib, H, dt = self.motion_lib, self.cfg.num_amp_obs_steps, self.dt
-        k = max(1024, 4 * self.num_envs)
+        k = self.pool_size
         mids = lib.sample_motions(k, self.rng)
         times = lib.sample_times(mids, self.rng, tail=(H - 1) * dt) + (H - 1) * dt
         qpos, qvel = lib.qpos_qvel(mids, times)

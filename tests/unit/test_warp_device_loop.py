@@ -1,0 +1,117 @@
+"""env.warp_loop=device (issue 20): the env's whole control step on the Warp device, on Warp's CPU device.
+
+Each step's observation, Φ, reward and termination are held to the host env's numpy functions on the
+same simulator state (copied off the device just before the resets); resets take the reference-state
+pool's rows in order; a trainer on the device loop resumes exactly. Cost: about 60 control steps of 4
+envs (0.3 s each on Warp's CPU device) and 8 small training iterations.
+"""
+
+from __future__ import annotations
+
+import copy
+
+import numpy as np
+import pytest
+import torch
+
+from amprl.builder import build_env, mean_reference_action
+from amprl.config import Config
+from amprl.env.device_loop import DeviceLoop, make_device_loop
+from amprl.errors import ConfigError
+from amprl.tasks.heading import heading_reward
+
+try:
+    import mujoco_warp  # noqa: F401
+except ImportError:  # a missing dependency fails its tests with the step to take (nothing is skipped)
+    mujoco_warp = None
+
+
+@pytest.fixture(autouse=True)
+def _needs_warp():
+    if mujoco_warp is None:
+        pytest.fail("MuJoCo Warp is not installed: pip install -e '.[test,warp]' (make test does)")
+
+
+N = 4
+SETS = ["env.backend=warp", "env.warp_device=cpu", f"env.num_envs={N}"]
+
+
+def test_each_device_step_equals_the_host_functions_on_the_same_state():
+    cfg = Config.load(overrides=[*SETS, "task.name=heading", "env.episode_steps=24", "task.resample_steps_min=7",
+                                 "task.resample_steps_max=12"])
+    env = build_env(cfg, seed=4)
+    env.reset(seed=4)
+    loop = DeviceLoop(env, seed=1, steps_per_rollout=8)
+    host = {}
+
+    def before_reset(done, reset=loop._reset):  # the pre-reset state on the host, scored by the host's functions
+        env._read_device()
+        t = env.task
+        t.direction[:], t.speed[:] = loop.direction.numpy(), loop.speed.numpy()
+        host.update(obs=env.observe(), phi=env.amp_features(), fallen=env.fallen.copy(), rows=int(loop.pool_next),
+                    reward=heading_reward(t.direction, t.speed, env.com_vel, t.cfg.zero_reward_unless_advancing))
+        reset(done)
+
+    loop._reset = before_reset
+    rng = np.random.default_rng(0)
+    mean = mean_reference_action(env.motion_lib)
+    ends = resets = 0
+    acc = np.zeros(N)
+    for step in range(60):
+        a = np.clip(mean + rng.normal(0, 0.05, (N, env.action_dim)), -1, 1)
+        a[:2] = 0.0  # zero PD targets fold the character: envs 0 and 1 fall, 2 and 3 reach the time limit
+        a = torch.as_tensor(a, dtype=torch.float32)
+        obs, next_obs, reward, term, trunc, amp_obs, length, ret = loop.step(a)
+        np.testing.assert_allclose(next_obs.numpy(), host["obs"], atol=2e-4, rtol=1e-4)
+        np.testing.assert_allclose(amp_obs[:, -env.amp_dim:].numpy(), host["phi"], atol=2e-4, rtol=1e-4)
+        np.testing.assert_allclose(reward.numpy(), host["reward"], atol=1e-5)
+        enabled = env.termination_enabled()
+        want_term = host["fallen"] & enabled & (length.numpy() > cfg.env.termination_grace_steps)
+        assert np.array_equal(term.numpy(), want_term), step
+        assert np.array_equal(trunc.numpy(), (length.numpy() >= 24) & ~want_term), step
+        done = (term | trunc).numpy()
+        ends += int(term.sum())
+        # the reset envs took the pool's next rows, in env order; their observation is of the new state
+        assert int(loop.pool_next) - host["rows"] == done.sum()
+        pool_qpos = env._pool[0][host["rows"] : host["rows"] + done.sum()]
+        np.testing.assert_allclose(loop.qpos[done].numpy(), pool_qpos, atol=1e-6)
+        env._read_device()
+        env.task.direction[:], env.task.speed[:] = loop.direction.numpy(), loop.speed.numpy()  # (new goals)
+        np.testing.assert_allclose(obs[done].numpy(), env.observe()[done], atol=2e-4, rtol=1e-4)
+        assert np.all(loop.episode_step[done].numpy() == 0)
+        acc += reward.numpy()
+        np.testing.assert_allclose(ret.numpy(), acc, rtol=1e-5)  # each episode's task return so far
+        acc[done] = 0.0
+        resets += int(done.sum())
+    assert ends >= 2 and resets > ends, (ends, resets)  # falls and time limits both reset envs
+    loop.finish()
+
+
+def test_a_trainer_on_the_device_loop_resumes_exactly(tmp_path):
+    from amprl.train import Trainer
+
+    tiny = [*SETS, "task.name=heading", "env.warp_loop=device", "train.steps_per_iteration=8", "ppo.hidden=[32]",
+            "amp.hidden=[32]", "amp.batch_size=16", "amp.updates_per_iteration=1", "amp.replay_size=1000"]
+    cfg = Config.load(overrides=tiny)
+    a = Trainer(cfg, tmp_path / "a")
+    assert a.loop is not None and isinstance(a.obs, torch.Tensor)
+    for _ in range(2):
+        a.train_iteration()
+    state = copy.deepcopy(a.state_dict())  # (the live tensors go on training)
+    rows_a = [a.train_iteration() for _ in range(2)]
+    b = Trainer(Config.load(overrides=tiny), tmp_path / "b")
+    b.load_state_dict(state)
+    rows_b = [b.train_iteration() for _ in range(2)]
+    for ra, rb in zip(rows_a, rows_b):
+        for k in ("policy_loss", "style_reward", "task_reward", "disc_loss", "episodes_ended"):
+            assert ra[k] == pytest.approx(rb[k], rel=1e-6, abs=1e-9), k
+
+
+def test_the_device_loop_refuses_what_it_does_not_run():
+    env = build_env(Config.load(overrides=[*SETS, "task.name=location"]))
+    with pytest.raises(ConfigError, match="warp_loop=host"):
+        make_device_loop(env, Config.load(overrides=[*SETS, "task.name=location", "env.warp_loop=device"]), "cpu")
+    with pytest.raises(ConfigError, match="backend=warp"):
+        make_device_loop(None, Config.load(overrides=["env.warp_loop=device"]), "cpu")
+    # auto: the host loop on Warp's CPU device (the device loop is for a GPU the learner shares)
+    assert make_device_loop(env, Config.load(overrides=[*SETS, "task.name=location"]), "cpu") is None
