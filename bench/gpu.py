@@ -32,15 +32,22 @@ import torch
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from amprl.algo.rollout import collect_rollout  # noqa: E402
+from amprl.algo.rollout import collect_device_rollout, collect_rollout  # noqa: E402
 from amprl.builder import build_env, build_models, model_dims  # noqa: E402
 from amprl.config import Config  # noqa: E402
+from amprl.env.device_loop import make_device_loop  # noqa: E402
 from amprl.train import Trainer  # noqa: E402
 
 
-def config(backend: str, device: str, n: int, steps: int) -> Config:
+def config(backend: str, device: str, n: int, steps: int, loop: str = "auto") -> Config:
     return Config.load(overrides=[f"env.backend={backend}", f"env.warp_device={device}", f"env.num_envs={n}",
+                                  f"env.warp_loop={loop if backend == 'warp' else 'auto'}",
                                   f"train.steps_per_iteration={steps}", f"train.torch_threads={os.cpu_count() or 1}"])
+
+
+def synchronize(device: str) -> None:
+    if torch.device(device).type == "cuda":
+        torch.cuda.synchronize()
 
 
 def sim_only_warp(env, control_steps: int) -> float:
@@ -80,16 +87,25 @@ def sim_only_c(env, control_steps: int) -> float:
     return n * k / dt
 
 
-def env_rate(env, cfg: Config, steps: int, device: str = "cpu") -> float:
+def env_rate(env, cfg: Config, steps: int, device: str = "cpu") -> tuple[float, str]:
+    """(env samples/s with the policy on ``device``, the loop: ``device`` (env.warp_loop) or ``host``)."""
     torch.manual_seed(0)
     policy, _, _ = build_models(cfg, model_dims(cfg, env.character), env.motion_lib)
     policy.to(device)  # (train.rollout_policy=device: observations go to it, means come back)
-    gen = torch.Generator().manual_seed(0)
     obs, _ = env.reset(seed=0)
-    _, obs = collect_rollout(env, policy, obs, 1, gen, (0, 0))  # (compiles)
+    loop = make_device_loop(env, cfg, torch.device(device))
+    if loop is None:
+        gen = torch.Generator().manual_seed(0)
+        collect = lambda o, n: collect_rollout(env, policy, o, n, gen, (0, 0))  # noqa: E731
+    else:
+        gen, obs = torch.Generator(device=loop.device).manual_seed(0), loop.observe()
+        collect = lambda o, n: collect_device_rollout(loop, policy, o, n, gen, (0, 0))  # noqa: E731
+    _, obs = collect(obs, 1)  # (compiles)
+    synchronize(device)
     t0 = time.perf_counter()
-    _, obs = collect_rollout(env, policy, obs, steps, gen, (0, 0))
-    return steps * env.num_envs / (time.perf_counter() - t0)
+    _, obs = collect(obs, steps)
+    synchronize(device)
+    return steps * env.num_envs / (time.perf_counter() - t0), "host" if loop is None else "device"
 
 
 def train_rate(cfg: Config, iterations: int, out: Path, device: str = "cpu") -> float:
@@ -109,20 +125,23 @@ def gpu_info() -> dict:
 
 
 def measure(backend: str, device: str, n: int, a) -> dict:
-    cfg = config(backend, device, n, a.steps)
+    cfg = config(backend, device, n, a.steps, a.loop)
     env = build_env(cfg)
     env.reset(seed=0)
     row = {"backend": backend, "device": device if backend == "warp" else "cpu", "envs": n}
     row["sim_steps_per_s"] = (sim_only_warp if backend == "warp" else sim_only_c)(env, a.steps)
     env = build_env(cfg)
     learner = "cuda" if backend == "warp" and device.startswith("cuda") else "cpu"  # amprl train --device
-    row["env_samples_per_s"] = env_rate(env, cfg, a.steps, learner)
+    row["env_samples_per_s"], row["loop"] = env_rate(env, cfg, a.steps, learner)
+    if row["loop"] == "device":  # the host loop beside it (observations, Φ, rewards and resets in numpy)
+        host_loop = config(backend, device, n, a.steps, "host")
+        row["env_host_loop_samples_per_s"], _ = env_rate(build_env(host_loop), host_loop, a.steps, learner)
     row["train_samples_per_s"] = train_rate(cfg, a.iterations, Path(a.tmp) / f"{backend}-{n}", learner)
-    if learner != "cpu":  # the other place for the env's policy (train.rollout_policy)
+    if learner != "cpu" and row["loop"] == "host":  # the other place for the env's policy (train.rollout_policy)
         host = cfg.model_copy(update={"train": cfg.train.model_copy(update={"rollout_policy": "host"})})
         row["train_host_policy_samples_per_s"] = train_rate(host, a.iterations, Path(a.tmp) / f"{backend}-{n}-h", learner)
     other = row.get("train_host_policy_samples_per_s")
-    print(f"{backend:6s} {row['device']:7s} {n:6d} envs: sim {row['sim_steps_per_s']:12,.0f} steps/s | env "
+    print(f"{backend:6s} {row['device']:7s} {n:6d} envs, {row['loop']} loop: sim {row['sim_steps_per_s']:12,.0f} steps/s | env "
           f"{row['env_samples_per_s']:10,.0f} samples/s | train {row['train_samples_per_s']:10,.0f} samples/s"
           + (f" (policy on the host: {other:,.0f})" if other else ""), flush=True)
     return row
@@ -132,6 +151,8 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--device", default="cuda", help="Warp device (cuda, cuda:N, cpu)")
     ap.add_argument("--worlds", type=int, nargs="+", default=[4096, 8192], help="Warp batch sizes")
+    ap.add_argument("--loop", default="auto", choices=["auto", "host", "device"],
+                    help="env.warp_loop of the Warp rows (auto: the device loop on a GPU)")
     ap.add_argument("--c-envs", type=int, default=64, help="envs of the C backend (the CPU default config's)")
     ap.add_argument("--steps", type=int, default=32, help="control steps per measurement (and per iteration)")
     ap.add_argument("--iterations", type=int, default=3, help="timed amprl train iterations")

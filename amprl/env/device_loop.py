@@ -12,8 +12,9 @@ of it on the device as torch tensors over the simulator's own arrays (``wp.to_to
   states kept on the device (the rows by a running count, as the host path takes them in env order),
   or the standing pose with ``env.default_pose_prob``; the task draws its goals with a device generator;
   then one ``step1`` for all worlds (a world not reset recomputes the same kinematics);
-* **once per rollout** (:meth:`prepare`, :meth:`finish`): the pool is refilled on the host when half of
-  it is used (the host env's vectorised reference-state sampler: clamping, floor lift, Φ history), the
+* **once per rollout** (:meth:`prepare`, :meth:`finish`): the pool is refilled when half of it is used,
+  on the device (:class:`~amprl.motion.device_library.DeviceMotionLibrary`: clips by weight, uniform
+  times, interpolated states, forward kinematics, the host's clamping and floor lift, Φ history), the
   ended episodes' statistics come back, and the checks the host path makes per step are made: NaN
   actions (``env.action_nan``), contact-buffer overflow.
 
@@ -33,6 +34,7 @@ import torch
 from amprl.env.device_features import DeviceFeatures, heading_reward, unyaw, heading_cos_sin
 from amprl.errors import AmprlError, ConfigError
 from amprl.features import amp_features
+from amprl.motion.device_library import DeviceMotionLibrary
 from amprl.state import state_from_qpos_qvel
 
 SUPPORTED_TASKS = ("style", "heading")
@@ -94,9 +96,10 @@ class DeviceLoop:
         self._worst = torch.zeros((), dtype=torch.int64, device=dev)  # most contacts of one step
         self._nan_actions = torch.zeros((), dtype=torch.int64, device=dev)
         self.reused_reset_states = 0
+        self.motions = DeviceMotionLibrary(env.motion_lib, env, dev)
         env.pool_size = max(env.pool_size, math.ceil(POOL_ITERATIONS * steps_per_rollout * n))
-        env._refill_pool()
         self.pull()
+        self._refill()
 
     # ------------------------------------------------------------------------------- host ↔ device
     def pull(self) -> None:
@@ -117,7 +120,19 @@ class DeviceLoop:
         qpos, qvel, hist, mids, times = self.env._pool
         t = lambda a, dtype=torch.float32: torch.as_tensor(a, dtype=dtype, device=self.device)  # noqa: E731
         self.pool = (t(qpos), t(qvel), t(hist), t(mids, torch.int64))
+        self.pool_times = t(times, torch.float64)
         self.pool_size = len(qpos)
+
+    def _refill(self) -> None:
+        """A new pool of reference states, drawn on the device (:class:`DeviceMotionLibrary`): the host
+        env's :meth:`~amprl.env.env.CharacterEnv._refill_pool` with the loop's generator."""
+        e, lib = self.env, self.motions
+        H, dt = e.cfg.num_amp_obs_steps, e.dt
+        mids = lib.sample_motions(e.pool_size, self.gen)
+        times = lib.sample_times(mids, self.gen, tail=(H - 1) * dt) + (H - 1) * dt
+        qpos, qvel, hist = lib.reset_states_at(mids, times, H, dt, e.cfg.reset_max_dof_vel)
+        self.pool, self.pool_times, self.pool_size = (qpos, qvel, hist, mids), times, len(mids)
+        self.pool_next.zero_()
 
     def push(self) -> None:
         """Write the device loop's state into the host env (for its checkpoint, rendering, tools)."""
@@ -127,6 +142,8 @@ class DeviceLoop:
         e.episode_task_return[:] = self.episode_return.cpu().numpy()
         e.amp_hist[:] = self.amp_hist.cpu().numpy()
         e.reset_motion_id[:] = self.reset_motion_id.cpu().numpy()
+        qpos, qvel, hist, mids = (a.cpu().numpy() for a in self.pool)
+        e._pool = (qpos.astype(np.float64), qvel.astype(np.float64), hist, mids, self.pool_times.cpu().numpy())
         e._pool_next = int(self.pool_next)
         if e.task.name == "heading":
             e.task.direction[:], e.task.speed[:] = self.direction.cpu().numpy(), self.speed.cpu().numpy()
@@ -135,13 +152,11 @@ class DeviceLoop:
 
     # ------------------------------------------------------------------------------- once per rollout
     def prepare(self) -> None:
-        """Before a rollout: refill the reference-state pool on the host when half of it is used."""
+        """Before a rollout: a new reference-state pool (on the device) when half of it is used."""
         used = int(self.pool_next)
         if used >= self.pool_size // 2:
             self.reused_reset_states += max(0, used - self.pool_size)
-            self.env._refill_pool()
-            self._upload_pool()
-            self.pool_next.zero_()
+            self._refill()
 
     def finish(self) -> None:
         """After a rollout: the checks the host path makes at every step."""

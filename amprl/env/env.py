@@ -193,18 +193,23 @@ class CharacterEnv:
         return self.observe(), {"amp_obs": self.amp_hist.reshape(self.num_envs, -1).copy()}
 
     def _refill_pool(self) -> None:
-        """Draw a batch of reference states (clip by weight, uniform time) for the coming resets.
+        """Draw a batch of reference states (clip by weight, uniform time) for the coming resets."""
+        H, dt = self.cfg.num_amp_obs_steps, self.dt
+        mids = self.motion_lib.sample_motions(self.pool_size, self.rng)
+        times = self.motion_lib.sample_times(mids, self.rng, tail=(H - 1) * dt) + (H - 1) * dt
+        self._pool = (*self.reset_states_at(mids, times), mids, times)
+        self._pool_next = 0
 
-        Vectorised over the batch: state, Φ history from the motion library; joint angles outside
-        the character's ranges (acrobatic clips break hip limits by up to 65°) are clamped into
-        them, and hinge rates are clamped to ``reset_max_dof_vel`` (near gimbal lock an Euler-hinge
-        chain has rates of 80+ rad/s that blew up the solver in 1 of ~5k resets); and the root is
-        lifted when the pose is deeper than ``RESET_MAX_PENETRATION`` in the floor (a lift changes
-        only Φ's root-height slot, which is corrected)."""
-        lib, H, dt = self.motion_lib, self.cfg.num_amp_obs_steps, self.dt
-        k = self.pool_size
-        mids = lib.sample_motions(k, self.rng)
-        times = lib.sample_times(mids, self.rng, tail=(H - 1) * dt) + (H - 1) * dt
+    def reset_states_at(self, mids: np.ndarray, times: np.ndarray):
+        """Reset states at ``times`` of clips ``mids``: (qpos, qvel, Φ history ``[k, H, Φ]``), vectorised.
+
+        Joint angles outside the character's ranges (acrobatic clips break hip limits by up to 65°) are
+        clamped into them, and hinge rates are clamped to ``reset_max_dof_vel`` (near gimbal lock an
+        Euler-hinge chain has rates of 80+ rad/s that blew up the solver in 1 of ~5k resets); and the root
+        is lifted when the pose is deeper than ``RESET_MAX_PENETRATION`` in the floor (a lift changes
+        only Φ's root-height slot, which is corrected). :mod:`amprl.env.device_loop` does the same on
+        the device (``DeviceMotionLibrary.reset_states_at``)."""
+        lib, H, dt, k = self.motion_lib, self.cfg.num_amp_obs_steps, self.dt, len(mids)
         qpos, qvel = lib.qpos_qvel(mids, times)
         hist = lib.amp_obs(mids, times - (H - 1) * dt, H, dt).reshape(k, H, self.amp_dim)
         c = self.character
@@ -221,8 +226,7 @@ class CharacterEnv:
         hist[:, :, 0] += lift[:, None].astype(np.float32)
         if outside.any():  # the current state changed: its Φ comes from the clamped pose
             hist[outside, -1] = amp_features(c, state_from_qpos_qvel(c, qpos[outside], qvel[outside]))
-        self._pool = (qpos, qvel, hist, mids, times)
-        self._pool_next = 0
+        return qpos, qvel, hist
 
     def _take_reset_states(self, n: int):
         parts = []

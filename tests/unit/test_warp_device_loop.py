@@ -73,7 +73,7 @@ def test_each_device_step_equals_the_host_functions_on_the_same_state():
         ends += int(term.sum())
         # the reset envs took the pool's next rows, in env order; their observation is of the new state
         assert int(loop.pool_next) - host["rows"] == done.sum()
-        pool_qpos = env._pool[0][host["rows"] : host["rows"] + done.sum()]
+        pool_qpos = loop.pool[0][host["rows"] : host["rows"] + done.sum()].numpy()
         np.testing.assert_allclose(loop.qpos[done].numpy(), pool_qpos, atol=1e-6)
         env._read_device()
         env.task.direction[:], env.task.speed[:] = loop.direction.numpy(), loop.speed.numpy()  # (new goals)
@@ -85,6 +85,10 @@ def test_each_device_step_equals_the_host_functions_on_the_same_state():
         resets += int(done.sum())
     assert ends >= 2 and resets > ends, (ends, resets)  # falls and time limits both reset envs
     loop.finish()
+    old = loop.pool[0].clone()  # half the pool used: the next rollout starts with a new one, drawn on the device
+    loop.pool_next.fill_(loop.pool_size // 2)
+    loop.prepare()
+    assert int(loop.pool_next) == 0 and not torch.equal(loop.pool[0], old)
 
 
 def test_a_trainer_on_the_device_loop_resumes_exactly(tmp_path):
