@@ -37,10 +37,11 @@ import grpc
 import torch
 
 from amprl.algo.lag import Decision, LagBudget
-from amprl.algo.rollout import collect_rollout
+from amprl.algo.rollout import collect_device_rollout, collect_rollout
 from amprl.algo.style_termination import StyleTermination
 from amprl.env.curriculum import apply_time_limit
 from amprl.builder import build_env, build_models, model_dims
+from amprl.env.device_loop import make_device_loop
 from amprl.config import Config
 from amprl.telemetry import Telemetry
 from amprl.v1 import amprl_pb2 as pb
@@ -284,7 +285,17 @@ def _serve(store, replay_address, num_envs, seed, max_rollouts, cfg, telemetry, 
     env = build_env(cfg, seed=seed, num_envs=n)
     policy, _, disc = build_models(cfg, model_dims(cfg, env.character), env.motion_lib)
     follower = DiscFollower(store, disc, cfg, n) if cfg.amp.style_termination_reward is not None else None
-    gen = torch.Generator().manual_seed(seed + 2)
+    # a Warp actor on a GPU runs its policy there and the env's whole step too (env.warp_loop, amprl.env.device_loop)
+    e = cfg.env
+    policy_device = torch.device(e.warp_device if e.backend == "warp" and e.warp_loop != "host" else "cpu")
+    policy.to(policy_device)
+    disc.to(policy_device)
+    obs, _ = env.reset(seed=seed)
+    loop = make_device_loop(env, cfg, policy_device, follower and follower.terminator)
+    if loop is None and policy_device.type != "cpu":  # (auto, on a task the device loop does not run)
+        policy.cpu()
+        disc.cpu()
+    gen = torch.Generator(device=loop.device if loop is not None else "cpu").manual_seed(seed + 2)
     stop = stops.event
     # compact segments send each state once (cluster/wire.py); the frame is one Φ of the AMP window
     frame_dim = model_dims(cfg, env.character).amp_obs_dim // cfg.env.num_amp_obs_steps if c.wire_format == "compact" else None
@@ -315,10 +326,12 @@ def _serve(store, replay_address, num_envs, seed, max_rollouts, cfg, telemetry, 
     store.heartbeat(actor_id, c.heartbeat_ttl_seconds, pid=os.getpid(), num_envs=n, backend=backend, env_steps=0,
                     metrics=tm.address)
     threading.Thread(target=beat, name="heartbeat", daemon=True).start()
-    print(f"actor {actor_id}: {n} envs on {backend}, seed {seed}, replay {replay_address}, run {store.run_id}",
+    where = "" if e.backend == "mujoco" else (", device loop" if loop is not None else ", host loop")
+    print(f"actor {actor_id}: {n} envs on {backend}{where}, seed {seed}, replay {replay_address}, run {store.run_id}",
           flush=True)
     version_wait = WaitLog(f"actor {actor_id}: policy weights in Redis")
-    obs, _ = env.reset(seed=seed)
+    if loop is not None:
+        obs = loop.observe()
     rollouts = 0
     budget = LagBudget(c.max_policy_lag, give_up_seconds=c.sample_timeout_seconds / 4)
     budget.start(time.monotonic())
@@ -368,8 +381,12 @@ def _serve(store, replay_address, num_envs, seed, max_rollouts, cfg, telemetry, 
                 apply_time_limit(env, cfg, version[1])  # the curriculum's limit for this policy version
                 if follower is not None:
                     follower.refresh()
-                rollout, obs = collect_rollout(env, policy, obs, cfg.train.steps_per_iteration, gen, version,
-                                               terminate=follower and follower.terminator)
+                if loop is None:
+                    rollout, obs = collect_rollout(env, policy, obs, cfg.train.steps_per_iteration, gen, version,
+                                                   terminate=follower and follower.terminator)
+                else:  # (on the device; one copy of the whole rollout to the host, for the wire)
+                    rollout, obs = collect_device_rollout(loop, policy, obs, cfg.train.steps_per_iteration, gen, version)
+                    rollout = rollout.to("cpu")
                 if follower is not None:
                     tm.inc("amprl_style_terminations_total", follower.terminator.take_ended())
                 rollouts += 1

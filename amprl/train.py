@@ -56,8 +56,10 @@ class Trainer:
                                           fifo=cfg.amp.replay_fifo)
         self.rng = self.agent.rng  # one stream for the replay and D's reference samples (the replay's order)
         self.obs, _ = self.env.reset(seed=cfg.train.seed)
+        self.terminator = (StyleTermination(self.disc, cfg.amp, cfg.env.num_envs)
+                           if cfg.amp.style_termination_reward is not None else None)
         # env.warp_loop=device: the env's whole step on the Warp device, the action noise too (no host copy per step)
-        self.loop = make_device_loop(self.env, cfg, self.device)
+        self.loop = make_device_loop(self.env, cfg, self.behaviour_device, self.terminator)
         noise_device = self.loop.device if self.loop is not None else "cpu"
         self.gen = torch.Generator(device=noise_device).manual_seed(cfg.train.seed + 2)  # action noise (an actor's stream)
         if self.loop is not None:
@@ -65,12 +67,14 @@ class Trainer:
         self.iteration = 0
         self.samples = 0
         self.incarnation = 0
-        self.terminator = (StyleTermination(self.disc, cfg.amp, cfg.env.num_envs)
-                           if cfg.amp.style_termination_reward is not None else None)
         # The observation normaliser first learns from the first rollout (after its update), as in the
         # cluster, where the learner never sees an env: both drivers start from the same state.
 
     # ---------------------------------------------------------------------------- pieces
+    @property
+    def behaviour_device(self) -> torch.device:
+        return next(self.behaviour.parameters()).device
+
     @property
     def updates(self) -> int:
         return self.agent.updates

@@ -93,9 +93,10 @@ def replay_cmd(
     serve(_security(cfg, token_file, tls_cert, tls_key, tls_ca), store, port, metrics_port=metrics_port, host=host)
 
 
-def actor_env(cfg, backend: str | None, warp_device: str | None):
+def actor_env(cfg, backend: str | None, warp_device: str | None, warp_loop: str | None = None):
     """The run's config with this actor's own simulator (the learner and D never step an env)."""
-    env = cfg.env.model_copy(update={k: v for k, v in (("backend", backend), ("warp_device", warp_device)) if v})
+    own = (("backend", backend), ("warp_device", warp_device), ("warp_loop", warp_loop))
+    env = cfg.env.model_copy(update={k: v for k, v in own if v})
     return cfg.model_copy(update={"env": env})
 
 
@@ -109,6 +110,9 @@ def actor_cmd(
                                 "--warp-device cuda --num-envs 4096 beside CPU actors of the same run."),
     warp_device: str = typer.Option(None, "--warp-device", envvar="AMPRL_WARP_DEVICE",
                                     help="Warp device of a --backend warp actor (default: the run's env.warp_device)."),
+    warp_loop: str = typer.Option(None, "--warp-loop", envvar="AMPRL_WARP_LOOP",
+                                  help="Where a --backend warp actor computes observations, rewards and resets: device, "
+                                       "host or auto (default: the run's env.warp_loop; auto = device on a GPU)."),
     metrics_port: int = _opt_metrics(), host: str = _opt_host(),
     token_file: Path = _opt_token(), tls_cert: Path = _opt_tls("cert"), tls_key: Path = _opt_tls("key"),
     tls_ca: Path = _opt_tls("ca"),
@@ -123,11 +127,13 @@ def actor_cmd(
         raise AmprlError(f"--num-envs must be >= 1, got {num_envs}")
     if backend is not None and backend not in ("mujoco", "warp"):
         raise AmprlError(f"--backend must be mujoco or warp, got {backend!r}")
+    if warp_loop is not None and warp_loop not in ("auto", "host", "device"):
+        raise AmprlError(f"--warp-loop must be auto, host or device, got {warp_loop!r}")
     stops = StopSignals().install()  # first: a SIGTERM while waiting for Redis or the run's config ends it too
     try:
         store = _store(redis_url, run_id)
         cfg, _ = store.get_config(timeout=120.0)
-        cfg = actor_env(cfg, backend, warp_device)
+        cfg = actor_env(cfg, backend, warp_device, warp_loop)
         tm = Telemetry("actor", run_id)
         if metrics_port is not None:
             tm.serve(metrics_port, host or cfg.cluster.host)

@@ -46,33 +46,32 @@ def same_device(a: torch.device, b: torch.device) -> bool:
     return a.type == b.type and (a.type == "cpu" or (a.index or 0) == (b.index or 0))
 
 
-def make_device_loop(env, cfg, learner_device) -> "DeviceLoop | None":
-    """The device loop ``cfg.env.warp_loop`` asks for (``auto``: on a GPU Warp device that the learner
-    shares), or None for the host loop."""
+def make_device_loop(env, cfg, learner_device, terminator=None) -> "DeviceLoop | None":
+    """The device loop ``cfg.env.warp_loop`` asks for, or None for the host loop. ``auto``: the device loop
+    on a GPU Warp device the policy (``learner_device``) shares, for the tasks it runs; ``device``: the
+    device loop or a one-line error saying why not. ``terminator``: the driver's style termination."""
     mode = cfg.env.warp_loop
     if cfg.env.backend != "warp":
         if mode == "device":
             raise ConfigError("env.warp_loop=device needs env.backend=warp")
         return None
     dev = env._state["qpos"].device
-    on_host = cfg.train.rollout_policy == "host" and not same_device(learner_device, "cpu")
-    if mode == "host" or (mode == "auto" and (dev.type == "cpu" or on_host or not same_device(dev, learner_device))):
+    if mode == "host" or (mode == "auto" and (dev.type == "cpu" or not same_device(dev, learner_device))):
         return None
-    if on_host:
-        raise ConfigError("env.warp_loop=device runs the policy on the device: unset train.rollout_policy=host")
     if not same_device(dev, learner_device):
-        raise ConfigError(f"env.warp_loop=device: the env is on {dev} and the learner on {learner_device}; "
-                          f"train with --device {dev}")
+        raise ConfigError(f"env.warp_loop=device: the env is on {dev} and the policy on {learner_device}; "
+                          f"train with --device {dev} (and train.rollout_policy=device)")
     if cfg.task.name not in SUPPORTED_TASKS:
+        if mode == "auto":
+            return None
         raise ConfigError(f"env.warp_loop=device runs the {' and '.join(SUPPORTED_TASKS)} tasks, not "
                           f"{cfg.task.name!r}: set env.warp_loop=host")
-    if cfg.amp.style_termination_reward is not None:
-        raise ConfigError("env.warp_loop=device does not run amp.style_termination_reward: set env.warp_loop=host")
-    return DeviceLoop(env, seed=cfg.train.seed + 3, steps_per_rollout=cfg.train.steps_per_iteration)
+    return DeviceLoop(env, seed=cfg.train.seed + 3, steps_per_rollout=cfg.train.steps_per_iteration,
+                      terminator=terminator)
 
 
 class DeviceLoop:
-    def __init__(self, env, seed: int, steps_per_rollout: int):
+    def __init__(self, env, seed: int, steps_per_rollout: int, terminator=None):
         self.env = env
         st, d, wp = env._state, env.d, env.wp
         self.device = dev = st["qpos"].device
@@ -96,6 +95,7 @@ class DeviceLoop:
         self._worst = torch.zeros((), dtype=torch.int64, device=dev)  # most contacts of one step
         self._nan_actions = torch.zeros((), dtype=torch.int64, device=dev)
         self.reused_reset_states = 0
+        self.terminator = None if terminator is None else terminator.to(dev)  # style termination, in the step
         self.motions = DeviceMotionLibrary(env.motion_lib, env, dev)
         env.pool_size = max(env.pool_size, math.ceil(POOL_ITERATIONS * steps_per_rollout * n))
         self.pull()
@@ -226,6 +226,9 @@ class DeviceLoop:
         next_obs = torch.where(unstable[:, None], torch.zeros_like(next_obs), next_obs)
         amp_obs = self.amp_hist.reshape(self.n, -1)
         done = terminated | truncated
+        if self.terminator is not None:  # episodes whose style stayed low end as falls do
+            end = self.terminator.end_mask(amp_obs, done)
+            terminated, done = terminated | end, done | end
         length, ret = self.episode_step.clone(), self.episode_return.clone()
         self._reset(done)
         obs = torch.where(done[:, None], self.observe(), next_obs)

@@ -1,8 +1,10 @@
 """Actors of one run with simulators and settings of their own, as a cluster with a GPU actor runs them:
 
 * a MuJoCo Warp actor (issue 20, part 4; here on Warp's CPU device), started like any actor with
-  ``--backend warp``, streams beside a C-MuJoCo actor of the same run while the learner trains;
-* style termination (issue 19, part 2) in both: each actor follows D from Redis and ends the episodes
+  ``--backend warp``, streams beside a C-MuJoCo actor of the same run while the learner trains; it runs
+  the device loop (``--warp-loop device``, what a GPU actor runs by default: the env's whole step on the
+  device, one copy of each rollout to the host for the wire);
+* style termination (issue 19, part 2) in both (on the device in the Warp actor's loop): each actor follows D from Redis and ends the episodes
   whose style reward stays below ``amp.style_termination_reward`` (the embedded trainer's rule,
   tests/unit/test_curriculum.py), and counts them on its metrics endpoint.
 """
@@ -26,7 +28,8 @@ def test_a_warp_actor_beside_a_c_actor_streams_and_both_end_episodes_by_style_te
     c = Procs(tmp_path, sets=SETS)
     try:
         c.servers()
-        c.actor("actor-warp", "--backend", "warp", "--warp-device", "cpu", "--num-envs", "6", "--metrics-port", "0")
+        c.actor("actor-warp", "--backend", "warp", "--warp-device", "cpu", "--warp-loop", "device", "--num-envs", "6",
+                "--metrics-port", "0")
         c.actor("actor-c", "--metrics-port", "0")
         warp = c.procs["actor-warp"]
         # (a first Warp run on a machine compiles its kernels: about 2 min on this box)
@@ -35,7 +38,7 @@ def test_a_warp_actor_beside_a_c_actor_streams_and_both_end_episodes_by_style_te
         rows = c.wait_rows(len(c.rows()) + 3)
         beats = c.store.live_actors()
         assert sorted((b["backend"], b["num_envs"]) for b in beats.values()) == [("mujoco", 4), ("warp:cpu", 6)]
-        assert "6 envs on warp:cpu" in c.log("actor-warp")
+        assert "6 envs on warp:cpu, device loop" in c.log("actor-warp")
         assert c.replay_info().double_consumed_total == 0
         assert all(r["episode_length"] == 3 for r in rows), [r["episode_length"] for r in rows]
         for b in beats.values():  # every env ends an episode every 3 steps of each 32-step rollout
