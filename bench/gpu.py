@@ -141,9 +141,11 @@ def measure(backend: str, device: str, n: int, a) -> dict:
         host = cfg.model_copy(update={"train": cfg.train.model_copy(update={"rollout_policy": "host"})})
         row["train_host_policy_samples_per_s"] = train_rate(host, a.iterations, Path(a.tmp) / f"{backend}-{n}-h", learner)
     other = row.get("train_host_policy_samples_per_s")
+    host_loop = row.get("env_host_loop_samples_per_s")
     print(f"{backend:6s} {row['device']:7s} {n:6d} envs, {row['loop']} loop: sim {row['sim_steps_per_s']:12,.0f} steps/s | env "
           f"{row['env_samples_per_s']:10,.0f} samples/s | train {row['train_samples_per_s']:10,.0f} samples/s"
-          + (f" (policy on the host: {other:,.0f})" if other else ""), flush=True)
+          + (f" (policy on the host: {other:,.0f})" if other else "")
+          + (f" | env on the host loop {host_loop:,.0f} samples/s" if host_loop else ""), flush=True)
     return row
 
 
