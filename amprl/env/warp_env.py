@@ -12,6 +12,10 @@ What runs where:
   control step the state the env reads (qpos, qvel, body frames, cvel, contacts) is copied off the
   device. One copy per control step; on Warp's CPU device that is a memcpy.
 
+That is the host loop (``env.warp_loop=host``); :mod:`amprl.env.device_loop` keeps all of it on the
+device instead (the default on a GPU). On a GPU, Warp launches on torch's current stream, so that its
+kernels and the torch ops on its arrays run in order.
+
 A world whose state is no longer finite is flagged ``unstable`` (terminated and reset), as C MuJoCo's
 own bad-acceleration reset is by the C backend. Checkpoints hold the same per-env MuJoCo state as the
 C backend's (copied through the host ``MjData``), so a run can resume on either backend.
@@ -51,6 +55,13 @@ class WarpCharacterEnv(CharacterEnv):
                                        nconmax=cfg.warp_contacts_per_env, njmax=cfg.warp_constraints_per_env)
         self._nb1 = self.num_bodies + 1
         self._ctrl = np.zeros((self.num_envs, self.model.nu), dtype=np.float32)
+        if self.device.is_cuda:
+            # Warp's kernels on torch's stream, so that they and the torch ops on Warp's arrays (resets, the
+            # device loop) run in one order without synchronising
+            import torch
+
+            self.wp.synchronize_device(self.device)
+            self.wp.set_stream(self.wp.stream_from_torch(torch.cuda.current_stream(self.device.ordinal)), self.device)
         # torch views of the per-world state (no copy; on the device): resets scatter their rows into them
         self._state = {name: self.wp.to_torch(getattr(self.d, name)) for name in (*STATE_FIELDS, "time")}
 
