@@ -322,6 +322,9 @@ RESUME_MAY_CHANGE = frozenset({
     "amp.style_termination_steps", "amp.target_policy_accuracy", "amp.lr_adapt_rate", "amp.lr_scale_bounds",
     "train.steps_per_iteration", "train.max_samples", "train.checkpoint_every", "train.torch_threads",
     "env.episode_steps", "env.episode_steps_start", "env.episode_anneal_samples",
+    # where the env runs: checkpoints hold the C backend's per-env state whichever backend or loop wrote
+    # them (tests/unit/test_warp_backend.py, test_warp_device_loop.py), so a GPU run resumes on a CPU and back
+    "env.backend", "env.warp_device", "env.warp_loop",
     *(f"cluster.{k}" for k in ClusterConfig.model_fields),  # where the services run is not part of the state
 })
 

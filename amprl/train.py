@@ -35,6 +35,11 @@ from amprl.run_folder import (CHECKPOINT, CONFIG, RunLock, append_history, check
 log = logging.getLogger("amprl")
 
 
+def cfg_seed_from(state: torch.Tensor) -> int:
+    """A seed derived from a saved generator state (the same state gives the same seed)."""
+    return int(torch.as_tensor(state, dtype=torch.uint8).to(torch.int64).sum()) * 1_000_003 % (2**63)
+
+
 class Trainer:
     """Drives :class:`amprl.algo.agent.AMPAgent` on its own env: collect → score → D step → policy step."""
 
@@ -172,7 +177,13 @@ class Trainer:
         a.load_disc_state(s)
         self.replay.load_state_dict(s["replay"])
         self.rng.bit_generator.state = s["rng"]
-        self.gen.set_state(s["torch_rng"])
+        try:
+            self.gen.set_state(s["torch_rng"])
+        except RuntimeError:  # a checkpoint of the other env loop (a CPU stream into a GPU generator or back)
+            self.gen.manual_seed(cfg_seed_from(s["torch_rng"]))
+            log.warning("the action-noise stream of this checkpoint is a %s generator's; this trainer draws on %s: "
+                        "it continues from a new stream", "CUDA" if len(s["torch_rng"]) < 1000 else "CPU",
+                        self.gen.device)
         a.ppo_gen.set_state(s["torch_ppo_rng"])
         torch.set_rng_state(s["torch_global_rng"])
         self.env.load_state_dict(to_numpy_tree(s["env"]))
@@ -182,7 +193,10 @@ class Trainer:
         if self.loop is not None:
             self.loop.pull()
             if "device_loop_rng" in s:
-                self.loop.gen.set_state(s["device_loop_rng"])
+                try:
+                    self.loop.gen.set_state(s["device_loop_rng"])
+                except RuntimeError:  # (written on another device)
+                    self.loop.gen.manual_seed(cfg_seed_from(s["device_loop_rng"]))
             self.obs = torch.as_tensor(self.obs, device=self.loop.device)
         c = s["counters"]
         self.iteration, self.samples, a.updates = int(c["iteration"]), int(c["samples"]), int(c["updates"])

@@ -109,6 +109,15 @@ def test_a_trainer_on_the_device_loop_resumes_exactly(tmp_path):
     for ra, rb in zip(rows_a, rows_b):
         for k in ("policy_loss", "style_reward", "task_reward", "disc_loss", "episodes_ended"):
             assert ra[k] == pytest.approx(rb[k], rel=1e-6, abs=1e-9), k
+    # a checkpoint of either loop continues on the other (a GPU run resumed on a CPU, and back)
+    host = Trainer(Config.load(overrides=[*tiny, "env.warp_loop=host"]), tmp_path / "c")
+    host.load_state_dict(copy.deepcopy(b.state_dict()))
+    assert host.loop is None and np.isfinite(host.train_iteration()["policy_loss"])
+    again = Trainer(Config.load(overrides=tiny), tmp_path / "d")
+    again.load_state_dict(copy.deepcopy(host.state_dict()))
+    assert np.array_equal(again.loop.episode_step.numpy(), host.env.episode_step)
+    np.testing.assert_allclose(again.loop.direction.numpy(), host.env.task.direction, atol=1e-6)
+    assert np.isfinite(again.train_iteration()["policy_loss"])
 
 
 def test_the_device_loop_refuses_what_it_does_not_run():
