@@ -143,10 +143,13 @@ class Trainer:
         self.samples += rollout.num_samples
         m.update({"iteration": self.iteration, "samples": self.samples, **rollout_metrics(rollout, r_style, rewards),
                   "unseen_policy_accuracy": unseen_acc, **self.agent.strength_health(r_style, unseen_acc),
-                  "time_limit": self.env.time_limit, **self.style_terminations(),
+                  "time_limit": self.env.time_limit, **self.style_terminations(), **self.loop_counters(),
                   "collect_seconds": t1 - t0, "update_seconds": t2 - t1,
                   "samples_per_second": rollout.num_samples / (t2 - t0), "wall_time": time.time()})
         return m
+
+    def loop_counters(self) -> dict:
+        return {} if self.loop is None else {"reset_states_reused": self.loop.reused_reset_states}
 
     def style_terminations(self) -> dict:
         if self.terminator is None:

@@ -38,7 +38,9 @@ from amprl.motion.device_library import DeviceMotionLibrary
 from amprl.state import state_from_qpos_qvel
 
 SUPPORTED_TASKS = ("style", "heading")
-POOL_ITERATIONS = 0.25  # pool rows per env and control step of a rollout: a refill each 1/4 rollout of 8-step episodes
+# reset-state pool rows per env and control step of a rollout; refilled when half used, so a rollout wraps
+# around it (reusing states: reused_reset_states) only if its episodes average under 8 control steps
+POOL_ITERATIONS = 0.25
 
 
 def same_device(a: torch.device, b: torch.device) -> bool:
