@@ -12,7 +12,9 @@ Prints, side by side, for MuJoCo Warp on ``--device`` and for C MuJoCo on this m
    Φ, rewards; one sample = one control step of one character);
 3. end-to-end ``amprl train`` samples/s (the embedded trainer's iterations: collect, score, D, PPO);
 
-plus the GPU's name and peak memory. Writes ``--out`` (JSON) with every figure and the command.
+plus the GPU's name and peak memory. Before timing each Warp size, the device loop (``env.warp_loop``,
+the default on a GPU) is held to the host functions on the same state for ``--check-steps`` control
+steps (``amprl.env.device_check``): on a GPU that is also its first correctness check. Writes ``--out`` (JSON) with every figure and the command.
 Warp's kernels are compiled on first use (cached in ~/.cache/warp): the first, untimed iteration
 of each measurement pays for it.
 """
@@ -108,6 +110,28 @@ def env_rate(env, cfg: Config, steps: int, device: str = "cpu") -> tuple[float, 
     return steps * env.num_envs / (time.perf_counter() - t0), "host" if loop is None else "device"
 
 
+def check_device_loop(cfg: Config, device: str, steps: int) -> dict:
+    """The device loop (heading task) held to the host functions on the same state for ``steps`` control steps (the GPU's
+    first correctness check; amprl.env.device_check): the worst scaled errors (≤ 1 is within tolerance)."""
+    from amprl.builder import mean_reference_action
+    from amprl.env.device_check import HostCheck, worst
+
+    cfg = cfg.model_copy(update={"task": cfg.task.model_copy(update={"name": "heading"})})  # (goals and a reward too)
+    env = build_env(cfg)
+    env.reset(seed=0)
+    loop = make_device_loop(env, cfg, torch.device(device))
+    if loop is None:
+        return {}
+    check = HostCheck(loop)
+    mean = torch.as_tensor(mean_reference_action(env.motion_lib), dtype=torch.float32, device=loop.device)
+    gen = torch.Generator(device=loop.device).manual_seed(0)
+    errors = []
+    for _ in range(steps):
+        noise = torch.randn((env.num_envs, env.action_dim), generator=gen, device=loop.device)
+        errors.append(check.step((mean + 0.3 * noise).clamp(-1, 1))[1])
+    return worst(errors)
+
+
 def train_rate(cfg: Config, iterations: int, out: Path, device: str = "cpu") -> float:
     tr = Trainer(cfg, out, device)
     tr.train_iteration()  # (compiles)
@@ -124,14 +148,23 @@ def gpu_info() -> dict:
             "device_used_bytes": torch.cuda.mem_get_info(0)[1] - torch.cuda.mem_get_info(0)[0]}
 
 
+def learner_device(backend: str, device: str) -> str:
+    return "cuda" if backend == "warp" and device.startswith("cuda") else "cpu"  # amprl train --device
+
+
 def measure(backend: str, device: str, n: int, a) -> dict:
     cfg = config(backend, device, n, a.steps, a.loop)
     env = build_env(cfg)
     env.reset(seed=0)
     row = {"backend": backend, "device": device if backend == "warp" else "cpu", "envs": n}
+    if backend == "warp" and a.check_steps:
+        row["device_loop_check"] = check_device_loop(cfg, learner_device(backend, device), a.check_steps)
+        if row["device_loop_check"]:
+            print(f"warp {n} envs, device loop against the host functions over {a.check_steps} steps (<= 1 is within "
+                  f"tolerance; mismatches should be 0): {row['device_loop_check']}", flush=True)
     row["sim_steps_per_s"] = (sim_only_warp if backend == "warp" else sim_only_c)(env, a.steps)
     env = build_env(cfg)
-    learner = "cuda" if backend == "warp" and device.startswith("cuda") else "cpu"  # amprl train --device
+    learner = learner_device(backend, device)
     row["env_samples_per_s"], row["loop"] = env_rate(env, cfg, a.steps, learner)
     if row["loop"] == "device":  # the host loop beside it (observations, Φ, rewards and resets in numpy)
         host_loop = config(backend, device, n, a.steps, "host")
@@ -155,6 +188,8 @@ def main() -> int:
     ap.add_argument("--worlds", type=int, nargs="+", default=[4096, 8192], help="Warp batch sizes")
     ap.add_argument("--loop", default="auto", choices=["auto", "host", "device"],
                     help="env.warp_loop of the Warp rows (auto: the device loop on a GPU)")
+    ap.add_argument("--check-steps", type=int, default=30, help="control steps of the device loop's check against "
+                    "the host functions, per Warp size (0: none)")
     ap.add_argument("--c-envs", type=int, default=64, help="envs of the C backend (the CPU default config's)")
     ap.add_argument("--steps", type=int, default=32, help="control steps per measurement (and per iteration)")
     ap.add_argument("--iterations", type=int, default=3, help="timed amprl train iterations")

@@ -16,9 +16,9 @@ import torch
 
 from amprl.builder import build_env, mean_reference_action
 from amprl.config import Config
+from amprl.env.device_check import HostCheck, worst
 from amprl.env.device_loop import DeviceLoop, make_device_loop
 from amprl.errors import ConfigError
-from amprl.tasks.heading import heading_reward
 
 try:
     import mujoco_warp  # noqa: F401
@@ -42,48 +42,31 @@ def test_each_device_step_equals_the_host_functions_on_the_same_state():
     env = build_env(cfg, seed=4)
     env.reset(seed=4)
     loop = DeviceLoop(env, seed=1, steps_per_rollout=8)
-    host = {}
-
-    def before_reset(done, reset=loop._reset):  # the pre-reset state on the host, scored by the host's functions
-        env._read_device()
-        t = env.task
-        t.direction[:], t.speed[:] = loop.direction.numpy(), loop.speed.numpy()
-        host.update(obs=env.observe(), phi=env.amp_features(), fallen=env.fallen.copy(), rows=int(loop.pool_next),
-                    reward=heading_reward(t.direction, t.speed, env.com_vel, t.cfg.zero_reward_unless_advancing))
-        reset(done)
-
-    loop._reset = before_reset
+    check = HostCheck(loop)  # scores each step's pre-reset state, copied off the device, with the host's functions
     rng = np.random.default_rng(0)
     mean = mean_reference_action(env.motion_lib)
     ends = resets = 0
     acc = np.zeros(N)
+    errors = []
     for step in range(60):
         a = np.clip(mean + rng.normal(0, 0.05, (N, env.action_dim)), -1, 1)
         a[:2] = 0.0  # zero PD targets fold the character: envs 0 and 1 fall, 2 and 3 reach the time limit
-        a = torch.as_tensor(a, dtype=torch.float32)
-        obs, next_obs, reward, term, trunc, amp_obs, length, ret = loop.step(a)
-        np.testing.assert_allclose(next_obs.numpy(), host["obs"], atol=2e-4, rtol=1e-4)
-        np.testing.assert_allclose(amp_obs[:, -env.amp_dim:].numpy(), host["phi"], atol=2e-4, rtol=1e-4)
-        np.testing.assert_allclose(reward.numpy(), host["reward"], atol=1e-5)
-        enabled = env.termination_enabled()
-        want_term = host["fallen"] & enabled & (length.numpy() > cfg.env.termination_grace_steps)
-        assert np.array_equal(term.numpy(), want_term), step
-        assert np.array_equal(trunc.numpy(), (length.numpy() >= 24) & ~want_term), step
+        rows = int(loop.pool_next)
+        (obs, next_obs, reward, term, trunc, amp_obs, length, ret), err = check.step(torch.as_tensor(a, dtype=torch.float32))
+        errors.append(err)
         done = (term | trunc).numpy()
         ends += int(term.sum())
-        # the reset envs took the pool's next rows, in env order; their observation is of the new state
-        assert int(loop.pool_next) - host["rows"] == done.sum()
-        pool_qpos = loop.pool[0][host["rows"] : host["rows"] + done.sum()].numpy()
-        np.testing.assert_allclose(loop.qpos[done].numpy(), pool_qpos, atol=1e-6)
-        env._read_device()
-        env.task.direction[:], env.task.speed[:] = loop.direction.numpy(), loop.speed.numpy()  # (new goals)
-        np.testing.assert_allclose(obs[done].numpy(), env.observe()[done], atol=2e-4, rtol=1e-4)
+        # the reset envs took the pool's next rows, in env order
+        np.testing.assert_allclose(loop.qpos[done].numpy(), loop.pool[0][rows : rows + done.sum()].numpy(), atol=1e-6)
         assert np.all(loop.episode_step[done].numpy() == 0)
         acc += reward.numpy()
         np.testing.assert_allclose(ret.numpy(), acc, rtol=1e-5)  # each episode's task return so far
         acc[done] = 0.0
         resets += int(done.sum())
     assert ends >= 2 and resets > ends, (ends, resets)  # falls and time limits both reset envs
+    w = worst(errors)  # observations, Φ, reward within float32 tolerance; terminations, truncations, resets exact
+    assert all(w[k] <= 1.0 for k in ("obs", "phi", "reward", "reset_obs")) and w["obs"] > 0, w
+    assert w["terminated_mismatch"] == w["truncated_mismatch"] == w["reset_rows_mismatch"] == 0, w
     loop.finish()
     old = loop.pool[0].clone()  # half the pool used: the next rollout starts with a new one, drawn on the device
     loop.pool_next.fill_(loop.pool_size // 2)
