@@ -25,6 +25,15 @@ POSELIB_CLIPS = sorted((FIXTURES / "amp_humanoid" / "motions").glob("*.npy"))
 HUMANOID_CLIPS = DEEPMIMIC_CLIPS + POSELIB_CLIPS
 
 
+@pytest.fixture(scope="session")  # (first: before the module-scoped Warp envs)
+def needs_warp():
+    """For the env.backend=warp tests: a missing MuJoCo Warp fails them with the step to take (nothing is skipped)."""
+    try:
+        import mujoco_warp  # noqa: F401
+    except ImportError:
+        pytest.fail("MuJoCo Warp is not installed: pip install -e '.[test,warp]' (make test does)")
+
+
 @pytest.fixture(scope="session")
 def fixtures() -> Path:
     return FIXTURES

@@ -14,16 +14,7 @@ import pytest
 from amprl.builder import build_env
 from amprl.config import Config
 
-try:
-    import mujoco_warp  # noqa: F401
-except ImportError:  # a missing dependency fails its tests with the step to take (nothing is skipped)
-    mujoco_warp = None
-
-
-@pytest.fixture(autouse=True)
-def _needs_warp():
-    if mujoco_warp is None:
-        pytest.fail("MuJoCo Warp is not installed: pip install -e '.[test,warp]' (make test does)")
+pytestmark = pytest.mark.usefixtures("needs_warp")
 
 N = 4
 SETS = [f"env.num_envs={N}", "env.warp_device=cpu"]

@@ -20,16 +20,7 @@ from amprl.env.device_check import HostCheck, worst
 from amprl.env.device_loop import DeviceLoop, make_device_loop
 from amprl.errors import ConfigError
 
-try:
-    import mujoco_warp  # noqa: F401
-except ImportError:  # a missing dependency fails its tests with the step to take (nothing is skipped)
-    mujoco_warp = None
-
-
-@pytest.fixture(autouse=True)
-def _needs_warp():
-    if mujoco_warp is None:
-        pytest.fail("MuJoCo Warp is not installed: pip install -e '.[test,warp]' (make test does)")
+pytestmark = pytest.mark.usefixtures("needs_warp")
 
 
 N = 4
