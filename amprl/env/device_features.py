@@ -47,10 +47,48 @@ def quat_tan_norm_unyaw(q: torch.Tensor, c: torch.Tensor, s: torch.Tensor) -> to
     return torch.stack([c * tx + s * ty, -s * tx + c * ty, tz, c * nx + s * ny, -s * nx + c * ny, nz], dim=-1)
 
 
-def euler_xyz_tan_norm(angles: torch.Tensor) -> torch.Tensor:
-    """6-D tangent-normal (first then third column) of R = Rx(a)·Ry(b)·Rz(c), angles ``[..., 3]``."""
-    (ca, cb, cc), (sa, sb, sc) = torch.cos(angles).unbind(-1), torch.sin(angles).unbind(-1)
-    return torch.stack([cb * cc, ca * sc + sa * sb * cc, sa * sc - ca * sb * cc, sb, -sa * cb, ca * cb], dim=-1)
+def quat_matrix(q: torch.Tensor) -> torch.Tensor:
+    """Rotation matrices ``[..., 3, 3]`` of unit quaternions (w, x, y, z) (:func:`amprl.rotations.to_matrix`)."""
+    w, x, y, z = q.unbind(-1)
+    return torch.stack([
+        1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
+        2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
+        2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], dim=-1).reshape(q.shape[:-1] + (3, 3))
+
+
+def euler_xyz_matrix(a: torch.Tensor) -> torch.Tensor:
+    """R = Rx(a)·Ry(b)·Rz(c) for angles ``[..., 3]`` (:func:`amprl.rotations.euler_xyz_to_matrix`)."""
+    (ca, cb, cc), (sa, sb, sc) = torch.cos(a).unbind(-1), torch.sin(a).unbind(-1)
+    return torch.stack([
+        cb * cc, -cb * sc, sb,
+        ca * sc + sa * sb * cc, ca * cc - sa * sb * sc, -sa * cb,
+        sa * sc - ca * sb * cc, sa * cc + ca * sb * sc, ca * cb], dim=-1).reshape(a.shape[:-1] + (3, 3))
+
+
+def axis_angle_matrix(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
+    """Rodrigues (:func:`amprl.rotations.axis_angle_to_matrix`): axes ``[..., 3]``, angles ``[...]``."""
+    x, y, z = axis.unbind(-1)
+    c, s = torch.cos(angle), torch.sin(angle)
+    t = 1 - c
+    return torch.stack([
+        c + x * x * t, x * y * t - z * s, x * z * t + y * s,
+        y * x * t + z * s, c + y * y * t, y * z * t - x * s,
+        z * x * t - y * s, z * y * t + x * s, c + z * z * t], dim=-1).reshape(angle.shape + (3, 3))
+
+
+def slerp(a: torch.Tensor, b: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
+    """:func:`amprl.rotations.slerp` between unit quaternions ``[N, 4]``, weights ``[N]``."""
+    dot = (a * b).sum(-1, keepdim=True)
+    b = torch.where(dot < 0, -b, b)
+    theta = torch.arccos(dot.abs().clamp(max=1.0))
+    sin = torch.sin(theta)
+    small = sin < 1e-8
+    safe = torch.where(small, torch.ones_like(sin), sin)
+    w = w[:, None]
+    wa = torch.where(small, 1.0 - w, torch.sin((1.0 - w) * theta) / safe)
+    wb = torch.where(small, w, torch.sin(w * theta) / safe)
+    q = wa * a + wb * b
+    return q / torch.linalg.vector_norm(q, dim=-1, keepdim=True)
 
 
 class DeviceFeatures:
@@ -82,6 +120,11 @@ class DeviceFeatures:
         v = c[..., 3:] + cross(c[..., :3], xipos - com[:, None, :])
         return torch.einsum("nbi,b->ni", v, self.body_mass) / self.body_mass.sum()
 
+    @staticmethod
+    def _tan_norm(m: torch.Tensor) -> torch.Tensor:
+        """6-D tangent-normal: the first then the third column of rotation matrices ``[..., 3, 3]``."""
+        return torch.cat([m[..., :, 0], m[..., :, 2]], dim=-1)
+
     # ------------------------------------------------------------------------ observation, Φ
     def body_obs(self, xpos, xquat, cvel) -> torch.Tensor:
         """:func:`amprl.env.observations.policy_body_obs` ``[N, body_obs_dim]``."""
@@ -110,7 +153,7 @@ class DeviceFeatures:
             quat_tan_norm_unyaw(root_quat, c, s),
             unyaw(c, s, qvel[:, 0:3]),
             unyaw(c, s, rotate(root_quat, qvel[:, 3:6])),
-            euler_xyz_tan_norm(dof_pos[:, self.spherical_dofs]).reshape(n, -1),
+            self._tan_norm(euler_xyz_matrix(dof_pos[:, self.spherical_dofs])).reshape(n, -1),
             dof_pos[:, self.hinge_dofs],
             qvel[:, 6 : 6 + d],
             unyaw(c[:, None], s[:, None], key).reshape(n, -1),

@@ -18,51 +18,8 @@ import mujoco
 import numpy as np
 import torch
 
-from amprl.env.device_features import DeviceFeatures
-
-RESET_MAX_PENETRATION = 0.01  # m (amprl.env.env: the same rule)
-
-
-def _slerp(a: torch.Tensor, b: torch.Tensor, w: torch.Tensor) -> torch.Tensor:
-    dot = (a * b).sum(-1, keepdim=True)
-    b = torch.where(dot < 0, -b, b)
-    dot = dot.abs().clamp(max=1.0)
-    theta = torch.arccos(dot)
-    sin = torch.sin(theta)
-    small = sin < 1e-8
-    safe = torch.where(small, torch.ones_like(sin), sin)
-    w = w[:, None]
-    wa = torch.where(small, 1.0 - w, torch.sin((1.0 - w) * theta) / safe)
-    wb = torch.where(small, w, torch.sin(w * theta) / safe)
-    q = wa * a + wb * b
-    return q / torch.linalg.vector_norm(q, dim=-1, keepdim=True)
-
-
-def _quat_matrix(q: torch.Tensor) -> torch.Tensor:
-    w, x, y, z = q.unbind(-1)
-    return torch.stack([
-        1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y),
-        2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x),
-        2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)], dim=-1).reshape(q.shape[:-1] + (3, 3))
-
-
-def _euler_xyz_matrix(a: torch.Tensor) -> torch.Tensor:
-    (ca, cb, cc), (sa, sb, sc) = torch.cos(a).unbind(-1), torch.sin(a).unbind(-1)
-    return torch.stack([
-        cb * cc, -cb * sc, sb,
-        ca * sc + sa * sb * cc, ca * cc - sa * sb * sc, -sa * cb,
-        sa * sc - ca * sb * cc, sa * cc + ca * sb * sc, ca * cb], dim=-1).reshape(a.shape[:-1] + (3, 3))
-
-
-def _axis_angle_matrix(axis: torch.Tensor, angle: torch.Tensor) -> torch.Tensor:
-    x, y, z = axis.unbind(-1)
-    c, s = torch.cos(angle), torch.sin(angle)
-    t = 1 - c
-    return torch.stack([
-        c + x * x * t, x * y * t - z * s, x * z * t + y * s,
-        y * x * t + z * s, c + y * y * t, y * z * t - x * s,
-        z * x * t - y * s, z * y * t + x * s, c + z * z * t], dim=-1).reshape(angle.shape + (3, 3))
-
+from amprl.env.device_features import DeviceFeatures, axis_angle_matrix, euler_xyz_matrix, quat_matrix, slerp
+from amprl.env.env import RESET_MAX_PENETRATION
 
 class DeviceMotionLibrary:
     def __init__(self, lib, env, device: torch.device):
@@ -113,7 +70,7 @@ class DeviceMotionLibrary:
         w = ((g - self.times[i0]) / (self.times[i1] - self.times[i0])).clamp(0.0, 1.0)
         a, b = self.qpos[i0], self.qpos[i1]
         qpos = a + w[:, None] * (b - a)
-        qpos = torch.cat([qpos[:, :3] + cycles[:, None] * self.cycle_offset[mids], _slerp(a[:, 3:7], b[:, 3:7], w),
+        qpos = torch.cat([qpos[:, :3] + cycles[:, None] * self.cycle_offset[mids], slerp(a[:, 3:7], b[:, 3:7], w),
                           qpos[:, 7:]], dim=1)
         qvel = self.qvel[i0] + w[:, None] * (self.qvel[i1] - self.qvel[i0])
         return qpos, qvel
@@ -124,11 +81,11 @@ class DeviceMotionLibrary:
         k, nb = len(qpos), len(self.parent)
         dof = qpos[:, 7:]
         local = self.body_rot.expand(k, nb, 3, 3).clone()
-        local[:, self.sph_body] = self.body_rot[self.sph_body] @ _euler_xyz_matrix(dof[:, self.spherical_dofs])
-        local[:, self.hinge_body] = self.body_rot[self.hinge_body] @ _axis_angle_matrix(self.hinge_axis, dof[:, self.hinge_dofs])
+        local[:, self.sph_body] = self.body_rot[self.sph_body] @ euler_xyz_matrix(dof[:, self.spherical_dofs])
+        local[:, self.hinge_body] = self.body_rot[self.hinge_body] @ axis_angle_matrix(self.hinge_axis, dof[:, self.hinge_dofs])
         quat = qpos[:, 3:7] / torch.linalg.vector_norm(qpos[:, 3:7], dim=-1, keepdim=True)
         xpos = [torch.zeros(k, 3, dtype=qpos.dtype, device=self.device), qpos[:, 0:3]]
-        xmat = [torch.eye(3, dtype=qpos.dtype, device=self.device).expand(k, 3, 3), _quat_matrix(quat)]
+        xmat = [torch.eye(3, dtype=qpos.dtype, device=self.device).expand(k, 3, 3), quat_matrix(quat)]
         for b in range(2, nb):
             p = self.parent[b]
             xpos.append(xpos[p] + xmat[p] @ self.body_pos[b])
@@ -168,7 +125,8 @@ class DeviceMotionLibrary:
         low = self.lowest_z(xpos, xmat)
         lift = torch.where(low < -RESET_MAX_PENETRATION, -low, torch.zeros_like(low))
         qpos = torch.cat([qpos[:, :2], qpos[:, 2:3] + lift[:, None], qpos[:, 3:]], dim=1)
-        now = self.amp_features(qpos, qvel)  # Φ of the (clamped, lifted) current state
+        xpos = torch.cat([xpos[..., :2], xpos[..., 2:] + lift[:, None, None]], dim=-1)  # (the lift moves every body up)
+        now = self.features.amp_features(qpos.float(), qvel.float(), xpos.float())  # Φ of the clamped, lifted state
         lifted = torch.cat([hist[:, :, :1] + lift[:, None, None].float(), hist[:, :, 1:]], dim=2)
         hist = torch.cat([lifted[:, :-1], torch.where(outside[:, None], now, lifted[:, -1])[:, None]], dim=1)
         return qpos.float(), qvel.float(), hist
