@@ -99,9 +99,9 @@ class DeviceLoop:
         self.reused_reset_states = 0
         self.terminator = None if terminator is None else terminator.to(dev)  # style termination, in the step
         self.motions = DeviceMotionLibrary(env.motion_lib, env, dev)
-        env.pool_size = max(env.pool_size, math.ceil(POOL_ITERATIONS * steps_per_rollout * n))
-        self.pull()
-        self._refill()
+        env.pool_size = max(env.pool_size, math.ceil(POOL_ITERATIONS * steps_per_rollout * n))  # (the next refill's)
+        self.pool_next = torch.zeros((), dtype=torch.int64, device=dev)
+        self.pull()  # (the host reset's pool to start with; refills are drawn on the device)
 
     # ------------------------------------------------------------------------------- host ↔ device
     def pull(self) -> None:
@@ -112,9 +112,10 @@ class DeviceLoop:
         self.amp_hist = t(e.amp_hist)
         self.reset_motion_id = t(e.reset_motion_id, torch.int64)
         if e._pool is None:
-            e._refill_pool()
-        self._upload_pool()
-        self.pool_next = torch.tensor(e._pool_next, dtype=torch.int64, device=self.device)
+            self._refill()
+        else:
+            self._upload_pool()
+            self.pool_next.fill_(e._pool_next)
         if e.task.name == "heading":
             self.direction, self.speed, self.timer = t(e.task.direction), t(e.task.speed), t(e.task.timer, torch.int64)
 
