@@ -287,15 +287,13 @@ def _serve(store, replay_address, num_envs, seed, max_rollouts, cfg, telemetry, 
     follower = DiscFollower(store, disc, cfg, n) if cfg.amp.style_termination_reward is not None else None
     # a Warp actor on a GPU runs its policy there and the env's whole step too (env.warp_loop, amprl.env.device_loop)
     e = cfg.env
-    policy_device = torch.device(e.warp_device if e.backend == "warp" and e.warp_loop != "host" else "cpu")
-    policy.to(policy_device)
-    disc.to(policy_device)
     obs, _ = env.reset(seed=seed)
-    loop = make_device_loop(env, cfg, policy_device, follower and follower.terminator)
-    if loop is None and policy_device.type != "cpu":  # (auto, on a task the device loop does not run)
-        policy.cpu()
-        disc.cpu()
-    gen = torch.Generator(device=loop.device if loop is not None else "cpu").manual_seed(seed + 2)
+    wanted = torch.device(e.warp_device if e.backend == "warp" and e.warp_loop != "host" else "cpu")
+    loop = make_device_loop(env, cfg, wanted, follower and follower.terminator)
+    device = loop.device if loop is not None else torch.device("cpu")  # (auto on a task it does not run: the host)
+    policy.to(device)
+    disc.to(device)
+    gen = torch.Generator(device=device).manual_seed(seed + 2)
     stop = stops.event
     # compact segments send each state once (cluster/wire.py); the frame is one Φ of the AMP window
     frame_dim = model_dims(cfg, env.character).amp_obs_dim // cfg.env.num_amp_obs_steps if c.wire_format == "compact" else None

@@ -35,9 +35,15 @@ from amprl.run_folder import (CHECKPOINT, CONFIG, RunLock, append_history, check
 log = logging.getLogger("amprl")
 
 
-def cfg_seed_from(state: torch.Tensor) -> int:
-    """A seed derived from a saved generator state (the same state gives the same seed)."""
-    return int(torch.as_tensor(state, dtype=torch.uint8).to(torch.int64).sum()) * 1_000_003 % (2**63)
+def restore_generator(gen: torch.Generator, state: torch.Tensor, name: str) -> None:
+    """``gen.set_state(state)``; a state saved by a generator on another device (a run moved between CPU and
+    GPU, and so between env loops) cannot be set: the stream continues from a seed derived from it."""
+    try:
+        gen.set_state(state)
+    except RuntimeError:
+        gen.manual_seed(int(torch.as_tensor(state, dtype=torch.uint8).to(torch.int64).sum()) * 1_000_003 % (2**63))
+        log.warning("the checkpoint's %s stream was drawn on another device than %s: it continues from a new stream",
+                    name, gen.device)
 
 
 class Trainer:
@@ -180,13 +186,7 @@ class Trainer:
         a.load_disc_state(s)
         self.replay.load_state_dict(s["replay"])
         self.rng.bit_generator.state = s["rng"]
-        try:
-            self.gen.set_state(s["torch_rng"])
-        except RuntimeError:  # a checkpoint of the other env loop (a CPU stream into a GPU generator or back)
-            self.gen.manual_seed(cfg_seed_from(s["torch_rng"]))
-            log.warning("the action-noise stream of this checkpoint is a %s generator's; this trainer draws on %s: "
-                        "it continues from a new stream", "CUDA" if len(s["torch_rng"]) < 1000 else "CPU",
-                        self.gen.device)
+        restore_generator(self.gen, s["torch_rng"], "action-noise")
         a.ppo_gen.set_state(s["torch_ppo_rng"])
         torch.set_rng_state(s["torch_global_rng"])
         self.env.load_state_dict(to_numpy_tree(s["env"]))
@@ -196,10 +196,7 @@ class Trainer:
         if self.loop is not None:
             self.loop.pull()
             if "device_loop_rng" in s:
-                try:
-                    self.loop.gen.set_state(s["device_loop_rng"])
-                except RuntimeError:  # (written on another device)
-                    self.loop.gen.manual_seed(cfg_seed_from(s["device_loop_rng"]))
+                restore_generator(self.loop.gen, s["device_loop_rng"], "device loop's")
             self.obs = torch.as_tensor(self.obs, device=self.loop.device)
         c = s["counters"]
         self.iteration, self.samples, a.updates = int(c["iteration"]), int(c["samples"]), int(c["updates"])

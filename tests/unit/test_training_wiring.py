@@ -180,3 +180,25 @@ def test_train_refuses_a_device_it_cannot_use(tmp_path):
 
     r = CliRunner().invoke(app, ["train", "--out", str(tmp_path / "r"), "--device", "tpu"])
     assert r.exit_code != 0 and "--device must be cpu or cuda" in (r.output + str(r.exception))
+
+
+def test_a_generator_state_from_another_device_continues_from_a_derived_seed_with_a_warning(caplog):
+    """A run moved between CPU and GPU: a CUDA generator's 16-byte state cannot be set on a CPU generator."""
+    import logging
+
+    import torch
+
+    from amprl.train import restore_generator
+
+    draws = []
+    for _ in range(2):
+        g = torch.Generator()
+        with caplog.at_level(logging.WARNING, logger="amprl"):
+            restore_generator(g, torch.arange(16, dtype=torch.uint8), "action-noise")
+        draws.append(torch.rand(3, generator=g))
+    assert torch.equal(draws[0], draws[1])  # the same saved state gives the same new stream
+    assert "action-noise stream was drawn on another device" in caplog.text
+    same = torch.Generator().manual_seed(5)
+    g = torch.Generator()
+    restore_generator(g, same.get_state(), "action-noise")  # a state of the same device is set as it was
+    assert torch.equal(torch.rand(3, generator=g), torch.rand(3, generator=same))
