@@ -11,7 +11,8 @@ of it on the device as torch tensors over the simulator's own arrays (``wp.to_to
 * **resets** of the envs that ended, with no host sync: each takes the next row of a pool of reference
   states kept on the device (the rows by a running count, as the host path takes them in env order),
   or the standing pose with ``env.default_pose_prob``; the task draws its goals with a device generator;
-  then one ``step1`` for all worlds (a world not reset recomputes the same kinematics);
+  then one ``step1`` for all worlds (a world not reset recomputes the same kinematics) and the observation
+  once more for all worlds: the price of not knowing, without a sync, which worlds reset;
 * **once per rollout** (:meth:`prepare`, :meth:`finish`): the pool is refilled when half of it is used,
   on the device (:class:`~amprl.motion.device_library.DeviceMotionLibrary`: clips by weight, uniform
   times, interpolated states, forward kinematics, the host's clamping and floor lift, Φ history), the
