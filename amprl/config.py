@@ -44,8 +44,9 @@ class EnvConfig(_Strict):
     default_pose_prob: float = Field(0.0, ge=0, le=1, description="reset to the standing pose instead of RSI")
     reset_max_dof_vel: float = Field(20.0, gt=0, description="rad/s; reference hinge rates are clamped to this at reset")
     early_termination: bool | Literal["auto"] = Field(
-        "auto", description="end an episode when a non-foot body touches the ground; auto: not for episodes started "
-        "from a contact-rich clip (one whose own non-foot bodies go 1 cm into the floor, e.g. roll)")
+        "auto", description="end an episode when a non-foot body touches the ground; auto: an episode started "
+        "from a contact-rich clip (one whose own non-foot bodies go 1 cm into the floor, e.g. roll) may touch it until "
+        "that clip, played on from the episode's start, ends")
     termination_grace_steps: int = Field(5, ge=0, description="control steps after reset without early termination")
     fall_contact_bodies: list[str] | None = Field(None, description="bodies whose ground contact ends an episode (None: all but the feet)")
     num_amp_obs_steps: int = Field(2, ge=2, description="states per discriminator sample: (s, s') = 2 [paper]")

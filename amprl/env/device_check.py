@@ -37,6 +37,7 @@ class HostCheck:
     def _sync_goals(self) -> None:
         loop, env = self.loop, self.env
         env.reset_motion_id[:] = loop.reset_motion_id.cpu().numpy()
+        env.reset_time[:], env.episode_step[:] = loop.reset_time.cpu().numpy(), loop.episode_step.cpu().numpy()
         if env.task.name == "heading":
             env.task.direction[:], env.task.speed[:] = loop.direction.cpu().numpy(), loop.speed.cpu().numpy()
 

@@ -90,6 +90,7 @@ class DeviceLoop:
         self.ctrl_order = t(env._ctrl_order, torch.int64)
         self.fall_pair = t(env.fall_pair, torch.bool)
         self.contact_rich = t(env.clip_contact_rich, torch.bool)
+        self.clip_lengths = t(env.motion_lib.lengths, torch.float64)
         self.neutral_qpos = t(env._neutral)
         neutral = state_from_qpos_qvel(c, env._neutral[None], np.zeros((1, c.nv)))
         self.neutral_phi = t(amp_features(c, neutral)[0])
@@ -112,6 +113,7 @@ class DeviceLoop:
         self.episode_return = t(e.episode_task_return)
         self.amp_hist = t(e.amp_hist)
         self.reset_motion_id = t(e.reset_motion_id, torch.int64)
+        self.reset_time = t(e.reset_time, torch.float64)
         if e._pool is None:
             self._refill()
         else:
@@ -146,6 +148,7 @@ class DeviceLoop:
         e.episode_task_return[:] = self.episode_return.cpu().numpy()
         e.amp_hist[:] = self.amp_hist.cpu().numpy()
         e.reset_motion_id[:] = self.reset_motion_id.cpu().numpy()
+        e.reset_time[:] = self.reset_time.cpu().numpy()
         qpos, qvel, hist, mids = (a.cpu().numpy() for a in self.pool)
         e._pool = (qpos.astype(np.float64), qvel.astype(np.float64), hist, mids, self.pool_times.cpu().numpy())
         e._pool_next = int(self.pool_next)
@@ -195,8 +198,9 @@ class DeviceLoop:
     def _termination_enabled(self) -> torch.Tensor:
         mode = self.env.cfg.early_termination
         if mode == "auto":
-            mid = self.reset_motion_id
-            return torch.where(mid >= 0, ~self.contact_rich[mid.clamp(min=0)], torch.ones_like(mid, dtype=torch.bool))
+            mid = self.reset_motion_id.clamp(min=0)  # the host env's rule (CharacterEnv.termination_enabled)
+            in_clip = self.episode_step * self.env.dt < self.clip_lengths[mid] - self.reset_time
+            return ~((self.reset_motion_id >= 0) & self.contact_rich[mid] & in_clip)
         return torch.full((self.n,), bool(mode), device=self.device)
 
     def _physics(self, actions: torch.Tensor) -> None:
@@ -254,6 +258,7 @@ class DeviceLoop:
             a.masked_fill_(m, 0.0)
         self.time.masked_fill_(done, 0.0)
         self.reset_motion_id = torch.where(done, torch.where(default, -1, p_mid), self.reset_motion_id)
+        self.reset_time = torch.where(done, self.pool_times[slot], self.reset_time)
         self.episode_step.masked_fill_(done, 0)
         self.episode_return.masked_fill_(done, 0.0)
         self.amp_hist = torch.where(done[:, None, None], hist, self.amp_hist)

@@ -344,11 +344,17 @@ class CharacterEnv:
         self._read(self._all_ids)
 
     def termination_enabled(self) -> np.ndarray:
-        """Per env: does touching the ground with a non-foot body end the current episode?"""
+        """Per env: does touching the ground with a non-foot body end the current episode now?
+
+        Under ``auto``, an episode started from a contact-rich clip (roll) may touch the ground until that clip,
+        played on from where the episode began, would have ended; from then on the fall rule holds as for
+        every other episode. (Exempting the whole episode let a policy crawl: on obstacles it earned its
+        task return lying down in the episodes that began in the roll, and fell in all the others.)"""
         mode = self.cfg.early_termination
         if mode == "auto":
-            mid = self.reset_motion_id
-            return np.where(mid >= 0, ~self.clip_contact_rich[np.maximum(mid, 0)], True)
+            mid = np.maximum(self.reset_motion_id, 0)
+            in_clip = self.episode_step * self.dt < self.motion_lib.lengths[mid] - self.reset_time
+            return ~((self.reset_motion_id >= 0) & self.clip_contact_rich[mid] & in_clip)
         return np.full(self.num_envs, bool(mode))
 
     def end_episodes(self, ids) -> tuple[np.ndarray, dict]:

@@ -214,6 +214,7 @@ def test_auto_early_termination_is_off_for_contact_rich_clips_only(fixtures, cha
     np.testing.assert_array_equal(env.clip_contact_rich, [True, False, False])
     env.reset(seed=0)
     np.testing.assert_array_equal(env.termination_enabled(), env.reset_motion_id != 0)
+    env.reset_time[env.reset_motion_id == 0] = 0.0  # (the roll's exemption lasts its whole length: 10 steps pass)
     qpos = character.neutral_qpos()
     qpos[2] = 0.15
     qpos[3:7] = rot.from_axis_angle(np.array([0.0, 1.0, 0.0]), np.pi / 2)  # lying on the floor
@@ -229,3 +230,29 @@ def test_auto_early_termination_is_off_for_contact_rich_clips_only(fixtures, cha
         if ended[enabled].all():
             break
     np.testing.assert_array_equal(ended, enabled)
+
+
+def test_a_roll_started_episode_may_touch_the_ground_only_until_its_clip_ends(fixtures, character):
+    """auto: lying on the floor ends a roll-started episode at the first step past the clip's end (the
+    remaining clip time from where the episode began), not before and not never."""
+    roll = load_motion(fixtures / "deepmimic/motions/humanoid3d_roll.txt", character)
+    walk = load_motion(fixtures / "deepmimic/motions/humanoid3d_walk.txt", character)
+    env = make(MotionLibrary([roll, walk], character=character), num_envs=4, episode_steps=100)
+    env.auto_reset = False
+    env.reset(seed=0)
+    left = np.array([7, 11, 16, 40])  # control steps of the roll left after each episode's start
+    env.reset_motion_id[:] = [0, 0, 0, 1]  # the last episode began in the walk: it ends at the grace period
+    env.reset_time[:] = roll.length - (left + 0.5) * env.dt
+    qpos = character.neutral_qpos()
+    qpos[2] = 0.15
+    qpos[3:7] = rot.from_axis_angle(np.array([0.0, 1.0, 0.0]), np.pi / 2)  # lying on the floor
+    for i in range(env.num_envs):
+        env.set_state(i, qpos, np.zeros(character.nv))
+    ended_at = np.zeros(env.num_envs, dtype=int)
+    for step in range(1, 30):
+        _, _, te, _, _ = env.step(stand_actions(env))
+        assert step < 3 or env.fallen.all(), step  # (on the floor from the third step: every step a fall but for the rule)
+        ended_at[te & (ended_at == 0)] = step
+        if (ended_at > 0).all():
+            break
+    np.testing.assert_array_equal(ended_at, [8, 12, 17, env.cfg.termination_grace_steps + 1])

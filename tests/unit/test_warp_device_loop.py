@@ -102,3 +102,26 @@ def test_the_device_loop_refuses_what_it_does_not_run():
         make_device_loop(None, Config.load(overrides=["env.warp_loop=device"]), "cpu")
     # auto: the host loop on Warp's CPU device (the device loop is for a GPU the learner shares)
     assert make_device_loop(env, Config.load(overrides=[*SETS, "task.name=location"]), "cpu") is None
+
+
+def test_the_device_loop_ends_roll_started_episodes_where_the_host_env_does(fixtures):
+    """auto early termination on the device: the roll's exemption from the fall rule lasts until the clip
+    ends, as on the host (CharacterEnv.termination_enabled), for every mix of clip, start time and step."""
+    clips = [str(fixtures / f"deepmimic/motions/humanoid3d_{c}.txt") for c in ("roll", "walk")]
+    cfg = Config.load(overrides=[*SETS, "motion.clips=" + str(clips).replace("'", '"')])
+    env = build_env(cfg, seed=0)
+    env.reset(seed=0)
+    loop = DeviceLoop(env, seed=0, steps_per_rollout=8)
+    assert env.clip_contact_rich.tolist() == [True, False]
+    roll = env.motion_lib.lengths[0]
+    for mid, left, step in [(0, 10.5, 10), (0, 10.5, 11), (0, 3.5, 6), (1, 10.5, 6), (-1, 10.5, 6), (0, 0.0, 1)]:
+        env.reset_motion_id[:], env.reset_time[:], env.episode_step[:] = mid, roll - left * env.dt, step
+        loop.pull()
+        host = env.termination_enabled()
+        assert host.tolist() == [mid != 0 or step > left] * N, (mid, left, step)
+        assert loop._termination_enabled().cpu().numpy().tolist() == host.tolist(), (mid, left, step)
+    env.reset_time[:] = 0.25
+    loop.pull()
+    loop.reset_time.fill_(0.75)
+    loop.push()  # the device's start times reach the host's checkpoint
+    assert env.reset_time.tolist() == [0.75] * N
