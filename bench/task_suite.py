@@ -14,7 +14,8 @@
   ``--set``: overrides for every run (the ablation), written into the summary;
 * writes ``OUT/tasks.json`` and ``OUT/table.md`` (``*.partial.*`` while runs are short of their
   budget) and prints the table; ``--frames PNG``: one rendered frame of each run's latest policy (the
-  untrained one where a run has not started), its goal drawn, in one picture.
+  untrained one where a run has not started; ``--frames-from DIR …``: other suite folders searched after OUT), its
+  goal drawn, in one picture.
 
 Columns: normalised task return (Σ r_G / time limit, in [0, 1]; mean ± std over seeds) untrained →
 trained, falls, episode length, the style measure ``nearest_pose_m`` (each simulated pose against the
@@ -193,9 +194,8 @@ def frames(a, path: Path) -> None:
     out, tiles = Path(a.out), []
     for name in a.runs:
         seed = (a.seeds or RUNS[name].seeds)[0]
-        run = out / f"{name}-seed{seed}"
-        if not (run / "checkpoint.pt").exists():
-            run = untrained_run(name, seed, a)
+        found = [d / f"{name}-seed{seed}" for d in [out, *a.frames_from] if (d / f"{name}-seed{seed}" / "checkpoint.pt").exists()]
+        run = found[0] if found else untrained_run(name, seed, a)
         still = out / "frames" / f"{name}.png"
         still.parent.mkdir(exist_ok=True)
         subprocess.run([sys.executable, "-m", "amprl.cli.main", "render", str(run), "-o", str(still.with_suffix(".mp4")),
@@ -228,6 +228,8 @@ def main() -> int:
     ap.add_argument("--set", action="append", default=[], help="config override for every run (KEY=VALUE)")
     ap.add_argument("--report", action="store_true", help="train nothing: the table of what OUT holds")
     ap.add_argument("--frames", type=Path, help="train nothing: render one frame per run into this PNG")
+    ap.add_argument("--frames-from", type=Path, nargs="+", default=[], metavar="DIR",
+                    help="with --frames: other suite folders to take a run's policy from when OUT has none")
     a = ap.parse_args()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)
