@@ -70,6 +70,13 @@ class TaskConfig(_Strict):
     # location / dribble / strike
     target_distance_max: float = Field(10.0, gt=0, description="targets within this distance, m [paper]")
     location_speed: float = Field(1.0, ge=0, description="v* minimum speed towards the target, m/s [paper]")
+    # dribble
+    dribble_rule: Literal["paper", "code"] = Field(
+        "paper", description="dribble's r_G: paper = Eqs. 13-17 (r_bp on the ball, squared distance); code = the "
+        "authors' SceneDribbleAMP: r_bp = exp(-0.5 |x* - x_ball|), un-squared, and all four terms 1 while the ball is "
+        "within dribble_success_distance of x* and the CoM within 2 m of the ball [AMP-paper-facts 1.3]")
+    dribble_success_distance: float = Field(0.5, gt=0, description="m, the code rule's success radius [code: "
+                                            "target_succ_dist 0.5 in its location arguments]")
     # strike
     strike_body: str = Field("right_hand", description="end effector that must hit the target")
     hit_radius: float = Field(0.2, gt=0, description="m [code]")

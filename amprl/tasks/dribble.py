@@ -7,6 +7,9 @@ Reward ``0.1 r_cv + 0.1 r_cp + 0.3 r_bv + 0.5 r_bp`` with v* = 1 m/s, horizontal
 r_cv = exp(−1.5 max(0, v* − d_ball·ẋ_com)²), r_cp = exp(−0.5 ‖x_ball − x_com‖²),
 r_bv = exp(−max(0, v* − d*·ẋ_ball)²), r_bp = exp(−0.5 ‖x* − x_ball‖²) — the *ball*-position form
 of the bp term (the paper's Eq. 17 writes x_com, a typo per its own text and code).
+``task.dribble_rule=code``: the authors' form instead: r_bp = exp(−0.5 ‖x* − x_ball‖) (un-squared, so a ball
+5 m away still pays 0.08 and a step towards the target is worth something), and all four terms 1 on
+success (ball within ``dribble_success_distance`` of x*, CoM within 2 m of the ball).
 """
 
 from __future__ import annotations
@@ -21,19 +24,28 @@ from amprl.tasks.location import sample_in_disc
 BALL_RADIUS = 0.2
 BALL_MASS = 0.43
 TARGET_SPEED = 1.0
+SUCCESS_COM_BALL_DISTANCE = 2.0  # m: the code rule's success also needs the CoM this near the ball [code]
 
 
 def _unit(v):
     return v / np.maximum(np.linalg.norm(v, axis=1, keepdims=True), 1e-9)
 
 
-def dribble_reward(root_xy, com_xy, com_vel, ball_xy, ball_vel, target_xy, v_star=TARGET_SPEED):
+def dribble_reward(root_xy, com_xy, com_vel, ball_xy, ball_vel, target_xy, v_star=TARGET_SPEED, rule="paper",
+                   success_distance=0.5):
+    """r_G and its four terms. ``rule="code"``: the authors' r_bp on the un-squared distance, and every term 1
+    while the ball is within ``success_distance`` of the target with the CoM within 2 m of the ball."""
     d_ball = _unit(ball_xy - root_xy)
     d_star = _unit(target_xy - ball_xy)
     r_cv = np.exp(-1.5 * np.maximum(0.0, v_star - np.einsum("ni,ni->n", d_ball, com_vel[:, :2])) ** 2)
-    r_cp = np.exp(-0.5 * np.sum((ball_xy - com_xy) ** 2, axis=1))
+    com_ball = np.sum((ball_xy - com_xy) ** 2, axis=1)
+    r_cp = np.exp(-0.5 * com_ball)
     r_bv = np.exp(-np.maximum(0.0, v_star - np.einsum("ni,ni->n", d_star, ball_vel[:, :2])) ** 2)
-    r_bp = np.exp(-0.5 * np.sum((target_xy - ball_xy) ** 2, axis=1))
+    ball_target = np.sum((target_xy - ball_xy) ** 2, axis=1)
+    r_bp = np.exp(-0.5 * (np.sqrt(ball_target) if rule == "code" else ball_target))
+    if rule == "code":
+        success = (ball_target < success_distance**2) & (com_ball < SUCCESS_COM_BALL_DISTANCE**2)
+        r_cv, r_cp, r_bv, r_bp = (np.where(success, 1.0, r) for r in (r_cv, r_cp, r_bv, r_bp))
     return 0.1 * r_cv + 0.1 * r_cp + 0.3 * r_bv + 0.5 * r_bp, (r_cv, r_cp, r_bv, r_bp)
 
 
@@ -87,7 +99,8 @@ class DribbleTask(Task):
 
     def reward(self, env):
         r, _ = dribble_reward(env.qpos[:, :2], env.com[:, :2], env.com_vel, self.ball_pos(env)[:, :2],
-                              self.ball_vel(env), self.target)
+                              self.ball_vel(env), self.target, rule=self.cfg.dribble_rule,
+                              success_distance=self.cfg.dribble_success_distance)
         return r
 
     def focus(self, env, i):

@@ -59,6 +59,22 @@ def test_dribble_terms_eq13_to_16():
     assert r[0] == pytest.approx(0.1 * cv[0] + 0.1 * cp[0] + 0.3 * bv[0] + 0.5 * bp[0])
 
 
+def test_dribble_code_rule_unsquared_ball_distance_and_success_bonus():
+    """task.dribble_rule=code: r_bp on the un-squared distance; every term 1 once the ball is within the
+    success radius of the target and the CoM within 2 m of the ball; otherwise the paper's terms."""
+    root, com, com_vel = np.zeros((3, 2)), np.zeros((3, 2)), np.zeros((3, 3))
+    ball = np.array([[1.0, 0.0], [1.0, 0.0], [2.5, 0.0]])
+    target = np.array([[1.0, 3.0], [1.3, 0.0], [2.8, 0.0]])  # 3 m from the ball; 0.3 m (success); 0.3 m, CoM 2.5 m
+    paper, (cv, cp, bv, bp) = dribble_reward(root, com, com_vel, ball, np.zeros((3, 3)), target)
+    code, (ccv, ccp, cbv, cbp) = dribble_reward(root, com, com_vel, ball, np.zeros((3, 3)), target, rule="code",
+                                                success_distance=0.5)
+    assert bp[0] == pytest.approx(math.exp(-0.5 * 9.0)) and cbp[0] == pytest.approx(math.exp(-0.5 * 3.0))
+    assert code[1] == pytest.approx(1.0) and paper[1] < 0.7  # the success bonus
+    assert cbp[2] == pytest.approx(math.exp(-0.5 * 0.3)) and code[2] < 1.0  # near the target, the CoM too far
+    np.testing.assert_allclose([ccv, ccp, cbv], [np.where([0, 1, 0], 1.0, x) for x in (cv, cp, bv)])
+    assert code[0] == pytest.approx(0.1 * ccv[0] + 0.1 * ccp[0] + 0.3 * cbv[0] + 0.5 * cbp[0])
+
+
 def test_strike_hit_criterion_and_reward_eq18():
     target = np.array([[1.0, 0.0, 1.0]] * 3)
     eff = np.array([[0.9, 0.0, 1.0], [0.9, 0.0, 1.0], [0.5, 0.0, 1.0]])
