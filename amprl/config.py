@@ -44,9 +44,14 @@ class EnvConfig(_Strict):
     default_pose_prob: float = Field(0.0, ge=0, le=1, description="reset to the standing pose instead of RSI")
     reset_max_dof_vel: float = Field(20.0, gt=0, description="rad/s; reference hinge rates are clamped to this at reset")
     early_termination: bool | Literal["auto"] = Field(
-        "auto", description="end an episode when a non-foot body touches the ground; auto: an episode started "
-        "from a contact-rich clip (one whose own non-foot bodies go 1 cm into the floor, e.g. roll) may touch it until "
-        "that clip, played on from the episode's start, ends")
+        "auto", description="end an episode when a non-foot body touches the ground; auto: not while an episode "
+        "started from a contact-rich clip (one whose own non-foot bodies go 1 cm into the floor, e.g. roll) is exempt, "
+        "see contact_rich_exemption")
+    contact_rich_exemption: Literal["clip", "episode"] = Field(
+        "clip", description="early_termination=auto: how long an episode started from a contact-rich clip may touch "
+        "the ground: clip = until that clip, played on from the episode's start, ends; episode = the whole episode "
+        "(the rule until 2026-12-18; it let the obstacles policy earn its return lying down, BENCHMARKS.md "
+        "'Obstacles on Run + Roll')")
     termination_grace_steps: int = Field(5, ge=0, description="control steps after reset without early termination")
     fall_contact_bodies: list[str] | None = Field(None, description="bodies whose ground contact ends an episode (None: all but the feet)")
     num_amp_obs_steps: int = Field(2, ge=2, description="states per discriminator sample: (s, s') = 2 [paper]")
@@ -314,6 +319,7 @@ class Config(_Strict):
 # run folder's config.yaml without the key means (Config.load_run).
 RUN_CONFIG_BEFORE = {
     "task.zero_reward_unless_advancing": False,  # 2026-12-18: Eq. 11 as written until then
+    "env.contact_rich_exemption": "episode",  # 2026-12-18: the whole episode until then
 }
 
 # What ``amprl train --resume RUN --set key=value`` may change. These take effect from the next

@@ -200,6 +200,7 @@ class DeviceLoop:
         if mode == "auto":
             mid = self.reset_motion_id.clamp(min=0)  # the host env's rule (CharacterEnv.termination_enabled)
             in_clip = self.episode_step * self.env.dt < self.clip_lengths[mid] - self.reset_time
+            in_clip |= self.env.cfg.contact_rich_exemption == "episode"
             return ~((self.reset_motion_id >= 0) & self.contact_rich[mid] & in_clip)
         return torch.full((self.n,), bool(mode), device=self.device)
 

@@ -349,11 +349,13 @@ class CharacterEnv:
         Under ``auto``, an episode started from a contact-rich clip (roll) may touch the ground until that clip,
         played on from where the episode began, would have ended; from then on the fall rule holds as for
         every other episode. (Exempting the whole episode let a policy crawl: on obstacles it earned its
-        task return lying down in the episodes that began in the roll, and fell in all the others.)"""
+        task return lying down in the episodes that began in the roll, and fell in all the others; that rule
+        stays as ``env.contact_rich_exemption=episode``, which runs saved before 2026-12-18 keep.)"""
         mode = self.cfg.early_termination
         if mode == "auto":
             mid = np.maximum(self.reset_motion_id, 0)
             in_clip = self.episode_step * self.dt < self.motion_lib.lengths[mid] - self.reset_time
+            in_clip |= self.cfg.contact_rich_exemption == "episode"
             return ~((self.reset_motion_id >= 0) & self.clip_contact_rich[mid] & in_clip)
         return np.full(self.num_envs, bool(mode))
 
