@@ -84,6 +84,13 @@ class TaskConfig(_Strict):
                                             "target_succ_dist 0.5 in its location arguments]")
     # strike
     strike_body: str = Field("right_hand", description="end effector that must hit the target")
+    strike_rule: Literal["paper", "code"] = Field(
+        "paper", description="strike's targets and hit: paper = Eq. 18, targets uniform over the disc 1 m to "
+        "target_distance_max, 0.9-1.3 m high, a hit moves the effector towards the target centre; code = the "
+        "authors' SceneStrikeAMP: 60 % of targets 0.6-1.1 m ahead (within 0.5 rad of the heading), the rest at a "
+        "distance uniform in 0.6 m to target_distance_max, all 1.2-1.4 m high; a hit is the effector's speed along "
+        "the horizontal root-to-target direction; r_near's speed term clamped then squared; r_far's speed term "
+        "exp(-4 err^2), 0 when moving away [AMP-paper-facts 1.4]")
     hit_radius: float = Field(0.2, gt=0, description="m [code]")
     hit_speed: float = Field(1.5, gt=0, description="m/s towards the target [code]")
     near_distance: float = Field(1.375, gt=0, description="m [paper]; the code uses 1.4")

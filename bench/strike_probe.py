@@ -6,7 +6,8 @@ Runs the run's policy deterministically from the same starts as ``amprl eval`` (
 per episode and in summary: the start distance to the target, the first step the root came within
 ``task.near_distance`` of it, the first step of a hit (``task.hit_radius`` at ``task.hit_speed``), the
 closest the effector came to the target, and the effector's best speed towards the target while within
-twice the hit radius. A hit is both at once; this shows which half a policy is missing.
+twice the hit radius (in the direction ``task.strike_rule``'s hit measures). A hit is both at once;
+this shows which half a policy is missing.
 """
 
 from __future__ import annotations
@@ -17,6 +18,17 @@ import numpy as np
 
 from amprl.algo.rollout import policy_actor
 from amprl.builder import load_trained_run
+
+
+def hit_direction_speed(task, env, pos, vel) -> np.ndarray:
+    """The effector's speed in the direction the run's hit rule measures (``task.strike_rule``)."""
+    if task.cfg.strike_rule == "code":  # along the horizontal root→target direction
+        d = task.target[:, :2] - env.qpos[:, :2]
+        d = np.concatenate([d / np.maximum(np.linalg.norm(d, axis=1), 1e-9)[:, None], np.zeros((len(d), 1))], axis=1)
+    else:  # towards the target's centre
+        d = task.target - pos
+        d = d / np.maximum(np.linalg.norm(d, axis=1), 1e-9)[:, None]
+    return np.einsum("ni,ni->n", d, vel)
 
 
 def probe(run_dir: str, episodes: int, seed: int) -> dict:
@@ -35,9 +47,8 @@ def probe(run_dir: str, episodes: int, seed: int) -> dict:
     for t in range(env.cfg.episode_steps):
         obs, _, term, trunc, _ = env.step(np.asarray(act(obs)[0]))
         pos, vel = task.effector(env)
-        delta = task.target - pos
-        dist = np.linalg.norm(delta, axis=1)
-        toward = np.einsum("ni,ni->n", delta / np.maximum(dist, 1e-9)[:, None], vel)
+        dist = np.linalg.norm(task.target - pos, axis=1)
+        toward = hit_direction_speed(task, env, pos, vel)
         root = np.linalg.norm(task.target[:, :2] - env.qpos[:, :2], axis=1)
         near_at[(near_at < 0) & active & (root < task.cfg.near_distance)] = t + 1
         hit_at[(hit_at < 0) & active & task.hit] = t + 1

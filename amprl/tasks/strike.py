@@ -12,6 +12,13 @@ collide, the hit is geometric: the effector within ``hit_radius`` (0.2 m) of the
 * ``0.3 r_far`` otherwise. The paper only says r_far is "similar to Eq. 12"; ours is Eq. 12 with the
   distance measured to the near boundary, so the reward is continuous there:
   ``r_far = 0.7 exp(−0.5 max(0, ‖x* − x_root‖ − near)²) + 0.3 exp(−max(0, 1 − d*·ẋ_com)²)``.
+
+``task.strike_rule=code``: the authors' SceneStrikeAMP instead (AMP-paper-facts §1.4). Targets: with
+probability 0.6 near (0.6–1.1 m away, within 0.5 rad of the character's heading), otherwise far (a distance
+uniform in 0.6 m–``target_distance_max``, any direction), all 1.2–1.4 m high. A hit is the effector within
+``hit_radius`` moving at ≥ ``hit_speed`` along the horizontal root→target direction (not towards the
+target's centre). r_near's speed term is ``clip(d*·ẋ_eff / hit_speed, 0, 1)²``; r_far's speed term is
+``exp(−4 max(0, 1 − d*·ẋ_com)²)``, 0 while the CoM moves away.
 """
 
 from __future__ import annotations
@@ -25,23 +32,58 @@ from amprl.tasks.base import Task, heading_frame
 from amprl.tasks.location import sample_in_disc
 
 
-def strike_reward(hit, root_xy, com_vel, target, eff_pos, eff_vel, near_distance, approach_speed=1.0):
+# the authors' target placement (SceneStrikeAMP: tar_far_prob 0.4, target_min/max): m, rad
+CODE_NEAR_PROB, CODE_NEAR_DISTANCE, CODE_NEAR_ANGLE = 0.6, (0.6, 1.1), 0.5
+CODE_HEIGHT, PAPER_HEIGHT = (1.2, 1.4), (0.9, 1.3)
+
+
+def _approach_dir(target, root_xy):
+    """(horizontal unit vector root→target, horizontal distance)."""
     delta = target[:, :2] - root_xy
     dist = np.linalg.norm(delta, axis=1)
-    d_star = delta / np.maximum(dist, 1e-9)[:, None]
-    r_near = 0.2 * np.exp(-2.0 * np.sum((target - eff_pos) ** 2, axis=1)) + 0.8 * np.clip(
-        (2.0 / 3.0) * np.einsum("ni,ni->n", d_star, eff_vel[:, :2]), 0.0, 1.0)
+    return delta / np.maximum(dist, 1e-9)[:, None], dist
+
+
+def strike_reward(hit, root_xy, com_vel, target, eff_pos, eff_vel, near_distance, approach_speed=1.0,
+                  rule="paper", hit_speed=1.5):
+    d_star, dist = _approach_dir(target, root_xy)
+    eff_along = np.einsum("ni,ni->n", d_star, eff_vel[:, :2])
     along = np.einsum("ni,ni->n", d_star, com_vel[:, :2])
-    r_far = 0.7 * np.exp(-0.5 * np.maximum(0.0, dist - near_distance) ** 2) + 0.3 * np.exp(
-        -np.maximum(0.0, approach_speed - along) ** 2)
+    lag = np.maximum(0.0, approach_speed - along)
+    if rule == "code":
+        speed_term = np.clip(eff_along / hit_speed, 0.0, 1.0) ** 2
+        r_far_vel = np.where(along < 0.0, 0.0, np.exp(-4.0 * lag ** 2))
+    else:  # Eq. 18's 2/3, whatever hit_speed is
+        speed_term, r_far_vel = np.clip((2.0 / 3.0) * eff_along, 0.0, 1.0), np.exp(-(lag ** 2))
+    r_near = 0.2 * np.exp(-2.0 * np.sum((target - eff_pos) ** 2, axis=1)) + 0.8 * speed_term
+    r_far = 0.7 * np.exp(-0.5 * np.maximum(0.0, dist - near_distance) ** 2) + 0.3 * r_far_vel
     return np.where(hit, 1.0, np.where(dist < near_distance, 0.3 * r_near + 0.3, 0.3 * r_far))
 
 
-def is_hit(target, eff_pos, eff_vel, radius, speed):
+def is_hit(target, eff_pos, eff_vel, radius, speed, root_xy=None):
+    """Effector within ``radius`` of the target moving at ≥ ``speed`` towards its centre, or, given
+    ``root_xy`` (the code's rule), along the horizontal root→target direction."""
     delta = target - eff_pos
     dist = np.linalg.norm(delta, axis=1)
-    toward = np.einsum("ni,ni->n", delta / np.maximum(dist, 1e-9)[:, None], eff_vel)
-    return (dist < radius) & (toward >= speed)
+    if root_xy is None:
+        direction = delta / np.maximum(dist, 1e-9)[:, None]
+    else:
+        d_star, _ = _approach_dir(target, root_xy)
+        direction = np.concatenate([d_star, np.zeros((len(d_star), 1))], axis=1)
+    return (dist < radius) & (np.einsum("ni,ni->n", direction, eff_vel) >= speed)
+
+
+def sample_targets(rng, root_xy, heading, rule, distance_max):
+    """Target positions [N, 3] for characters at ``root_xy`` facing ``heading`` (rad), under ``rule``."""
+    n = len(root_xy)
+    if rule == "paper":
+        xy = sample_in_disc(rng, root_xy, distance_max, lo=1.0)
+        return np.concatenate([xy, rng.uniform(*PAPER_HEIGHT, n)[:, None]], axis=1)
+    near = rng.uniform(size=n) < CODE_NEAR_PROB
+    dist = np.where(near, rng.uniform(*CODE_NEAR_DISTANCE, n), rng.uniform(CODE_NEAR_DISTANCE[0], distance_max, n))
+    angle = np.where(near, heading + rng.uniform(-CODE_NEAR_ANGLE, CODE_NEAR_ANGLE, n), rng.uniform(-np.pi, np.pi, n))
+    xy = root_xy + dist[:, None] * np.stack([np.cos(angle), np.sin(angle)], axis=1)
+    return np.concatenate([xy, rng.uniform(*CODE_HEIGHT, n)[:, None]], axis=1)
 
 
 class StrikeTask(Task):
@@ -64,9 +106,8 @@ class StrikeTask(Task):
         self.hit = np.zeros(env.num_envs, dtype=bool)
 
     def reset(self, env, ids):
-        xy = sample_in_disc(env.rng, env.qpos[ids, :2], self.cfg.target_distance_max, lo=1.0)
-        z = env.rng.uniform(0.9, 1.3, len(ids))
-        self.target[ids] = np.concatenate([xy, z[:, None]], axis=1)
+        self.target[ids] = sample_targets(env.rng, env.qpos[ids, :2], rot.heading_angle(env.qpos[ids, 3:7]),
+                                          self.cfg.strike_rule, self.cfg.target_distance_max)
         self.hit[ids] = False
         for i in ids:
             env.datas[i].mocap_pos[self.mocap] = self.target[i]
@@ -78,7 +119,8 @@ class StrikeTask(Task):
 
     def post_step(self, env):
         pos, vel = self.effector(env)
-        self.hit |= is_hit(self.target, pos, vel, self.cfg.hit_radius, self.cfg.hit_speed)
+        root = env.qpos[:, :2] if self.cfg.strike_rule == "code" else None
+        self.hit |= is_hit(self.target, pos, vel, self.cfg.hit_radius, self.cfg.hit_speed, root)
 
     def goal_obs(self, env):
         inv_h, root = heading_frame(env)
@@ -86,7 +128,8 @@ class StrikeTask(Task):
 
     def reward(self, env):
         pos, vel = self.effector(env)
-        return strike_reward(self.hit, env.qpos[:, :2], env.com_vel, self.target, pos, vel, self.cfg.near_distance)
+        return strike_reward(self.hit, env.qpos[:, :2], env.com_vel, self.target, pos, vel, self.cfg.near_distance,
+                             rule=self.cfg.strike_rule, hit_speed=self.cfg.hit_speed)
 
     def focus(self, env, i):
         return self.target[i]

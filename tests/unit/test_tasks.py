@@ -15,7 +15,7 @@ from amprl.tasks.dribble import dribble_reward
 from amprl.tasks.heading import heading_reward
 from amprl.tasks.location import location_reward
 from amprl.tasks.obstacles import ObstaclesTask, generate_course
-from amprl.tasks.strike import is_hit, strike_reward
+from amprl.tasks.strike import is_hit, sample_targets, strike_reward
 
 
 @pytest.fixture(scope="module")
@@ -86,6 +86,57 @@ def test_strike_hit_criterion_and_reward_eq18():
     near = 0.2 * math.exp(-2 * 0.01) + 0.8 * min(1.0, 2 / 3 * 1.0)
     far = 0.7 * math.exp(-0.5 * (4.0 - 1.375) ** 2) + 0.3 * math.exp(-0.25)
     np.testing.assert_allclose(r, [1.0, 0.3 * near + 0.3, 0.3 * far])
+
+
+def test_strike_code_rule_hit_is_the_speed_along_the_approach_not_towards_the_centre():
+    # the hand passes 0.15 m beside the target's centre at 2 m/s along the root→target direction
+    target, eff, vel = np.array([[1.0, 0.0, 1.0]]), np.array([[0.95, 0.15, 1.0]]), np.array([[2.0, 0.0, 0.0]])
+    assert not is_hit(target, eff, vel, 0.2, 1.5)[0]  # towards the centre: 2 · 0.05 / 0.158 = 0.63 m/s
+    assert is_hit(target, eff, vel, 0.2, 1.5, root_xy=np.zeros((1, 2)))[0]
+    assert not is_hit(target, eff, vel, 0.2, 1.5, root_xy=np.array([[1.0, -3.0]]))[0]  # approach along +y: 0 m/s
+
+
+def test_strike_code_rule_reward_squares_the_strike_speed_and_pays_nothing_for_moving_away():
+    target, root = np.array([[1.0, 0.0, 1.0], [6.0, 0.0, 1.0], [6.0, 0.0, 1.0]]), np.zeros((3, 2))
+    eff, vel = np.array([[0.9, 0.0, 1.0]] * 3), np.array([[0.75, 0.0, 0.0]] * 3)
+    com = np.array([[0.0, 0.0, 0.0], [0.5, 0.0, 0.0], [-0.5, 0.0, 0.0]])
+    no_hit = np.zeros(3, dtype=bool)
+    code = strike_reward(no_hit, root, com, target, eff, vel, 1.375, rule="code", hit_speed=1.5)
+    paper = strike_reward(no_hit, root, com, target, eff, vel, 1.375)
+    near_pos = 0.2 * math.exp(-2 * 0.01)
+    assert code[0] == pytest.approx(0.3 * (near_pos + 0.8 * 0.5 ** 2) + 0.3)  # (0.75 / 1.5)² against Eq. 18's 0.5
+    assert paper[0] == pytest.approx(0.3 * (near_pos + 0.8 * 0.5) + 0.3)
+    far_pos = 0.7 * math.exp(-0.5 * (6.0 - 1.375) ** 2)
+    assert code[1] == pytest.approx(0.3 * (far_pos + 0.3 * math.exp(-4 * 0.25)))
+    assert code[2] == pytest.approx(0.3 * far_pos) and paper[2] == pytest.approx(0.3 * (far_pos + 0.3 * math.exp(-2.25)))
+
+
+def test_strike_targets_paper_disc_and_code_near_ahead_or_far():
+    rng, n = np.random.default_rng(0), 4000
+    root, heading = rng.uniform(-5, 5, (n, 2)), rng.uniform(-np.pi, np.pi, n)
+    paper = sample_targets(np.random.default_rng(1), root, heading, "paper", 10.0)
+    dist = np.linalg.norm(paper[:, :2] - root, axis=1)
+    assert dist.min() >= 1.0 and dist.max() <= 10.0 and np.all((paper[:, 2] >= 0.9) & (paper[:, 2] <= 1.3))
+    assert np.median(dist) > 6.5  # uniform over the disc's area: most targets far
+    code = sample_targets(np.random.default_rng(1), root, heading, "code", 10.0)
+    delta = code[:, :2] - root
+    dist = np.linalg.norm(delta, axis=1)
+    near = dist <= 1.1
+    assert np.mean(near) == pytest.approx(0.6 + 0.4 * 0.5 / 9.4, abs=0.03)  # near ones, and far ones drawn ≤ 1.1 m
+    assert dist.min() >= 0.6 and dist.max() <= 10.0 and np.all((code[:, 2] >= 1.2) & (code[:, 2] <= 1.4))
+    off = np.angle(np.exp(1j * (np.arctan2(delta[:, 1], delta[:, 0]) - heading)))
+    assert np.mean(np.abs(off[near]) <= 0.5) > 0.95  # the near ones ahead of the character
+    far = ~near
+    assert np.mean(dist[far]) == pytest.approx((1.1 + 10.0) / 2, abs=0.3)  # distance uniform, not area
+
+
+def test_strike_code_rule_in_the_env_places_near_targets_ahead_in_the_goal_observation(lib):
+    env = make(lib, "strike", n=64, strike_rule="code")
+    env.reset(seed=0)
+    goal = env.task.goal_obs(env)
+    ahead = np.linalg.norm(goal[:, :2], axis=1) <= 1.1
+    assert 0.4 < ahead.mean() < 0.8 and np.mean(goal[ahead, 0] > 0.5) > 0.9  # heading frame: x forward
+    assert np.all((env.task.target[:, 2] >= 1.2) & (env.task.target[:, 2] <= 1.4))
 
 
 def test_strike_reward_is_one_for_the_rest_of_the_episode_after_a_hit(lib):
