@@ -1,6 +1,6 @@
 """Evaluation of a trained run: deterministic rollouts and the paper's numbers.
 
-* ``episode_length``: mean control steps per episode (time limit ``episode_steps``).
+* ``episode_length``: mean control steps per episode (time limit ``episode_steps``, also reported).
 * ``fall_rate``: fraction of episodes that ended by termination (a fall), not the time limit.
 * ``task_return``: mean normalised task return (Σ r_G / episode_steps, see :mod:`amprl.tasks.base`).
 * ``style_reward``: mean per-step style reward of the run's discriminator on the policy's transitions.
@@ -189,6 +189,7 @@ def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = No
         "pose_error_m": float(np.mean(pose_errors)) if pose_errors else float("nan"),
         "pose_error_horizon_m": float(np.mean(horizon_errors)) if horizon_errors else float("nan"),
         "horizon_steps": horizon,
+        "episode_steps": env.cfg.episode_steps,
         "nearest_pose_m": float(np.mean(np.concatenate(nearest))),
         "still_task_return": still_task_return(env, seed),
     }

@@ -62,10 +62,12 @@ def cli(args: list[str], core: int | None, log: Path) -> str:
     return r.stdout
 
 
-def evaluate(run: Path, episodes: int, core: int | None, log: Path) -> dict:
-    """Always against the clip as recorded, so runs with either ``motion.reference_poses`` compare."""
-    return json.loads(cli(["eval", str(run), "--json", "--episodes", str(episodes), "--reference-poses", "as_recorded"],
-                          core, log))
+def evaluate(run: Path, episodes: int, core: int | None, log: Path, steps: int | None = None) -> dict:
+    """Always against the clip as recorded, so runs with either ``motion.reference_poses`` compare;
+    ``steps``: the episodes' time limit (default: the run's)."""
+    limit = ["--steps", str(steps)] if steps else []
+    return json.loads(cli(["eval", str(run), "--json", "--episodes", str(episodes), "--reference-poses", "as_recorded",
+                           *limit], core, log))
 
 
 def fresh_run(run: Path, overrides: list[str]) -> Path:
@@ -92,7 +94,7 @@ def samples_of(run: Path) -> int:
 
 
 def train_in_pieces(run: Path, targets: list[int], first: list[str], episodes: int, core: int | None, log: Path,
-                    curve_file: Path, report: bool = False) -> list[dict]:
+                    curve_file: Path, report: bool = False, eval_steps: int | None = None) -> list[dict]:
     """Train ``run`` to each target in turn (the first piece with the ``amprl train`` arguments ``first``,
     the rest with ``--resume``), evaluating after each; the curve (one point per target) is kept in
     ``curve_file`` after every point, and points already there are not redone. ``report``: train nothing."""
@@ -105,7 +107,7 @@ def train_in_pieces(run: Path, targets: list[int], first: list[str], episodes: i
         else:
             cli(["train", *first, "--out", str(run), "--overwrite", "--max-samples", str(target),
                  "--set", "train.torch_threads=1"], core, log)
-        ev = evaluate(run, episodes, core, log)
+        ev = evaluate(run, episodes, core, log, eval_steps)
         samples = samples_of(run)
         ev["unseen_policy_accuracy"] = unseen_accuracy(training_rows(run, samples))
         curve = [p for p in curve if p["target"] != target] + [{"target": target, "samples": samples, **ev}]

@@ -3,7 +3,7 @@
 
     python bench/task_suite.py [--runs heading-locomotion strike-punch ...] [--seeds 0 1]
                                [--samples N] [--jobs 2] [--cores 0 1] [--episodes 32]
-                               [--out bench/results/tasks] [--set KEY=VALUE ...] [--report]
+                               [--out bench/results/tasks] [--set KEY=VALUE ...] [--eval-steps N] [--report]
 
 * a run is a task on a dataset (:data:`RUNS`: the issue-21 list, budgets and seeds); ``style-*`` runs
   train the style reward alone on a task's clips, the baseline of its style measure;
@@ -118,11 +118,11 @@ def _run_one(name: str, seed: int, a, core: int) -> dict | None:
     if a.report and not curve_file.exists():
         return None
     sets = [*spec.sets, *a.set, f"train.seed={seed}"]
-    before = evaluate(untrained_run(name, seed, a), a.episodes, core, log)
+    before = evaluate(untrained_run(name, seed, a), a.episodes, core, log, a.eval_steps)
     n = budget(spec, a)
     targets = [min(n, k * a.every) for k in range(1, -(-n // a.every) + 1)]
     first = ["--task", spec.task, *clip_args(spec.dataset), *[x for s in sets for x in ("--set", s)]]
-    curve = train_in_pieces(run, targets, first, a.episodes, core, log, curve_file, a.report)
+    curve = train_in_pieces(run, targets, first, a.episodes, core, log, curve_file, a.report, a.eval_steps)
     return {"run": name, "seed": seed, "task": spec.task, "dataset": spec.dataset, "budget": n,
             "untrained": before, "curve": curve}
 
@@ -224,6 +224,8 @@ def main() -> int:
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="runs trained at once (one core each)")
     ap.add_argument("--cores", type=int, nargs="+", help="the cores to run on (default: the first --jobs allowed)")
     ap.add_argument("--episodes", type=int, default=32, help="amprl eval episodes per evaluation")
+    ap.add_argument("--eval-steps", type=int, help="evaluation episodes' time limit in control steps (default: the "
+                    "run's env.episode_steps; the authors' code ends task episodes at 20 s = 600)")
     ap.add_argument("--out", default=str(REPO / "bench" / "results" / "tasks"))
     ap.add_argument("--set", action="append", default=[], help="config override for every run (KEY=VALUE)")
     ap.add_argument("--report", action="store_true", help="train nothing: the table of what OUT holds")
@@ -249,9 +251,11 @@ def main() -> int:
     summary = summarise(results) if results else []
     short = len(results) < len(jobs) or any(r["curve"][-1]["target"] < r["budget"] for r in results if r["curve"])
     tag = ".partial" if short else ""
-    doc = {"sets": a.set, "commit": commit, "command": " ".join(sys.argv), "summary": summary, "results": results}
+    doc = {"sets": a.set, "eval_steps": a.eval_steps, "commit": commit, "command": " ".join(sys.argv), "summary": summary, "results": results}
     (out / f"tasks{tag}.json").write_text(json.dumps(doc, indent=1))
     md = table(summary)
+    if a.eval_steps:
+        md = f"Evaluation episodes' time limit: {a.eval_steps} control steps (--eval-steps).\n\n{md}"
     (out / f"table{tag}.md").write_text(md + "\n")
     print(md)
     return 0

@@ -67,7 +67,7 @@ def test_fixed_horizon_pose_error_counts_the_frames_after_a_fall(tmp_path):
         trainer.save()
     limp = lambda o: np.full((len(o), trainer.dims.action_dim), -1.0)  # noqa: E731  (every joint at its limit: falls)
     short = evaluate(run, episodes=4, max_steps=5, horizon=5, policy_override=limp)  # the 5-step grace: none fall
-    assert short["episode_length"] == 5 and short["horizon_steps"] == 5
+    assert short["episode_length"] == 5 and short["horizon_steps"] == 5 and short["episode_steps"] == 5
     assert short["pose_error_horizon_m"] == pytest.approx(short["pose_error_m"], abs=1e-12)
     fell = evaluate(run, episodes=4, horizon=120, policy_override=limp)
     assert fell["fall_rate"] == 1.0 and fell["episode_length"] < 60
@@ -75,7 +75,8 @@ def test_fixed_horizon_pose_error_counts_the_frames_after_a_fall(tmp_path):
     # the style measure: the first 5 steps from RSI (dataset poses going limp, 0.21 m) are nearer the dataset
     # than the whole fall and the lying on the floor (0.36 m)
     assert 0 < short["nearest_pose_m"] < fell["nearest_pose_m"]
-    assert evaluate(run, episodes=1, horizon=1000)["horizon_steps"] == 120  # at most the time limit
+    full = evaluate(run, episodes=1, horizon=1000)
+    assert full["horizon_steps"] == 120 and full["episode_steps"] == 120  # at most the time limit, the run's
 
 
 def test_nearest_pose_is_zero_for_a_dataset_pose_turned_and_moved_anywhere(walk_env):
