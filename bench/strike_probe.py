@@ -18,17 +18,7 @@ import numpy as np
 
 from amprl.algo.rollout import policy_actor
 from amprl.builder import load_trained_run
-
-
-def hit_direction_speed(task, env, pos, vel) -> np.ndarray:
-    """The effector's speed in the direction the run's hit rule measures (``task.strike_rule``)."""
-    if task.cfg.strike_rule == "code":  # along the horizontal root→target direction
-        d = task.target[:, :2] - env.qpos[:, :2]
-        d = np.concatenate([d / np.maximum(np.linalg.norm(d, axis=1), 1e-9)[:, None], np.zeros((len(d), 1))], axis=1)
-    else:  # towards the target's centre
-        d = task.target - pos
-        d = d / np.maximum(np.linalg.norm(d, axis=1), 1e-9)[:, None]
-    return np.einsum("ni,ni->n", d, vel)
+from amprl.tasks.strike import hit_speed_along
 
 
 def probe(run_dir: str, episodes: int, seed: int) -> dict:
@@ -48,7 +38,7 @@ def probe(run_dir: str, episodes: int, seed: int) -> dict:
         obs, _, term, trunc, _ = env.step(np.asarray(act(obs)[0]))
         pos, vel = task.effector(env)
         dist = np.linalg.norm(task.target - pos, axis=1)
-        toward = hit_direction_speed(task, env, pos, vel)
+        toward = hit_speed_along(task.target, pos, vel, task.hit_root(env))
         root = np.linalg.norm(task.target[:, :2] - env.qpos[:, :2], axis=1)
         near_at[(near_at < 0) & active & (root < task.cfg.near_distance)] = t + 1
         hit_at[(hit_at < 0) & active & task.hit] = t + 1

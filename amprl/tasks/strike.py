@@ -60,17 +60,22 @@ def strike_reward(hit, root_xy, com_vel, target, eff_pos, eff_vel, near_distance
     return np.where(hit, 1.0, np.where(dist < near_distance, 0.3 * r_near + 0.3, 0.3 * r_far))
 
 
-def is_hit(target, eff_pos, eff_vel, radius, speed, root_xy=None):
-    """Effector within ``radius`` of the target moving at ≥ ``speed`` towards its centre, or, given
+def hit_speed_along(target, eff_pos, eff_vel, root_xy=None):
+    """The effector's speed in the direction a hit is measured in: towards the target's centre, or, given
     ``root_xy`` (the code's rule), along the horizontal root→target direction."""
-    delta = target - eff_pos
-    dist = np.linalg.norm(delta, axis=1)
     if root_xy is None:
-        direction = delta / np.maximum(dist, 1e-9)[:, None]
+        delta = target - eff_pos
+        direction = delta / np.maximum(np.linalg.norm(delta, axis=1), 1e-9)[:, None]
     else:
         d_star, _ = _approach_dir(target, root_xy)
         direction = np.concatenate([d_star, np.zeros((len(d_star), 1))], axis=1)
-    return (dist < radius) & (np.einsum("ni,ni->n", direction, eff_vel) >= speed)
+    return np.einsum("ni,ni->n", direction, eff_vel)
+
+
+def is_hit(target, eff_pos, eff_vel, radius, speed, root_xy=None):
+    """Effector within ``radius`` of the target moving at ≥ ``speed`` (:func:`hit_speed_along`)."""
+    dist = np.linalg.norm(target - eff_pos, axis=1)
+    return (dist < radius) & (hit_speed_along(target, eff_pos, eff_vel, root_xy) >= speed)
 
 
 def sample_targets(rng, root_xy, heading, rule, distance_max):
@@ -119,8 +124,11 @@ class StrikeTask(Task):
 
     def post_step(self, env):
         pos, vel = self.effector(env)
-        root = env.qpos[:, :2] if self.cfg.strike_rule == "code" else None
-        self.hit |= is_hit(self.target, pos, vel, self.cfg.hit_radius, self.cfg.hit_speed, root)
+        self.hit |= is_hit(self.target, pos, vel, self.cfg.hit_radius, self.cfg.hit_speed, self.hit_root(env))
+
+    def hit_root(self, env):
+        """The root positions the hit rule measures from (the code's rule), or None (the paper's)."""
+        return env.qpos[:, :2] if self.cfg.strike_rule == "code" else None
 
     def goal_obs(self, env):
         inv_h, root = heading_frame(env)
