@@ -41,6 +41,7 @@ from amprl.algo.rollout import collect_device_rollout, collect_rollout
 from amprl.algo.style_termination import StyleTermination
 from amprl.env.curriculum import apply_time_limit
 from amprl.builder import build_env, build_models, model_dims
+from amprl.nn.precision import describe_precision, set_precision
 from amprl.env.device_loop import make_device_loop
 from amprl.config import Config
 from amprl.telemetry import Telemetry
@@ -293,6 +294,8 @@ def _serve(store, replay_address, num_envs, seed, max_rollouts, cfg, telemetry, 
     device = loop.device if loop is not None else torch.device("cpu")  # (auto on a task it does not run: the host)
     policy.to(device)
     disc.to(device)
+    log.info("actor %s: %s", actor_id, describe_precision(cfg.train.precision, device))
+    set_precision((policy, disc), cfg.train.precision, device)  # the rollout's forward at the learner's precision
     gen = torch.Generator(device=device).manual_seed(seed + 2)
     stop = stops.event
     # compact segments send each state once (cluster/wire.py); the frame is one Φ of the AMP window

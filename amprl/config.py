@@ -213,6 +213,18 @@ class TrainConfig(_Strict):
     max_samples: int = Field(2_000_000, ge=1, description="stop after this many env steps (≈ 25 min on 2 CPU cores)")
     checkpoint_every: int = Field(25, ge=1, description="iterations between checkpoints")
     torch_threads: int = Field(2, ge=1, description="CPU threads for the learner's torch ops")
+    overlap: bool | Literal["auto"] = Field(
+        "auto", description="amprl train: collect the next rollout in a background thread while the update runs; "
+        "its samples are one update old and train with the decoupled PPO objective (lag 1, as the cluster's "
+        "max_policy_lag 1). auto: on when the process may use >= 2 cores, the env loop is the host's and style "
+        "termination is off; the learner then takes min(torch_threads, cores - 1) threads, the collector one "
+        "core (amprl.algo.overlap) [measured, BENCHMARKS.md 'Collection overlapped with the update']")
+    precision: Literal["auto", "fp32", "bf16"] = Field(
+        "auto", description="the networks' matmuls: bf16 = hidden layers under bf16 autocast, outputs, weights, "
+        "optimiser state and losses fp32 (amprl.nn.precision); auto = bf16 where the device computes it natively "
+        "(AVX-512 BF16 or AMX CPUs, bf16 GPUs), else fp32. Every driver and service takes it, the actors too "
+        "[measured, BENCHMARKS.md 'Mixed precision': the PPO minibatch step 1.9x faster in bf16 on this box's "
+        "Zen 4 core; learning on walk within the seeds' spread]")
     rollout_policy: Literal["device", "host"] = Field(
         "device", description="amprl train --device cuda: where the env's policy runs. device: the learner's own "
         "(each control step sends the observations there and the means back, ~1 MB per 1,000 envs; noise is drawn on "
@@ -327,6 +339,8 @@ class Config(_Strict):
 RUN_CONFIG_BEFORE = {
     "task.zero_reward_unless_advancing": False,  # 2026-12-18: Eq. 11 as written until then
     "env.contact_rich_exemption": "episode",  # 2026-12-18: the whole episode until then
+    "train.precision": "fp32",  # 2026-12-20: fp32 until then
+    "train.overlap": False,  # 2026-12-20: collection and update in turn until then
 }
 
 # What ``amprl train --resume RUN --set key=value`` may change. These take effect from the next
@@ -342,6 +356,7 @@ RESUME_MAY_CHANGE = frozenset({
     "amp.overpower_accuracy", "amp.unseen_accuracy_band", "amp.strength_patience", "amp.style_termination_reward",
     "amp.style_termination_steps", "amp.target_policy_accuracy", "amp.lr_adapt_rate", "amp.lr_scale_bounds",
     "train.steps_per_iteration", "train.max_samples", "train.checkpoint_every", "train.torch_threads",
+    "train.overlap", "train.precision",  # (checkpoints are fp32 whatever the precision: a run resumes under another)
     "env.episode_steps", "env.episode_steps_start", "env.episode_anneal_samples",
     # where the env runs: checkpoints hold the C backend's per-env state whichever backend or loop wrote
     # them (tests/unit/test_warp_backend.py, test_warp_device_loop.py), so a GPU run resumes on a CPU and back

@@ -20,15 +20,19 @@ import torch
 
 from amprl.algo.agent import AMPAgent
 from amprl.algo.amp import PolicyFeatureReplay, replay_capacity
+from amprl.algo.lag import policy_lag
+from amprl.algo.overlap import BackgroundCollector, learner_threads, resolve_overlap
 from amprl.algo.ppo import ppo_batch
-from amprl.algo.rollout import Rollout, collect_device_rollout, collect_rollout, rollout_metrics
+from amprl.algo.rollout import (Rollout, collect_device_rollout, collect_rollout, rollout_from_state, rollout_metrics,
+                                rollout_state)
 from amprl.algo.style_termination import StyleTermination
 from amprl.builder import build_env, model_dims
 from amprl.checkpoint import load_checkpoint, save_checkpoint, to_numpy_tree
 from amprl.config import Config, resume_changes
-from amprl.env.curriculum import apply_time_limit
+from amprl.env.curriculum import apply_time_limit, version_time_limit
 from amprl.env.device_loop import make_device_loop
 from amprl.errors import AmprlError
+from amprl.nn.precision import describe_precision
 from amprl.run_folder import (CHECKPOINT, CONFIG, RunLock, append_history, check_new_run_folder, clear_run_files,
                               is_run_folder, reconcile_metrics, write_text_atomic)
 
@@ -58,19 +62,27 @@ class Trainer:
         self.device = torch.device(device)
         self.agent = AMPAgent(cfg, self.dims, self.env.motion_lib, self.device)
         self.policy, self.value, self.disc = self.agent.policy, self.agent.value, self.agent.disc
-        # The policy the env runs (the action-noise stream is on the host either way): the learner's own, or
-        # with train.rollout_policy=host a CPU copy refreshed after every update, as an actor's is.
-        host_copy = self.device.type != "cpu" and cfg.train.rollout_policy == "host"
-        self.behaviour = copy.deepcopy(self.policy).cpu() if host_copy else self.policy
+        self.terminator = (StyleTermination(self.disc, cfg.amp, cfg.env.num_envs)
+                           if cfg.amp.style_termination_reward is not None else None)
         self.replay = PolicyFeatureReplay(replay_capacity(cfg), self.dims.amp_obs_dim, cfg.amp.replay_keep_prob,
                                           recent_capacity=cfg.train.steps_per_iteration * cfg.env.num_envs,
                                           fifo=cfg.amp.replay_fifo)
         self.rng = self.agent.rng  # one stream for the replay and D's reference samples (the replay's order)
         self.obs, _ = self.env.reset(seed=cfg.train.seed)
-        self.terminator = (StyleTermination(self.disc, cfg.amp, cfg.env.num_envs)
-                           if cfg.amp.style_termination_reward is not None else None)
+        # The policy the env runs (the action-noise stream is on the host either way): the learner's own, or a
+        # copy refreshed after every update, as an actor's is: on the CPU with train.rollout_policy=host, and
+        # always when collection overlaps the update (the collector's policy must not change under it).
+        host_copy = self.device.type != "cpu" and cfg.train.rollout_policy == "host"
         # env.warp_loop=device: the env's whole step on the Warp device, the action noise too (no host copy per step)
-        self.loop = make_device_loop(self.env, cfg, self.behaviour_device, self.terminator)
+        self.loop = make_device_loop(self.env, cfg, torch.device("cpu") if host_copy else self.device, self.terminator)
+        self.overlap, self.overlap_reason = resolve_overlap(cfg, self.loop is not None, self.terminator is not None)
+        torch.set_num_threads(learner_threads(cfg, self.overlap))
+        self.behaviour = self.policy
+        if host_copy or self.overlap:
+            self.behaviour = copy.deepcopy(self.policy).to("cpu" if host_copy else self.device)
+        self.collector = BackgroundCollector() if self.overlap else None
+        self.pending: Rollout | None = None  # collected by the last policy version, not trained on yet
+        self.max_samples = cfg.train.max_samples  # (no rollout is collected ahead for after the last iteration)
         noise_device = self.loop.device if self.loop is not None else "cpu"
         self.gen = torch.Generator(device=noise_device).manual_seed(cfg.train.seed + 2)  # action noise (an actor's stream)
         if self.loop is not None:
@@ -98,14 +110,16 @@ class Trainer:
     def policy_version(self) -> tuple[int, int]:
         return (self.incarnation, self.updates)
 
-    def collect(self) -> Rollout:
-        apply_time_limit(self.env, self.cfg, self.updates)  # the curriculum's limit for this policy version
+    def collect(self, version: tuple[int, int] | None = None) -> Rollout:
+        """A rollout by the behaviour policy, which is the policy of ``version`` (default: the current one)."""
+        version = self.policy_version if version is None else version
+        apply_time_limit(self.env, self.cfg, version[1])  # the curriculum's limit for this policy version
         if self.loop is not None:
             rollout, self.obs = collect_device_rollout(self.loop, self.behaviour, self.obs,
-                                                       self.cfg.train.steps_per_iteration, self.gen, self.policy_version)
+                                                       self.cfg.train.steps_per_iteration, self.gen, version)
             return rollout
         rollout, self.obs = collect_rollout(self.env, self.behaviour, self.obs, self.cfg.train.steps_per_iteration,
-                                            self.gen, self.policy_version, terminate=self.terminator)
+                                            self.gen, version, terminate=self.terminator)
         return rollout.to(self.device)
 
     def score(self, rollout: Rollout) -> tuple[torch.Tensor, torch.Tensor, float]:
@@ -129,30 +143,61 @@ class Trainer:
         return ppo_batch(self.value, rollout, rewards, self.cfg.ppo)
 
     def update_policy(self, rollout: Rollout, rewards: torch.Tensor) -> dict:
-        m = self.agent.policy_step(rollout, rewards)
-        self.sync_behaviour()
-        return m
+        """The policy step on ``rollout``; a rollout of an older policy version (overlap) trains with the
+        decoupled objective. The behaviour copy is refreshed by the caller (:meth:`train_iteration`)."""
+        lag = policy_lag(rollout.policy_version, self.policy_version)
+        lags = None if lag == 0 else torch.full((rollout.num_samples,), lag, dtype=torch.long)
+        return {**self.agent.policy_step(rollout, rewards, lags), "policy_lag": lag}
 
     def sync_behaviour(self) -> None:
         if self.behaviour is not self.policy:
             self.behaviour.load_state_dict({k: v.cpu() for k, v in self.policy.state_dict().items()})
 
     def train_iteration(self) -> dict:
+        """One iteration: take a rollout (the one collected during the last update, or collect it now), score
+        it, D's round, the policy step; when overlapping, the next rollout is collected meanwhile."""
         t0 = time.perf_counter()
-        rollout = self.collect()
+        rollout, collect_seconds = self.pending, self.pending_seconds
+        if rollout is None:
+            rollout = self.collect()
+            collect_seconds = time.perf_counter() - t0
+        self.pending = None
         t1 = time.perf_counter()
+        ahead = self.collector is not None and self.samples + rollout.num_samples < self.max_samples
+        if ahead:  # the behaviour copy is this policy version: the next rollout trains one update old
+            self.collector.start(self.collect, self.policy_version)
         r_style, rewards, unseen_acc = self.score(rollout)  # before D's round: a D that has not seen this batch
         m = self.update_disc(rollout)
         m.update(self.update_policy(rollout, rewards))
         t2 = time.perf_counter()
+        if ahead:
+            self.pending, self.pending_seconds = self.collector.result()
+        t3 = time.perf_counter()
+        self.sync_behaviour()
         self.iteration += 1
         self.samples += rollout.num_samples
         m.update({"iteration": self.iteration, "samples": self.samples, **rollout_metrics(rollout, r_style, rewards),
                   "unseen_policy_accuracy": unseen_acc, **self.agent.strength_health(r_style, unseen_acc),
-                  "time_limit": self.env.time_limit, **self.style_terminations(), **self.loop_counters(),
-                  "collect_seconds": t1 - t0, "update_seconds": t2 - t1,
-                  "samples_per_second": rollout.num_samples / (t2 - t0), "wall_time": time.time()})
+                  "time_limit": version_time_limit(self.cfg, rollout.policy_version[1]), **self.style_terminations(),
+                  **self.loop_counters(), "collect_seconds": collect_seconds, "update_seconds": t2 - t1,
+                  "collect_wait_seconds": (t1 - t0) + (t3 - t2), "overlap": ahead,
+                  "samples_per_second": rollout.num_samples / (t3 - t0), "wall_time": time.time()})
         return m
+
+    pending_seconds = 0.0
+
+    def describe(self) -> str:
+        """The start-up line of how this trainer runs: precision, overlap and threads."""
+        if self.overlap:
+            how = (f"overlap on ({self.overlap_reason}): the next rollout is collected (1 core) while the update runs "
+                   f"({torch.get_num_threads()} torch thread(s)); it trains one update old (decoupled PPO)")
+        else:
+            how = f"overlap off ({self.overlap_reason}); {torch.get_num_threads()} torch thread(s)"
+        return f"{describe_precision(self.cfg.train.precision, self.device)}\n{how}"
+
+    def close(self) -> None:
+        if self.collector is not None:
+            self.collector.close()
 
     def loop_counters(self) -> dict:
         return {} if self.loop is None else {"reset_states_reused": self.loop.reused_reset_states}
@@ -172,6 +217,8 @@ class Trainer:
         return {**extra,
             "config": self.cfg.model_dump(mode="json"), **a.policy_state(), **a.disc_state(),
             "replay": self.replay.state_dict(),
+            **({} if self.pending is None else {"pending_rollout": rollout_state(self.pending),
+                                                 "pending_seconds": self.pending_seconds}),
             "rng": self.rng.bit_generator.state, "torch_rng": self.gen.get_state(),
             "torch_ppo_rng": a.ppo_gen.get_state(), "torch_global_rng": torch.get_rng_state(),
             "env": self.env.state_dict(), "obs": torch.as_tensor(self.obs).cpu(),
@@ -193,6 +240,9 @@ class Trainer:
         if self.terminator is not None and "style_termination" in s:
             self.terminator.load_state_dict(to_numpy_tree(s["style_termination"]))
         self.obs = s["obs"].numpy().copy()
+        if "pending_rollout" in s:  # collected during the last update before the checkpoint: trained next
+            self.pending = rollout_from_state(to_numpy_tree(s["pending_rollout"])).to(self.device)
+            self.pending_seconds = float(s.get("pending_seconds", 0.0))
         if self.loop is not None:
             self.loop.pull()
             if "device_loop_rng" in s:
@@ -243,6 +293,7 @@ def new_run(cfg: Config, run_dir: Path, overwrite: bool = False, device: str = "
             raise
         yield trainer
     finally:
+        trainer.close()
         lock.release()
 
 
@@ -279,7 +330,10 @@ def resumed_run(run_dir: Path, overrides: list[str] | None = None, device: str =
         append_history(run_dir, "resume", samples=trainer.samples, iteration=trainer.iteration,
                        incarnation=trainer.incarnation, superseded_metrics_rows=superseded,
                        changes={k: {"old": o, "new": n} for k, (o, n) in changes.items()})
-        yield trainer, changes
+        try:
+            yield trainer, changes
+        finally:
+            trainer.close()
 
 
 class StopFlag:
@@ -329,6 +383,7 @@ def run_training(trainer: Trainer, max_samples: int, logger, progress, telemetry
     Returns ``"max_samples"``, or the signal that stopped it (``"Ctrl-C"``, ``"SIGTERM"``)."""
     cfg = trainer.cfg.train
     reason = "max_samples"
+    trainer.max_samples = max_samples
     with StopFlag() as flag:
         while trainer.samples < max_samples:
             m = trainer.train_iteration()

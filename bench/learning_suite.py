@@ -83,8 +83,14 @@ def fresh_run(run: Path, overrides: list[str]) -> Path:
     return run
 
 
-def untrained(clip: str, out: Path, sets: list[str], name: str | None = None) -> Path:
-    return fresh_run(out / f"{name or clip}-untrained", [f'motion.clips=["{fixture(clip)}"]', *sets])
+def runs_root() -> Path:
+    """Where run folders live: ``$AMPRL_RUNS`` (default ``~/.local/state/amprl/runs``), outside the work tree, so a
+    suite survives a fresh checkout; only curves and tables go in ``--out``."""
+    return Path(os.environ.get("AMPRL_RUNS") or Path.home() / ".local" / "state" / "amprl" / "runs")
+
+
+def untrained(clip: str, runs: Path, sets: list[str], name: str | None = None) -> Path:
+    return fresh_run(runs / f"{name or clip}-untrained", [f'motion.clips=["{fixture(clip)}"]', *sets])
 
 
 def samples_of(run: Path) -> int:
@@ -143,14 +149,16 @@ def _suite_clip(clip: str, seed: int | None, a, core: int) -> dict:
 
     out = Path(a.out)
     name = clip if seed is None else f"{clip}-seed{seed}"  # (no --seeds: the config's seed, the old layout)
-    log = out / f"{name}.log"
-    run = out / name
+    runs = Path(a.runs) / out.resolve().name if a.runs else out  # (--runs '': the old layout, runs inside OUT)
+    runs.mkdir(parents=True, exist_ok=True)
+    log = runs / f"{name}.log"
+    run = runs / name
     extra = [] if seed is None else [f"train.seed={seed}"]
     sets = [x for s in [*a.set, *extra] for x in ("--set", s)]
     curve_file = out / f"{name}.curve.json"
     if a.report and not curve_file.exists():
         return None  # not started
-    base = untrained(clip, out, [*a.set, *extra], name)
+    base = untrained(clip, runs, [*a.set, *extra], name)
     before = evaluate(base, a.episodes, core, log)
     targets = [int(round(a.samples * (k + 1) / a.points)) for k in range(a.points)]
     curve = train_in_pieces(run, targets, ["--motion", str(fixture(clip)), *sets], a.episodes, core, log, curve_file,
@@ -266,6 +274,8 @@ def main() -> int:
     ap.add_argument("--points", type=int, default=4, help="evaluations along the way (the curve)")
     ap.add_argument("--episodes", type=int, default=16, help="amprl eval episodes per evaluation")
     ap.add_argument("--out", default=str(REPO / "bench" / "results" / "suite"))
+    ap.add_argument("--runs", default=str(runs_root()), help="run folders go in RUNS/<name of OUT>/ (default: "
+                    "$AMPRL_RUNS or ~/.local/state/amprl/runs); OUT keeps the curves and tables")
     ap.add_argument("--set", action="append", default=[], help="config override for every run (KEY=VALUE)")
     ap.add_argument("--report", action="store_true", help="train nothing: the table and plot of what OUT holds "
                     "(clips short of the budget are marked; a suite may be running)")

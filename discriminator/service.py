@@ -22,6 +22,7 @@ import grpc
 import torch
 
 from amprl.algo.agent import AMPAgent
+from amprl.nn.precision import describe_precision
 from amprl.builder import build_motion_library, model_dims
 from amprl.checkpoint import load_checkpoint, save_checkpoint
 from amprl.config import Config
@@ -100,7 +101,8 @@ def serve(store: Store, replay_address: str, device: str = "cpu", port: int | No
     store.register("discriminator", server.address, pid=os.getpid(), incarnation=d.incarnation, metrics=metrics)
     store.publish("disc", d.version, d.disc.state_dict(), meta={})
     tm.set("amprl_disc_version_rounds", d.rounds)
-    print(f"discriminator serving on {server.address} (run {store.run_id}, version {d.version})", flush=True)
+    print(f"discriminator serving on {server.address} (run {store.run_id}, version {d.version}, "
+          f"{describe_precision(cfg.train.precision, d.agent.device)})", flush=True)
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())

@@ -26,6 +26,7 @@ import numpy as np
 import torch
 
 from amprl.algo.agent import AMPAgent
+from amprl.nn.precision import describe_precision
 from amprl.algo.lag import policy_lag
 from amprl.algo.rollout import rollout_metrics
 from amprl.builder import build_motion_library, model_dims
@@ -264,7 +265,7 @@ def _train(learner: Learner, cfg: Config, run_dir: Path, store: Store, replay_ad
     store.register("learner", server.address, pid=os.getpid(), incarnation=learner.incarnation, run_dir=str(run_dir),
                    metrics=metrics)
     print(f"learner serving on {server.address} (run {store.run_id}, folder {run_dir}, policy version "
-          f"{learner.version})", flush=True)
+          f"{learner.version}, {describe_precision(cfg.train.precision, learner.device)})", flush=True)
     replay = pb_grpc.ReplayStub(channel(cfg.cluster, replay_address))
     logger = MetricsLogger(run_dir, resume_samples=learner.samples if resumed else None)
     batch = cfg.train.steps_per_iteration * cfg.env.num_envs

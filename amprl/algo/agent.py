@@ -30,6 +30,7 @@ from amprl.algo.ppo import add_proximal_log_probs, policy_round, ppo_batch
 from amprl.builder import (build_disc_optimizer, build_models, build_policy_optimizers, restore_config_settings,
                            set_learning_rates, task_reward_weight)
 from amprl.config import Config
+from amprl.nn.precision import set_precision
 
 # The agent's random streams, offsets from train.seed (the same in every driver, so that one actor at
 # lag 0 reproduces the embedded trainer): D's reference sampling (and the embedded replay), the PPO
@@ -44,6 +45,7 @@ class AMPAgent:
         self.device = torch.device(device)
         torch.manual_seed(cfg.train.seed)  # the same initial networks in every driver
         self.policy, self.value, self.disc = (m.to(self.device) for m in build_models(cfg, dims, lib))
+        self.precision = set_precision((self.policy, self.value, self.disc), cfg.train.precision, self.device)
         self.policy_opt = self.value_opt = self.disc_opt = None
         if train_policy:
             self.policy_opt, self.value_opt = build_policy_optimizers(cfg, self.policy, self.value)
@@ -85,8 +87,10 @@ class AMPAgent:
         between each sample's behaviour policy and this one (lagged samples train with the decoupled
         objective; None or all 0: the standard one)."""
         batch, values = ppo_batch(self.value, rollout, rewards, self.cfg.ppo)
-        if lags is not None:
-            batch = add_proximal_log_probs(self.policy, batch, lags.to(self.device))
+        if lags is not None or self.policy.bf16:
+            lag = lags.to(self.device) if lags is not None else torch.zeros(len(batch["obs"]), dtype=torch.long,
+                                                                             device=self.device)
+            batch = add_proximal_log_probs(self.policy, batch, lag, anchor_fresh=self.policy.bf16)
         m = policy_round(self.policy, self.value, self.policy_opt, self.value_opt, batch, self.cfg.ppo, self.ppo_gen)
         self.updates += 1
         m["value_mean"] = values.mean().item()

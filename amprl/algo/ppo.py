@@ -29,13 +29,21 @@ def action_bound_loss(mu: torch.Tensor) -> torch.Tensor:
 
 
 @torch.no_grad()
-def add_proximal_log_probs(policy: GaussianPolicy, batch: dict, lag: torch.Tensor) -> dict:
+def add_proximal_log_probs(policy: GaussianPolicy, batch: dict, lag: torch.Tensor, anchor_fresh: bool = False) -> dict:
     """For lagged samples (``lag`` ``[B]`` > 0), the current policy's log-probs of their actions as
-    ``prox_log_probs`` (the decoupled objective's anchor); fresh samples keep their behaviour ones."""
-    if not bool((lag > 0).any()):
+    ``prox_log_probs`` (the decoupled objective's anchor); fresh samples keep their behaviour ones.
+
+    ``anchor_fresh`` (a bf16 policy): the fresh samples' anchors too are recomputed here, by the forward pass
+    the update will use, and their behaviour log-probs set to the same numbers (weight exactly 1). The anchor
+    is mathematically the same policy; recomputed, the ratio's first value is exactly 1 instead of carrying the
+    difference between two roundings of μ (~0.03 nats at σ = 0.055; 0.15 at worst, near the clip's 0.18)."""
+    lagged = lag > 0
+    if not anchor_fresh and not bool(lagged.any()):
         return batch
     prox = policy.log_prob(batch["obs"], batch["actions"])
-    return {**batch, "prox_log_probs": torch.where(lag > 0, prox, batch["log_probs"])}
+    if anchor_fresh:
+        return {**batch, "log_probs": torch.where(lagged, batch["log_probs"], prox), "prox_log_probs": prox}
+    return {**batch, "prox_log_probs": torch.where(lagged, prox, batch["log_probs"])}
 
 
 def ppo_update(policy: GaussianPolicy, value: ValueNet, policy_opt, value_opt, batch: dict, cfg,

@@ -98,8 +98,7 @@ class Rollout:
         return self.obs.shape[0] * self.obs.shape[1]
 
     def to(self, device) -> "Rollout":
-        names = ("obs", "actions", "log_probs", "task_rewards", "amp_obs", "next_obs", "terminated", "truncated")
-        return Rollout(**{k: getattr(self, k).to(device) for k in names}, policy_version=self.policy_version,
+        return Rollout(**{k: getattr(self, k).to(device) for k in ROLLOUT_TENSORS}, policy_version=self.policy_version,
                        episodes=self.episodes)
 
 
@@ -127,6 +126,21 @@ def collect_rollout(env: CharacterEnv, policy: GaussianPolicy, obs: np.ndarray, 
     stacked = {k: torch.from_numpy(np.stack(v)) for k, v in buf.items()}
     eps = {k: (np.concatenate(v) if v else np.zeros(0)) for k, v in episodes.items()}
     return Rollout(**stacked, policy_version=policy_version, episodes=eps), obs
+
+
+ROLLOUT_TENSORS = ("obs", "actions", "log_probs", "task_rewards", "amp_obs", "next_obs", "terminated", "truncated")
+
+
+def rollout_state(r: Rollout) -> dict:
+    """A rollout as checkpoint data (tensors on the host and plain values)."""
+    return {**{k: getattr(r, k).cpu() for k in ROLLOUT_TENSORS}, "policy_version": list(r.policy_version),
+            "episodes": dict(r.episodes)}
+
+
+def rollout_from_state(s: dict) -> Rollout:
+    """The inverse of :func:`rollout_state` (its numpy arrays back to tensors, the episodes' stay numpy)."""
+    return Rollout(**{k: torch.as_tensor(s[k]) for k in ROLLOUT_TENSORS}, policy_version=tuple(s["policy_version"]),
+                   episodes={k: np.asarray(v) for k, v in s["episodes"].items()})
 
 
 def rollout_metrics(rollout: Rollout, style_rewards: torch.Tensor, rewards: torch.Tensor) -> dict:

@@ -65,6 +65,7 @@ def train(
         cfg = trainer.cfg
         print(f"run folder: {run_dir}  (task {cfg.task.name}, clips {', '.join(cfg.motion.clips)}, "
               f"{cfg.env.num_envs} envs, {cfg.train.max_samples:,} samples)", flush=True)
+        print(trainer.describe(), flush=True)
         if resume is not None:
             print(f"resumed at iteration {trainer.iteration}, {trainer.samples:,} samples (incarnation {trainer.incarnation})",
                   flush=True)

@@ -12,6 +12,7 @@ import torch
 from torch import nn
 
 from amprl.nn.normalizer import RunningNorm
+from amprl.nn.precision import mlp_forward
 
 
 def mlp(inp: int, hidden: tuple[int, ...], out: int) -> nn.Sequential:
@@ -25,7 +26,12 @@ def mlp(inp: int, hidden: tuple[int, ...], out: int) -> nn.Sequential:
 
 
 class GaussianPolicy(nn.Module):
-    """a ~ N(μ(s), diag(σ²)); log σ fixed at ``log_std`` unless ``learn_std``."""
+    """a ~ N(μ(s), diag(σ²)); log σ fixed at ``log_std`` unless ``learn_std``.
+
+    Every network here has ``bf16`` (default False, not saved): its hidden layers under bf16 autocast,
+    its output fp32 (:mod:`amprl.nn.precision`; the drivers set it from ``train.precision``)."""
+
+    bf16 = False
 
     def __init__(self, obs_dim: int, act_dim: int, hidden=(1024, 512), log_std: float = -2.9, learn_std: bool = False,
                  obs_norm: RunningNorm | None = None, initial_action=None):
@@ -42,7 +48,7 @@ class GaussianPolicy(nn.Module):
         self.log_std = nn.Parameter(torch.full((act_dim,), float(log_std)), requires_grad=learn_std)
 
     def mean(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.mean_net(self.obs_norm(obs))
+        return mlp_forward(self.mean_net, self.obs_norm(obs), self.bf16)
 
     @torch.no_grad()
     def act(self, obs: torch.Tensor, generator: torch.Generator | None = None,
@@ -71,17 +77,21 @@ def gaussian_log_prob(mu: torch.Tensor, log_std: torch.Tensor, act: torch.Tensor
 
 
 class ValueNet(nn.Module):
+    bf16 = False
+
     def __init__(self, obs_dim: int, hidden=(1024, 512), obs_norm: RunningNorm | None = None):
         super().__init__()
         self.obs_norm = obs_norm or RunningNorm(obs_dim)
         self.net = mlp(obs_dim, hidden, 1)
 
     def forward(self, obs: torch.Tensor) -> torch.Tensor:
-        return self.net(self.obs_norm(obs)).squeeze(-1)
+        return mlp_forward(self.net, self.obs_norm(obs), self.bf16).squeeze(-1)
 
 
 class Discriminator(nn.Module):
     """D(φ) on the normalised AMP features of ``num_amp_obs_steps`` consecutive states; scalar."""
+
+    bf16 = False
 
     def __init__(self, amp_obs_dim: int, hidden=(1024, 512)):
         super().__init__()
@@ -93,7 +103,7 @@ class Discriminator(nn.Module):
         return self.net[-1]
 
     def forward_normalized(self, z: torch.Tensor) -> torch.Tensor:
-        return self.net(z).squeeze(-1)
+        return mlp_forward(self.net, z, self.bf16).squeeze(-1)
 
     def forward(self, amp_obs: torch.Tensor) -> torch.Tensor:
         return self.forward_normalized(self.amp_norm(amp_obs))
