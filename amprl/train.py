@@ -110,9 +110,13 @@ class Trainer:
     def policy_version(self) -> tuple[int, int]:
         return (self.incarnation, self.updates)
 
-    def collect(self, version: tuple[int, int] | None = None) -> Rollout:
-        """A rollout by the behaviour policy, which is the policy of ``version`` (default: the current one)."""
-        version = self.policy_version if version is None else version
+    def collect(self) -> Rollout:
+        """A rollout by the current policy (the behaviour copy refreshed first)."""
+        self.sync_behaviour()
+        return self._collect(self.policy_version)
+
+    def _collect(self, version: tuple[int, int]) -> Rollout:
+        """A rollout by the behaviour policy as it is, which is the policy of ``version`` (the collector's call)."""
         apply_time_limit(self.env, self.cfg, version[1])  # the curriculum's limit for this policy version
         if self.loop is not None:
             rollout, self.obs = collect_device_rollout(self.loop, self.behaviour, self.obs,
@@ -164,8 +168,9 @@ class Trainer:
         self.pending = None
         t1 = time.perf_counter()
         ahead = self.collector is not None and self.samples + rollout.num_samples < self.max_samples
-        if ahead:  # the behaviour copy is this policy version: the next rollout trains one update old
-            self.collector.start(self.collect, self.policy_version)
+        if ahead:  # the next rollout, by this policy version, trains one update old
+            self.sync_behaviour()
+            self.collector.start(self._collect, self.policy_version)
         r_style, rewards, unseen_acc = self.score(rollout)  # before D's round: a D that has not seen this batch
         m = self.update_disc(rollout)
         m.update(self.update_policy(rollout, rewards))
@@ -173,7 +178,7 @@ class Trainer:
         if ahead:
             self.pending, self.pending_seconds = self.collector.result()
         t3 = time.perf_counter()
-        self.sync_behaviour()
+        self.sync_behaviour()  # (after every update, as an actor's copy)
         self.iteration += 1
         self.samples += rollout.num_samples
         m.update({"iteration": self.iteration, "samples": self.samples, **rollout_metrics(rollout, r_style, rewards),
@@ -371,6 +376,7 @@ def export_iteration(telemetry, trainer: Trainer, row: dict) -> None:
     telemetry.inc("amprl_trained_samples_total", n)
     telemetry.inc("amprl_env_steps_total", n)
     telemetry.inc("amprl_style_terminations_total", row.get("style_terminations", 0))
+    telemetry.observe("amprl_policy_lag_updates", row["policy_lag"])  # (1 per overlapped iteration, else 0)
     telemetry.set("amprl_policy_version_updates", trainer.policy_version[1])
     telemetry.set("amprl_policy_version_incarnation", trainer.policy_version[0])
     if trainer.cfg.amp.updates_per_iteration > 0:

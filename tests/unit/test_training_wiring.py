@@ -10,8 +10,10 @@ from amprl.config import Config
 from amprl.builder import build_env, build_models, model_dims
 from amprl.train import Trainer
 
+# The serial reference (each rollout trained by the policy that collected it): overlap off, whatever the cores;
+# the overlapped trainer has its own tests (test_overlap.py).
 TINY = ["env.num_envs=4", "train.steps_per_iteration=8", "ppo.hidden=[32]", "amp.hidden=[32]", "amp.replay_size=1000",
-        "amp.updates_per_iteration=1", "amp.batch_size=16"]
+        "amp.updates_per_iteration=1", "amp.batch_size=16", "train.overlap=false"]
 
 
 def tiny_trainer(tmp_path, *extra) -> Trainer:
