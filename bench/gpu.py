@@ -1,7 +1,8 @@
 """The GPU benchmark (issue 20): one prepared script, under 5 minutes on one GPU.
 
     python bench/gpu.py                                  # on a GPU machine: 4,096 and 8,192 worlds on cuda
-    python bench/gpu.py --device cpu --worlds 8 --steps 4 --iterations 2 --c-envs 4   # the CPU check (CI-sized)
+    python bench/gpu.py --device cpu --worlds 8 --steps 4 --iterations 2 --c-envs 4 \
+        --learn-samples 512 --learn-envs 8                  # the CPU check (CI-sized)
 
 Prints, side by side, for MuJoCo Warp on ``--device`` and for C MuJoCo on this machine's CPU cores:
 
@@ -11,6 +12,9 @@ Prints, side by side, for MuJoCo Warp on ``--device`` and for C MuJoCo on this m
 2. env samples/s with the policy (``collect_rollout``: policy → PD targets → physics → observations,
    Φ, rewards; one sample = one control step of one character);
 3. end-to-end ``amprl train`` samples/s (the embedded trainer's iterations: collect, score, D, PPO);
+
+4. the learning check: walk to ``--learn-samples`` (10M) on the device, then ``amprl eval`` on the CPU
+   (:func:`learning_check`), within ``--learn-seconds``;
 
 plus the GPU's name and peak memory. Before timing each Warp size, the device loop (``env.warp_loop``,
 the default on a GPU) is held to the host functions on the same state for ``--check-steps`` control
@@ -182,6 +186,54 @@ def measure(backend: str, device: str, n: int, a) -> dict:
     return row
 
 
+def walk_clip() -> str:
+    """The fixtures' walk where they are (``$AMPRL_FIXTURES``), else the built-in walk."""
+    root = Path(os.environ.get("AMPRL_FIXTURES", REPO.parent / "shared" / "fixtures"))
+    clip = root / "deepmimic" / "motions" / "humanoid3d_walk.txt"
+    return str(clip) if clip.exists() else "builtin:walk"
+
+
+def learning_check(a) -> dict:
+    """Walk trained on ``--device`` (the device loop where it runs) to ``--learn-samples``, stopped by SIGTERM at
+    ``--learn-seconds`` if it is not there yet (the trainer checkpoints and stops), then ``amprl eval`` on the CPU
+    (C MuJoCo, 32 episodes). Per sample the recipe is the default's: PPO minibatches of 512 for 2 epochs and D
+    seeing a quarter of each batch (amp.updates_per_iteration scaled with the batch); the batch is
+    ``--learn-envs`` × 32 steps instead of 64 × 64."""
+    import signal
+    import subprocess
+
+    run = Path(a.tmp) / "learn-walk"
+    batch = a.learn_envs * 32
+    sets = ["env.backend=warp", f"env.warp_device={a.device}", f"env.num_envs={a.learn_envs}",
+            "train.steps_per_iteration=32", f"amp.updates_per_iteration={max(1, batch // 1024)}",
+            f"train.torch_threads={os.cpu_count() or 1}"]
+    cmd = [sys.executable, "-m", "amprl.cli.main", "train", "--out", str(run), "--overwrite", "--motion", walk_clip(),
+           "--max-samples", str(a.learn_samples), "--device", learner_device("warp", a.device),
+           *[x for s in sets for x in ("--set", s)]]
+    t0 = time.perf_counter()
+    proc = subprocess.Popen(cmd, cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        out, _ = proc.communicate(timeout=a.learn_seconds)
+        stopped = False
+    except subprocess.TimeoutExpired:
+        proc.send_signal(signal.SIGTERM)  # (finishes its iteration, checkpoints)
+        out, _ = proc.communicate(timeout=120)
+        stopped = True
+    wall = time.perf_counter() - t0
+    if proc.returncode != 0:
+        raise RuntimeError(f"the learning check's amprl train failed ({proc.returncode}):\n{out[-2000:]}")
+    rows = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines() if x.strip()]
+    ev = subprocess.run([sys.executable, "-m", "amprl.cli.main", "eval", str(run), "--json", "--episodes", "32"],
+                        cwd=REPO, capture_output=True, text=True, check=True)
+    result = {"command": " ".join(cmd), "samples": rows[-1]["samples"], "wall_seconds": wall,
+              "stopped_at_deadline": stopped, "train_samples_per_s": rows[-1]["samples"] / wall,
+              "last_style_reward": rows[-1]["style_reward"], "eval": json.loads(ev.stdout.strip().splitlines()[-1])}
+    print(f"learning check: walk to {result['samples']:,} samples in {wall:.0f} s"
+          f"{' (stopped at the deadline)' if stopped else ''}; eval on the CPU: pose error "
+          f"{result['eval']['pose_error_m']:.3f} m, episode length {result['eval']['episode_length']:.0f}", flush=True)
+    return result
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--device", default="cuda", help="Warp device (cuda, cuda:N, cpu)")
@@ -194,10 +246,16 @@ def main() -> int:
     ap.add_argument("--steps", type=int, default=32, help="control steps per measurement (and per iteration)")
     ap.add_argument("--iterations", type=int, default=3, help="timed amprl train iterations")
     ap.add_argument("--tmp", default="/tmp/amprl-gpu-bench", help="scratch run folders")
+    ap.add_argument("--learn-samples", type=int, default=10_000_000, help="the learning check's budget: walk on "
+                    "--device to this many samples, then amprl eval on the CPU (0: no learning check)")
+    ap.add_argument("--learn-seconds", type=float, default=300, help="the learning check stops here if not done")
+    ap.add_argument("--learn-envs", type=int, default=1024, help="envs (Warp worlds) of the learning check")
     ap.add_argument("--out", default=str(REPO / "bench" / "results" / "gpu" / "gpu.json"))
     a = ap.parse_args()
     rows = [measure("warp", a.device, n, a) for n in a.worlds] + [measure("mujoco", "cpu", a.c_envs, a)]
     doc = {"command": " ".join(sys.argv), "cpu_cores": os.cpu_count(), **gpu_info(), "rows": rows}
+    if a.learn_samples > 0:
+        doc["learning_check"] = learning_check(a)
     c = rows[-1]
     for r in rows[:-1]:
         sub = config("warp", a.device, r["envs"], a.steps).env.sim_substeps

@@ -24,6 +24,7 @@ import os
 import sys
 import time
 from collections import defaultdict
+from pathlib import Path
 
 TIMES: dict[str, float] = defaultdict(float)
 
@@ -64,6 +65,7 @@ def main() -> int:
     a = ap.parse_args()
     import torch
 
+    import amprl
     from amprl.config import Config
     from amprl.train import Trainer
 
@@ -87,7 +89,8 @@ def main() -> int:
     out = {"samples_per_second": samples / wall, "wall_seconds": wall, "samples": samples,
            "seconds_per_iteration": wall / a.iterations, "phase_seconds_per_iteration":
            {k: v / a.iterations for k, v in phases.items()}, "torch": torch.__version__,
-           "cores": sorted(os.sched_getaffinity(0)), "precision": getattr(cfg.train, "precision", "fp32")}
+           "cores": sorted(os.sched_getaffinity(0)), "precision": getattr(trainer.agent, "precision", "fp32"),
+           "amprl": str(Path(amprl.__file__).parent), "torch_threads": torch.get_num_threads()}
     print(json.dumps(out) if a.json else json.dumps(out, indent=1))
     return 0
 

@@ -17,8 +17,10 @@ from pathlib import Path
 from tests.conftest import REPO
 
 REDIS_URL = os.environ.get("AMPRL_TEST_REDIS_URL", "redis://127.0.0.1:6379/0")
+# (train.overlap=false: where these tests compare the embedded trainer with the cluster at lag 0, it is the serial
+# reference; the cluster's roles do not read it)
 TINY = ["env.num_envs=8", "train.steps_per_iteration=32", "ppo.hidden=[64,64]", "amp.hidden=[64,64]",
-        "amp.replay_size=5000", "train.torch_threads=1"]
+        "amp.replay_size=5000", "train.torch_threads=1", "train.overlap=false"]
 
 
 def sigint_ignored() -> None:
