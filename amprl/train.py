@@ -82,7 +82,6 @@ class Trainer:
             self.behaviour = copy.deepcopy(self.policy).to("cpu" if host_copy else self.device)
         self.collector = BackgroundCollector() if self.overlap else None
         self.pending: Rollout | None = None  # collected by the last policy version, not trained on yet
-        self.max_samples = cfg.train.max_samples  # (no rollout is collected ahead for after the last iteration)
         noise_device = self.loop.device if self.loop is not None else "cpu"
         self.gen = torch.Generator(device=noise_device).manual_seed(cfg.train.seed + 2)  # action noise (an actor's stream)
         if self.loop is not None:
@@ -167,8 +166,10 @@ class Trainer:
             collect_seconds = time.perf_counter() - t0
         self.pending = None
         t1 = time.perf_counter()
-        ahead = self.collector is not None and self.samples + rollout.num_samples < self.max_samples
-        if ahead:  # the next rollout, by this policy version, trains one update old
+        # The next rollout, by this policy version, trains one update old. It is collected after the last iteration
+        # too, and kept in the checkpoint: a run stopped at max_samples and resumed continues exactly.
+        ahead = self.collector is not None
+        if ahead:
             self.sync_behaviour()
             self.collector.start(self._collect, self.policy_version)
         r_style, rewards, unseen_acc = self.score(rollout)  # before D's round: a D that has not seen this batch
@@ -389,7 +390,6 @@ def run_training(trainer: Trainer, max_samples: int, logger, progress, telemetry
     Returns ``"max_samples"``, or the signal that stopped it (``"Ctrl-C"``, ``"SIGTERM"``)."""
     cfg = trainer.cfg.train
     reason = "max_samples"
-    trainer.max_samples = max_samples
     with StopFlag() as flag:
         while trainer.samples < max_samples:
             m = trainer.train_iteration()

@@ -36,7 +36,9 @@ def test_a_short_run_writes_every_artefact(run):
     for key in ("style_reward", "task_reward", "episode_length", "disc_ref_accuracy", "disc_policy_accuracy",
                 "disc_grad_penalty", "disc_loss", "policy_loss", "value_loss", "samples_per_second", "policy_version"):
         assert key in rows[-1]
-    assert rows[-1]["policy_version"] == [0, 3]  # the policy that collected the 4th rollout
+    # the policy that collected the 4th rollout: 3 updates less its lag (1 when collection overlapped the update)
+    assert [r["policy_lag"] for r in rows] == [0] + [1 if r["overlap"] else 0 for r in rows[:-1]]
+    assert rows[-1]["policy_version"] == [0, 3 - rows[-1]["policy_lag"]]
     assert list((run / "tb").glob("events.out.tfevents.*"))
     state = torch.load(run / "checkpoint.pt", weights_only=True)  # loads without running code
     assert {"policy", "value", "disc", "policy_opt", "value_opt", "disc_opt", "replay", "rng", "torch_rng", "env",

@@ -87,11 +87,22 @@ def test_a_checkpoint_keeps_the_rollout_collected_ahead_and_a_resumed_run_contin
         assert same(row, resumed.train_iteration())
 
 
-def test_nothing_is_collected_ahead_for_after_the_last_iteration(tmp_path):
-    tr = trainer(tmp_path)
-    tr.max_samples = 3 * 4 * 8
-    rows = [tr.train_iteration() for _ in range(3)]
-    assert [r["overlap"] for r in rows] == [True, True, False] and tr.pending is None
+def test_a_run_stopped_at_its_budget_keeps_the_rollout_collected_ahead_and_resumes_exactly(tmp_path):
+    """The last iteration collects ahead too: the checkpoint holds that rollout, so stopping at max_samples
+    and resuming gives the run that never stopped (a run never resumed pays one rollout for it)."""
+    from amprl.run_folder import CHECKPOINT
+    from amprl.train import new_run, resumed_run
+
+    cfg = Config.load(overrides=OVERLAP + ["train.max_samples=64"])
+    with new_run(cfg, tmp_path / "a") as tr:
+        rows_a = [tr.train_iteration() for _ in range(2)]
+        tr.save()
+    assert "pending_rollout" in load_checkpoint(tmp_path / "a" / CHECKPOINT)
+    with resumed_run(tmp_path / "a", ["train.max_samples=128"]) as (tr, _):
+        rows_a += [tr.train_iteration() for _ in range(2)]
+    whole = trainer(tmp_path / "b")
+    rows_b = [whole.train_iteration() for _ in range(4)]
+    assert all(same(x, y) for x, y in zip(rows_a, rows_b))
 
 
 def test_each_rollouts_time_limit_is_its_collecting_versions(tmp_path):
