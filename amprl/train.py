@@ -150,7 +150,8 @@ class Trainer:
         decoupled objective. The behaviour copy is refreshed by the caller (:meth:`train_iteration`)."""
         lag = policy_lag(rollout.policy_version, self.policy_version)
         lags = None if lag == 0 else torch.full((rollout.num_samples,), lag, dtype=torch.long)
-        return {**self.agent.policy_step(rollout, rewards, lags), "policy_lag": lag}
+        same = self.behaviour_device == self.device and self.behaviour.bf16 == self.policy.bf16
+        return {**self.agent.policy_step(rollout, rewards, lags, same_numerics=same), "policy_lag": lag}
 
     def sync_behaviour(self) -> None:
         if self.behaviour is not self.policy:

@@ -82,15 +82,20 @@ class AMPAgent:
         return {"style_reward_std": style_rewards.std().item() if style_rewards.numel() > 1 else 0.0,
                 "unseen_strength_state": self.strength.update(unseen_accuracy)}
 
-    def policy_step(self, rollout, rewards: torch.Tensor, lags: torch.Tensor | None = None) -> dict:
+    def policy_step(self, rollout, rewards: torch.Tensor, lags: torch.Tensor | None = None,
+                    same_numerics: bool = False) -> dict:
         """GAE → PPO on one ``[T, N]`` rollout with its mixed rewards. ``lags`` ``[T·N]``: policy updates
         between each sample's behaviour policy and this one (lagged samples train with the decoupled
-        objective; None or all 0: the standard one)."""
+        objective; None or all 0: the standard one). ``same_numerics``: the behaviour log-probs were computed
+        at this policy's precision on its device (the embedded trainer's own policy or copy), so a bf16
+        policy need not recompute its fresh samples' anchors (they are bit-equal: measured, BENCHMARKS.md
+        'Mixed precision'); else a bf16 policy does (an actor's may be fp32, or on another device)."""
         batch, values = ppo_batch(self.value, rollout, rewards, self.cfg.ppo)
-        if lags is not None or self.policy.bf16:
+        anchor_fresh = self.policy.bf16 and not same_numerics
+        if lags is not None or anchor_fresh:
             lag = lags.to(self.device) if lags is not None else torch.zeros(len(batch["obs"]), dtype=torch.long,
                                                                              device=self.device)
-            batch = add_proximal_log_probs(self.policy, batch, lag, anchor_fresh=self.policy.bf16)
+            batch = add_proximal_log_probs(self.policy, batch, lag, anchor_fresh=anchor_fresh)
         m = policy_round(self.policy, self.value, self.policy_opt, self.value_opt, batch, self.cfg.ppo, self.ppo_gen)
         self.updates += 1
         m["value_mean"] = values.mean().item()

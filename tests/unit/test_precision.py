@@ -159,3 +159,17 @@ def test_a_run_resumes_under_another_precision_and_its_checkpoint_stays_fp32(tmp
     assert floats and all(v.dtype in (torch.float32, torch.float64) for v in floats)
     assert all(v.dtype == torch.float32 for v in state["policy_opt"]["state"][0].values() if torch.is_tensor(v)
                and v.is_floating_point() and v.dim() > 0)
+
+
+def test_bf16_log_probs_do_not_depend_on_the_batch_they_are_computed_in():
+    """Why the embedded trainer's bf16 update may anchor at the rollout's own log-probs (``same_numerics``): the
+    rollout's batches of 64 and the update's minibatches give bit-equal log-probs on one device."""
+    policy, _, _ = real_size_nets()
+    policy.obs_norm.update(torch.randn(1000, 223))
+    set_precision((policy,), "bf16")
+    g = torch.Generator().manual_seed(0)
+    obs = torch.randn(1024, 223, generator=g)
+    acts, logps = zip(*(policy.act(obs[i : i + 64], g) for i in range(0, 1024, 64)))
+    with torch.no_grad():
+        again = torch.cat([policy.log_prob(obs[i : i + 512], torch.cat(acts)[i : i + 512]) for i in (0, 512)])
+    assert torch.equal(again, torch.cat(logps))
