@@ -218,13 +218,14 @@ class TrainConfig(_Strict):
         "its samples are one update old and train with the decoupled PPO objective (lag 1, as the cluster's "
         "max_policy_lag 1). auto: on when the process may use >= 2 cores, the env loop is the host's and style "
         "termination is off; the learner then takes min(torch_threads, cores - 1) threads, the collector one "
-        "core (amprl.algo.overlap) [measured, BENCHMARKS.md 'Collection overlapped with the update']")
+        "core (amprl.algo.overlap) [measured, docs/performance.md: amprl train 4,467 samples/s on 2 cores against "
+        "2,339 on one; the learning cost of lag 1 on walk: see there]")
     precision: Literal["auto", "fp32", "bf16"] = Field(
         "auto", description="the networks' matmuls: bf16 = hidden layers under bf16 autocast, outputs, weights, "
         "optimiser state and losses fp32 (amprl.nn.precision); auto = bf16 where the device computes it natively "
         "(AVX-512 BF16 or AMX CPUs, bf16 GPUs), else fp32. Every driver and service takes it, the actors too "
-        "[measured, BENCHMARKS.md 'Mixed precision': the PPO minibatch step 1.9x faster in bf16 on this box's "
-        "Zen 4 core; learning on walk within the seeds' spread]")
+        "[measured, docs/performance.md: the PPO update 1.8x and a whole iteration 1.34x faster on this box's "
+        "Zen 4 core; learning on walk against fp32 over 3 seeds: see there]")
     rollout_policy: Literal["device", "host"] = Field(
         "device", description="amprl train --device cuda: where the env's policy runs. device: the learner's own "
         "(each control step sends the observations there and the means back, ~1 MB per 1,000 envs; noise is drawn on "

@@ -88,8 +88,8 @@ class AMPAgent:
         between each sample's behaviour policy and this one (lagged samples train with the decoupled
         objective; None or all 0: the standard one). ``same_numerics``: the behaviour log-probs were computed
         at this policy's precision on its device (the embedded trainer's own policy or copy), so a bf16
-        policy need not recompute its fresh samples' anchors (they are bit-equal: measured, BENCHMARKS.md
-        'Mixed precision'); else a bf16 policy does (an actor's may be fp32, or on another device)."""
+        policy need not recompute its fresh samples' anchors (they are bit-equal, tests/unit/test_precision.py);
+        else a bf16 policy does (an actor's may be fp32, or on another device)."""
         batch, values = ppo_batch(self.value, rollout, rewards, self.cfg.ppo)
         anchor_fresh = self.policy.bf16 and not same_numerics
         if lags is not None or anchor_fresh:
