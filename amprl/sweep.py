@@ -65,7 +65,9 @@ class SweepConfig(BaseModel):
 
     def overrides(self, point: dict[str, Any], repeat: int) -> list[str]:
         """``--set`` strings of one trial (values as JSON, which the config parser reads as YAML)."""
-        values = {**self.base, **point}
+        # a trial overlaps collection with its update only when its Ray budget holds the collector's core too
+        # (Ray does not pin trials: train.overlap=auto would see every core of the node)
+        values = {"train.overlap": "auto" if self.cpus_per_trial >= 2 else False, **self.base, **point}
         seed = int(values.get("train.seed", 0)) + repeat
         values = {**values, "train.seed": seed}
         return [f"{k}={json.dumps(v)}" for k, v in values.items()]

@@ -34,3 +34,12 @@ def test_the_best_row_ignores_failed_and_unfinished_trials():
     assert best_row(rows, "pose_error_m", "min")["trial"] == "d"
     assert best_row(rows, "pose_error_m", "max")["trial"] == "a"
     assert best_row([], "pose_error_m", "min") is None
+
+
+def test_a_trial_overlaps_collection_only_when_its_ray_budget_holds_two_cores():
+    one = SweepConfig(grid={"amp.learning_rate": [1e-5]})
+    assert "train.overlap=false" in one.overrides(one.points()[0], repeat=0)
+    two = SweepConfig(grid={"amp.learning_rate": [1e-5]}, cpus_per_trial=2)
+    assert 'train.overlap="auto"' in two.overrides(two.points()[0], repeat=0)
+    asked = SweepConfig(grid={"amp.learning_rate": [1e-5]}, base={"train.overlap": True})
+    assert "train.overlap=true" in asked.overrides(asked.points()[0], repeat=0)  # the sweep file's own value wins
