@@ -1,4 +1,5 @@
-"""Reference pages generated from the code: ``docs/configuration.md`` from :class:`amprl.config.Config`.
+"""Reference pages generated from the code: ``docs/configuration.md`` from :class:`amprl.config.Config`,
+``docs/metrics.md`` from :data:`amprl.telemetry.METRICS`.
 
     python -m amprl.reference            # rewrite the pages
     python -m amprl.reference --check    # exit 1 naming the stale page (a test runs this check)
@@ -66,7 +67,24 @@ def configuration_page() -> str:
     return "\n".join(lines)
 
 
-PAGES = {"configuration.md": configuration_page}
+def metrics_page() -> str:
+    from amprl.telemetry import METRICS
+
+    lines = ["# Metrics reference", "",
+             "Generated from `amprl/telemetry.py` by `python -m amprl.reference` (a test fails when this page is "
+             "stale). Every process serves its own registry (`--metrics-port`); every series carries `run_id` and "
+             "`role` (trainer, learner, discriminator, replay, actor). Counters end in `_total`, times are seconds, "
+             "sizes bytes, fractions `_ratio`; histograms have `_bucket`/`_sum`/`_count`. Labels beyond `run_id` "
+             "and `role` are listed. [Observability](observability.md) shows how to scrape and chart them.", "",
+             "| metric | type | extra labels | meaning |", "|---|---|---|---|"]
+    for name, (kind, help_text, labels) in METRICS.items():
+        extra = ", ".join(f"`{x}`" for x in labels) or "—"
+        meaning = help_text.replace("|", "\\|")
+        lines.append(f"| `{name}` | {kind} | {extra} | {meaning} |")
+    return "\n".join(lines) + "\n"
+
+
+PAGES = {"configuration.md": configuration_page, "metrics.md": metrics_page}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -214,11 +214,10 @@ def test_the_shipped_dashboard_is_what_its_generator_writes_and_has_every_row():
     assert "path: /var/lib/grafana/dashboards" in (prov / "dashboards" / "amprl.yml").read_text()
 
 
-def test_the_readme_metrics_reference_lists_every_metric_with_its_type_and_meaning():
-    text = (REPO / "README.md").read_text()
-    ref = text[text.index("### Metrics reference"):]
-    ref = ref[:ref.index("\n## ")]
-    rows = {m.group(1): (m.group(2), m.group(3)) for m in re.finditer(r"^\| `(amprl_\w+)` \| (\w+) \| [^|]* \| (.+) \|$", ref, re.M)}
+def test_the_metrics_reference_page_lists_every_metric_with_its_type_and_meaning():
+    ref = (REPO / "docs" / "metrics.md").read_text()  # (generated: python -m amprl.reference)
+    rows = {m.group(1): (m.group(2), m.group(3).replace("\\|", "|"))
+            for m in re.finditer(r"^\| `(amprl_\w+)` \| (\w+) \| [^|]* \| (.+) \|$", ref, re.M)}
     assert set(rows) == set(METRICS), (sorted(set(METRICS) - set(rows)), sorted(set(rows) - set(METRICS)))
     for name, (kind, meaning) in rows.items():
         assert (kind, meaning) == METRICS[name][:2], name
