@@ -64,7 +64,9 @@ def test_cluster_up_with_two_actors_trains_reports_status_stops_on_ctrl_c_and_it
     ckpt = torch.load(run / "checkpoint.pt", weights_only=True)["counters"]
     assert ckpt["samples"] == r[-1]["samples"] and ckpt["iteration"] == len(r)  # nothing lost on Ctrl-C
     res = json.loads(amprl("eval", run, "--json", "--episodes", "2").stdout)
-    assert 1 <= res["episode_length"] <= 300 and 0 < res["pose_error_m"] < 1
+    # 2 episodes of the cluster's policy: one that did not fall ran to the limit (the style task ends no other way)
+    assert res["episode_steps"] == 300 and (res["fall_rate"] == 0) == (res["episode_length"] == 300)
+    assert res["fall_rate"] in (0.0, 0.5, 1.0) and 0 < res["pose_error_m"] < 1
     assert (run / "discriminator.pt").exists()
     r = amprl("train", "--resume", run, check=False)  # the embedded trainer knows whose run it is
     assert r.returncode == 2 and "trained by the cluster" in r.stderr

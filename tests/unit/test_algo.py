@@ -166,7 +166,8 @@ def test_replay_draws_the_current_batch_fraction_from_the_newest_inserts():
     assert smaller.newest(20)[:, 0].tolist() == [2.0] * 20
     old_ckpt = {k: buf.state_dict()[k] for k in ("data", "size")}  # written before the ring existed
     restored.load_state_dict(old_ckpt)
-    assert restored.recent_size == 0 and (restored.sample(100, rng, 0.5)[:, 0] >= 0).all()
+    a, b = np.random.default_rng(3), np.random.default_rng(3)  # an empty ring: every draw is from the buffer
+    assert restored.recent_size == 0 and torch.equal(restored.sample(100, a, 0.5), restored.sample(100, b, 0.0))
 
 
 def test_unseen_policy_accuracy_is_the_share_of_scored_transitions_with_negative_output():
