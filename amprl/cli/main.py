@@ -17,6 +17,7 @@ os.environ.setdefault("MUJOCO_GL", "egl")  # headless rendering by default; must
 
 import typer  # noqa: E402
 
+from amprl.cli import characters  # noqa: E402
 from amprl.cli import motions  # noqa: E402
 from amprl.cli import run_tools  # noqa: E402
 from amprl.cli import services  # noqa: E402
@@ -30,6 +31,7 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 app.add_typer(motions.app, name="motions")
+app.add_typer(characters.app, name="characters")
 app.command()(train_cmd.train)
 app.command("eval")(run_tools.eval_cmd)
 app.command("render")(run_tools.render_cmd)

@@ -1,0 +1,119 @@
+"""DeepMimic character files as MuJoCo models (`amprl characters convert`): the paper's dog, every frame of its
+four clips through the MJCF against the character file's own tree, and the converted humanoid3d against
+amprl's hand-written humanoid."""
+
+import json
+import subprocess
+import sys
+
+import mujoco
+import numpy as np
+import pytest
+
+import amprl.character.deepmimic_mjcf as dm
+from amprl.character import load_character
+from amprl.character.deepmimic_file import CharacterFileError, load_character_file
+from tests.conftest import FIXTURES, REPO
+
+DOG = FIXTURES / "deepmimic_dog3d"
+HUMANOID = FIXTURES / "deepmimic"
+DOG_CLIPS = ["trot", "pace", "canter", "spin"]
+
+
+def converted(char):
+    return mujoco.MjModel.from_xml_string(dm.to_mjcf(char, "converted"))
+
+
+def frames(path):
+    return np.asarray(json.loads(path.read_text())["Frames"], dtype=float)
+
+
+@pytest.fixture(scope="module")
+def dog():
+    char = load_character_file(DOG / "characters" / "dog3d.txt", DOG / "controllers" / "dog3d_rot_ctrl.txt")
+    return char, converted(char)
+
+
+@pytest.mark.parametrize("clip", DOG_CLIPS)
+def test_every_dog_frame_through_the_mjcf_matches_the_character_files_own_tree_within_a_micrometre(dog, clip):
+    char, model = dog
+    f = frames(DOG / "motions" / f"dog3d_{clip}.txt")
+    assert f.shape[1] == char.frame_size == 84
+    err = dm.fk_errors(char, model, f)
+    assert len(err) == len(f) and err.max() < 1e-6  # (the goal is 1 mm; it is exact to rounding)
+
+
+def test_the_check_sees_a_wrong_convention(dog, monkeypatch):
+    """A revolute hinge with the DeepMimic angle un-negated (the classic sign slip) moves the dog's feet by cm."""
+    char, model = dog
+    real = dm.hinges
+    monkeypatch.setattr(dm, "hinges", lambda j: [(n, a, r, 1) for n, a, r, _ in real(j)])
+    assert dm.fk_errors(char, model, frames(DOG / "motions" / "dog3d_trot.txt")).max() > 0.01
+
+
+def test_the_dog_is_23_bodies_of_58_dof_with_the_controllers_gains_and_its_toes_and_fingers_as_end_effectors(dog):
+    char, model = dog
+    assert model.nbody - 1 == 23 and model.nv - 6 == 18 * 3 + 4 and model.nu == model.nv - 6
+    assert model.body_mass.sum() == pytest.approx(sum(b.mass for b in char.bodies))
+    assert all(model.actuator_trnid[u, 0] == u + 1 for u in range(model.nu))  # actuator i drives DoF i
+    u = model.actuator("spine0_x").id
+    assert model.actuator_gainprm[u, 0] == 500 and -model.actuator_biasprm[u, 2] == 50  # Kp, Kd of dog3d_rot_ctrl
+    assert tuple(model.actuator_forcerange[u]) == (-200, 200)  # spine0's TorqueLim
+    knee = model.joint("left_leg").id  # DeepMimic [-3.14, 0] about +z → MuJoCo [0, 3.14] about +y
+    assert model.jnt_limited[knee] and tuple(model.jnt_range[knee]) == pytest.approx((0, 3.14))
+    assert not model.jnt_limited[model.joint("spine0_x").id]  # DeepMimic's low > high: unlimited
+    assert dm.mapping(char)["end_effectors"] == ["left_finger", "right_finger", "left_toe", "right_toe"]
+
+
+def test_the_converted_humanoid3d_is_amprls_humanoid_but_for_its_joint_ranges():
+    """Same bodies in the same order, masses, offsets, DoF order and axes, gains and torque limits. The
+    difference, named: amprl's ranges are the AMP humanoid's (e.g. knee 0..160°), the converted ones
+    DeepMimic's own (knee 0..180°; every spherical axis symmetric)."""
+    char = load_character_file(HUMANOID / "characters" / "humanoid3d.txt",
+                               HUMANOID / "controllers" / "humanoid3d_rot_ctrl.txt")
+    a, b = converted(char), load_character().model
+    assert a.nbody == b.nbody and a.nv == b.nv and a.nu == b.nu
+    np.testing.assert_allclose(a.body_mass, b.body_mass, rtol=0.01)
+    np.testing.assert_allclose(a.body_pos[2:], b.body_pos[2:], atol=1e-6)  # (the root's rest height differs)
+    np.testing.assert_allclose(a.jnt_axis, b.jnt_axis)
+    np.testing.assert_allclose(a.actuator_gainprm[:, 0], b.actuator_gainprm[:, 0])
+    np.testing.assert_allclose(a.actuator_biasprm[:, 2], b.actuator_biasprm[:, 2])
+    np.testing.assert_allclose(a.actuator_forcerange, b.actuator_forcerange)
+    knee_a, knee_b = a.joint("right_knee").id, b.joint("right_knee").id
+    assert np.degrees(a.jnt_range[knee_a, 1]) == pytest.approx(179.9, abs=0.1)
+    assert np.degrees(b.jnt_range[knee_b, 1]) == pytest.approx(160)
+    m = dm.mapping(char)  # the frame columns of fixtures README §4.3
+    cols = {j["name"]: j["columns"] for j in m["joints"]}
+    assert cols["chest"] == [8, 9, 10, 11] and cols["right_knee"] == [20] and cols["left_elbow"] == [43]
+    assert cols["right_wrist"] == [] and m["frame_size"] == 44
+
+
+@pytest.mark.parametrize("text, culprit", [
+    ("not json", "not valid JSON"), ('{"Skeleton": {}}', "no Skeleton.Joints"),
+    ('{"Skeleton": {"Joints": [{"ID": 0, "Name": "root", "Type": "ball", "Parent": -1}]}}', "joint type 'ball'"),
+    ('{"Skeleton": {"Joints": [{"ID": 0, "Name": "root", "Type": "none", "Parent": -1, "AttachX": 0, "AttachY": 0, '
+     '"AttachZ": 0}]}, "BodyDefs": []}', "one body per joint")])
+def test_a_bad_character_file_is_one_line_naming_the_problem(tmp_path, text, culprit):
+    f = tmp_path / "char.txt"
+    f.write_text(text)
+    with pytest.raises(CharacterFileError) as e:
+        load_character_file(f)
+    assert culprit in str(e.value) and str(f) in str(e.value) and "\n" not in str(e.value)
+
+
+def test_the_cli_writes_the_mjcf_and_its_mapping_checks_clips_and_refuses_a_foreign_clip(tmp_path):
+    out = tmp_path / "dog3d.xml"
+    cli = [sys.executable, "-m", "amprl.cli.main", "characters", "convert", str(DOG / "characters" / "dog3d.txt"),
+           "--controller", str(DOG / "controllers" / "dog3d_rot_ctrl.txt"), "-o", str(out)]
+    r = subprocess.run([*cli, "--check", str(DOG / "motions" / "dog3d_trot.txt"), "--json"], cwd=REPO,
+                       capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    report = json.loads(r.stdout)
+    assert report["dofs"] == 58 and report["fk_error_mm"]["dog3d_trot.txt"] < 1e-3
+    assert mujoco.MjModel.from_xml_path(str(out)).nu == 58
+    assert json.loads((tmp_path / "dog3d.mapping.json").read_text())["frame_size"] == 84
+    again = subprocess.run(cli, cwd=REPO, capture_output=True, text=True)
+    assert again.returncode == 2 and "exists; pass --force" in again.stderr
+    foreign = subprocess.run([*cli, "--force", "--check", str(HUMANOID / "motions" / "humanoid3d_walk.txt")], cwd=REPO,
+                             capture_output=True, text=True)
+    assert foreign.returncode == 2 and "44 numbers" in foreign.stderr and "needs 84" in foreign.stderr
