@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
@@ -41,7 +42,7 @@ def _geom(char: DMCharacter, k: int) -> str:
     b = char.bodies[k]
     frame = C @ euler_matrix(b.attach_theta)  # geom-local (DeepMimic body axes) → MuJoCo body frame
     pos = C @ b.attach
-    common = f'name={quoteattr_(b.name)} mass="{b.mass:.6g}" rgba="{_f(b.rgba)}"'
+    common = f'name={quoteattr(b.name)} mass="{b.mass:.6g}" rgba="{_f(b.rgba)}"'
     if b.shape == "sphere":
         return f'<geom {common} type="sphere" size="{b.params[0] / 2:.6g}" pos="{_f(pos)}"/>'
     if b.shape == "capsule":  # along the body's y axis: diameter Param0, cylinder length Param1
@@ -52,25 +53,19 @@ def _geom(char: DMCharacter, k: int) -> str:
             f'quat="{_f(matrix_quat(frame))}"/>')
 
 
-def quoteattr_(s: str) -> str:
-    from xml.sax.saxutils import quoteattr
-
-    return quoteattr(s)
-
-
 def _body(char: DMCharacter, j: DMJoint, depth: int, out: list[str]) -> None:
     pad = "  " * depth
     if j.parent < 0:
-        out.append(f'{pad}<body name={quoteattr_(j.name)} pos="0 0 1">')
+        out.append(f'{pad}<body name={quoteattr(j.name)} pos="0 0 1">')
         out.append(f'{pad}  <freejoint name="root"/>')
         out.append(f'{pad}  <camera name="track" mode="trackcom" pos="0 -4 1.2" xyaxes="1 0 0 0 0.3 1"/>')
     else:
         rot = C @ euler_matrix(j.attach_theta) @ C.T
         quat = "" if np.allclose(rot, np.eye(3)) else f' quat="{_f(matrix_quat(rot))}"'
-        out.append(f'{pad}<body name={quoteattr_(j.name)} pos="{_f(C @ j.attach)}"{quat}>')
+        out.append(f'{pad}<body name={quoteattr(j.name)} pos="{_f(C @ j.attach)}"{quat}>')
     for name, axis, r, _ in hinges(j):
         limit = f' range="{_f(r)}"' if r is not None else ' limited="false"'
-        out.append(f'{pad}  <joint name={quoteattr_(name)} axis="{_f(axis)}"{limit}/>')
+        out.append(f'{pad}  <joint name={quoteattr(name)} axis="{_f(axis)}"{limit}/>')
     out.append(f"{pad}  {_geom(char, j.id)}")
     for child in char.children(j.id):
         _body(char, child, depth + 1, out)
@@ -97,13 +92,13 @@ def to_mjcf(char: DMCharacter, name: str) -> str:
         for hname, _, r, _ in hinges(j):
             lo, hi = r if r is not None else (-UNLIMITED_CTRL, UNLIMITED_CTRL)
             force = f' forcelimited="true" forcerange="{-j.torque_lim:.6g} {j.torque_lim:.6g}"' if j.torque_lim > 0 else ""
-            acts.append(f'    <position name={quoteattr_(hname)} joint={quoteattr_(hname)} kp="{kp:.6g}" kv="{kd:.6g}" '
+            acts.append(f'    <position name={quoteattr(hname)} joint={quoteattr(hname)} kp="{kp:.6g}" kv="{kd:.6g}" '
                         f'ctrlrange="{lo:.6g} {hi:.6g}"{force}/>')
     return "\n".join([
         f"<!-- {name}: converted by `amprl characters convert` from {Path(char.source).name} (DeepMimic character file). "
         "Axes: DeepMimic (x, y, z) -> MuJoCo (x, -z, y); spherical joints are x, y, z hinges; revolute joints a "
         "hinge about +y with the angle negated. -->",
-        f'<mujoco model={quoteattr_(name)}>',
+        f'<mujoco model={quoteattr(name)}>',
         '  <compiler angle="radian" autolimits="true"/>',
         '  <option timestep="0.004166666666666667" integrator="implicitfast"/>',
         '  <default>',
