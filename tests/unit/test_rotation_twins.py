@@ -1,0 +1,112 @@
+"""The numpy rotations (`amprl.rotations`, the host env) and their torch twins (`amprl.env.device_features`, the
+Warp device loop) agree on random inputs, hard cases included: Euler angles at ±90°, antipodal and identical
+slerp ends, a body pointing straight up (no heading). Each twin is also held to a property of its own, so that
+two equal mistakes do not pass."""
+
+import math
+
+import numpy as np
+import torch
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import amprl.env.device_features as tw
+from amprl import rotations as rot
+
+finite = st.floats(-1.0, 1.0, allow_nan=False)
+angle = st.floats(-math.pi, math.pi, allow_nan=False)
+near_pole = st.sampled_from([math.pi / 2, -math.pi / 2]).flatmap(lambda p: st.floats(p - 1e-6, p + 1e-6))
+
+
+@st.composite
+def quats(draw, n=8):
+    q = np.array([[draw(finite) for _ in range(4)] for _ in range(n)])
+    q[np.linalg.norm(q, axis=1) < 1e-3] = [1.0, 0, 0, 0]
+    return q / np.linalg.norm(q, axis=1, keepdims=True)
+
+
+@st.composite
+def vectors(draw, n=8):
+    return np.array([[draw(st.floats(-10, 10, allow_nan=False)) for _ in range(3)] for _ in range(n)])
+
+
+def t(x):
+    return torch.as_tensor(x, dtype=torch.float64)
+
+
+CLOSE = dict(atol=1e-10, rtol=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(q=quats(), v=vectors())
+def test_rotate_and_the_matrix_agree_and_preserve_lengths(q, v):
+    np.testing.assert_allclose(tw.rotate(t(q), t(v)).numpy(), rot.rotate(q, v), **CLOSE)
+    m = tw.quat_matrix(t(q)).numpy()
+    np.testing.assert_allclose(m, rot.to_matrix(q), **CLOSE)
+    np.testing.assert_allclose(np.einsum("nij,nj->ni", m, v), rot.rotate(q, v), **CLOSE)  # the matrix is the rotation
+    np.testing.assert_allclose(np.linalg.norm(rot.rotate(q, v), axis=1), np.linalg.norm(v, axis=1), atol=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(a=st.lists(st.tuples(angle, st.one_of(angle, near_pole), angle), min_size=8, max_size=8))
+def test_euler_xyz_matrices_agree_also_at_gimbal_lock(a):
+    a = np.array(a)
+    m = rot.euler_xyz_to_matrix(a)
+    np.testing.assert_allclose(tw.euler_xyz_matrix(t(a)).numpy(), m, **CLOSE)
+    x, y, z = (rot.axis_angle_to_matrix(np.eye(3)[i], a[:, i]) for i in range(3))
+    np.testing.assert_allclose(m, x @ y @ z, atol=1e-12)  # R = Rx·Ry·Rz, MuJoCo's three hinges
+
+
+@settings(max_examples=60, deadline=None)
+@given(q=quats(), th=st.lists(angle, min_size=8, max_size=8))
+def test_axis_angle_matrices_agree(q, th):
+    axis = q[:, 1:] / np.maximum(np.linalg.norm(q[:, 1:], axis=1, keepdims=True), 1e-9)
+    axis[np.linalg.norm(q[:, 1:], axis=1) < 1e-6] = [0, 0, 1]
+    th = np.array(th)
+    np.testing.assert_allclose(tw.axis_angle_matrix(t(axis), t(th)).numpy(), rot.axis_angle_to_matrix(axis, th), **CLOSE)
+    np.testing.assert_allclose(rot.axis_angle_to_matrix(axis, th), rot.to_matrix(rot.from_axis_angle(axis, th)), atol=1e-9)
+
+
+@settings(max_examples=60, deadline=None)
+@given(q=quats(), v=vectors())
+def test_heading_and_the_heading_frame_agree(q, v):
+    c, s = rot.heading_cos_sin(q)
+    ct, st_ = tw.heading_cos_sin(t(q))
+    np.testing.assert_allclose(ct.numpy(), c, **CLOSE)
+    np.testing.assert_allclose(st_.numpy(), s, **CLOSE)
+    np.testing.assert_allclose(tw.unyaw(ct, st_, t(v)).numpy(), rot.unyaw(c, s, v), **CLOSE)
+    np.testing.assert_allclose(tw.quat_tan_norm_unyaw(t(q), ct, st_).numpy(), rot.quat_tan_norm_unyaw(q, c, s), **CLOSE)
+    np.testing.assert_allclose(c * c + s * s, 1.0, atol=1e-12)
+    yaw = np.arctan2(s, c)  # the heading frame of a pure yaw by that angle is the identity
+    np.testing.assert_allclose(rot.quat_tan_norm_unyaw(rot.about_z(yaw), c, s), [[1, 0, 0, 0, 0, 1]] * len(q), atol=1e-9)
+
+
+def test_a_body_pointing_straight_up_or_down_has_heading_zero_in_both():
+    up = rot.from_axis_angle(np.array([[0.0, 1, 0], [0, 1, 0], [0, 1, 0]]), np.array([-math.pi / 2, math.pi / 2, -math.pi / 2]))
+    up = rot.mul(rot.about_z(np.array([0.0, 0.0, 1.3])), up)  # a yaw on top changes nothing: still no heading
+    c, s = rot.heading_cos_sin(up)
+    ct, st_ = tw.heading_cos_sin(t(up))
+    assert np.allclose(c, 1) and np.allclose(s, 0) and np.allclose(ct.numpy(), 1) and np.allclose(st_.numpy(), 0)
+
+
+@settings(max_examples=60, deadline=None)
+@given(a=quats(), b=quats(), w=st.lists(st.floats(0, 1), min_size=8, max_size=8))
+def test_slerp_agrees_and_stays_on_the_shortest_arc(a, b, w):
+    w = np.array(w)
+    got = rot.slerp(a, b, w)
+    np.testing.assert_allclose(tw.slerp(t(a), t(b), t(w)).numpy(), got, atol=1e-9)
+    np.testing.assert_allclose(np.linalg.norm(got, axis=1), 1.0, atol=1e-12)
+    # the angle from a is w times the angle between a and b (as rotations: the shorter way round)
+    full = 2 * np.arccos(np.clip(np.abs(np.sum(a * b, axis=1)), 0, 1))
+    part = 2 * np.arccos(np.clip(np.abs(np.sum(a * got, axis=1)), 0, 1))
+    np.testing.assert_allclose(part, w * full, atol=2e-6)
+
+
+def test_slerp_between_identical_and_antipodal_ends_is_that_rotation():
+    a = rot.normalize(np.array([[0.3, -0.2, 0.9, 0.1], [0.5, 0.5, -0.5, 0.5]]))
+    for b in (a, -a):  # -q is the same rotation: no arc at all
+        for w in (0.0, 0.3, 1.0):
+            got = rot.slerp(a, b, np.full(2, w))
+            dev = tw.slerp(t(a), t(b), t(np.full(2, w))).numpy()
+            np.testing.assert_allclose(rot.to_matrix(got), rot.to_matrix(a), atol=1e-9)
+            np.testing.assert_allclose(rot.to_matrix(dev), rot.to_matrix(a), atol=1e-9)
