@@ -11,8 +11,10 @@ import time
 from pathlib import Path
 
 import pytest
-import yaml
 import torch
+import yaml
+
+from amprl.nn.precision import resolve_precision
 
 from tests.conftest import REPO
 from tests.integration.cluster_procs import TINY, Procs, interrupt, sigint_ignored
@@ -106,6 +108,11 @@ def test_one_actor_with_lag_zero_matches_the_embedded_trainer(tmp_path):
     # the steered D step: round k's is e^(−0.5 k) × amp.learning_rate in the embedded trainer; the cluster's
     # rows report the discriminator service's newest round (k or k − 1 at lag 0, none yet in the first row),
     # on the same ladder
+    # train.precision reaches every role: the learner, the discriminator and the actor run what the embedded
+    # trainer ran (the first rows above match to 1e-5 only if the actor's rollout had the same precision)
+    want = f"precision {resolve_precision('auto')}"
+    for log in ("learner", "discriminator", "actor-0"):
+        assert want in (clu / "logs" / f"{log}.log").read_text(), log
     base = yaml.safe_load((emb / "config.yaml").read_text())["amp"]["learning_rate"]
     ladder = [base * math.exp(-0.5 * k) for k in range(5)]
     assert [m["disc_learning_rate"] for m in a] == pytest.approx(ladder[1:])
