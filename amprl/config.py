@@ -8,6 +8,7 @@ AMP files, [cpu] = sized for a 2-core CPU box (the GPU anchors use 4096 envs).
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Literal
 
@@ -36,11 +37,14 @@ class EnvConfig(_Strict):
     sim_substeps: int = Field(8, ge=1, description="physics steps per control step (model timestep 1/240 s)")
     episode_steps: int = Field(300, ge=1, description="time limit in control steps (10 s) → truncation")
     episode_steps_start: int | None = Field(None, ge=1, description="time-limit curriculum: the limit at 0 trained "
-                                            "samples, growing linearly to episode_steps over episode_anneal_samples "
+                                            "samples, growing to episode_steps over episode_anneal_samples (shaped by episode_anneal_power) "
                                             "(None: no curriculum) [code: DeepMimic's AMP args anneal 0.5 s → 20 s "
                                             "over 32M samples]")
     episode_anneal_samples: int = Field(0, ge=0, description="trained samples over which the time limit grows from "
                                         "episode_steps_start to episode_steps")
+    episode_anneal_power: float = Field(1.0, gt=0, description="shape of that growth: the limit is start + (end - "
+                                        "start) x (samples / episode_anneal_samples)^power; 1 = linear [code: "
+                                        "DeepMimic's cAnnealer pow, power 4 in its AMP args: 0.69 s at 10M of 32M]")
     default_pose_prob: float = Field(0.0, ge=0, le=1, description="reset to the standing pose instead of RSI")
     reset_max_dof_vel: float = Field(20.0, gt=0, description="rad/s; reference hinge rates are clamped to this at reset")
     early_termination: bool | Literal["auto"] = Field(
@@ -152,6 +156,9 @@ class AmpConfig(_Strict):
     updates_per_iteration: int = Field(4, ge=0, description="D minibatch steps per iteration [code: 2 per batch; "
                                        "measured: 1 was worse on walk, BENCHMARKS.md 'Discriminator health']")
     batch_size: int = Field(256, ge=1, description="K reference + K policy samples per D step [paper]")
+    steps_per_batch: float | None = Field(None, gt=0, description="when set, updates_per_iteration is derived (a value given "
+                                          "for it is replaced) as the authors derive it: ceil(steps_per_batch x samples per iteration / "
+                                          "batch_size) [code: DiscStepsPerBatch 2 → 32 steps per 4,096 samples]")
     grad_penalty: float = Field(10.0, ge=0, description="w_gp [paper; measured with adam: 50 helped walk, "
                                 "BENCHMARKS.md 'Discriminator health']")
     logit_reg: float = Field(0.05, ge=0, description="on the last layer's weights [code]")
@@ -301,6 +308,11 @@ class Config(_Strict):
     def _task_defaults(self):
         if self.ppo.gamma is None:  # resolved once here: the saved config.yaml states the discount used
             self.ppo.gamma = TASK_DISCOUNT[self.task.name]
+        if self.amp.steps_per_batch is not None:  # (derived here, so the saved config states the D steps it ran)
+            samples = self.train.steps_per_iteration * self.env.num_envs
+            steps = math.ceil(self.amp.steps_per_batch * samples / self.amp.batch_size)
+            if self.amp.updates_per_iteration != steps:
+                self.amp.updates_per_iteration = steps
         e = self.env
         if e.episode_steps_start is not None and e.episode_steps_start > e.episode_steps:
             raise ValueError(f"env.episode_steps_start ({e.episode_steps_start}) must not exceed env.episode_steps "
@@ -358,7 +370,8 @@ RESUME_MAY_CHANGE = frozenset({
     "amp.style_termination_steps", "amp.target_policy_accuracy", "amp.lr_adapt_rate", "amp.lr_scale_bounds",
     "train.steps_per_iteration", "train.max_samples", "train.checkpoint_every", "train.torch_threads",
     "train.overlap", "train.precision",  # (checkpoints are fp32 whatever the precision: a run resumes under another)
-    "env.episode_steps", "env.episode_steps_start", "env.episode_anneal_samples",
+    "env.episode_steps", "env.episode_steps_start", "env.episode_anneal_samples", "env.episode_anneal_power",
+    "amp.steps_per_batch",
     # where the env runs: checkpoints hold the C backend's per-env state whichever backend or loop wrote
     # them (tests/unit/test_warp_backend.py, test_warp_device_loop.py), so a GPU run resumes on a CPU and back
     "env.backend", "env.warp_device", "env.warp_loop",
@@ -409,10 +422,22 @@ def apply_overrides(data: dict, overrides: list[str]) -> dict:
     return data
 
 
+def resolve_config_path(path: str | Path) -> Path:
+    """A YAML file, or the name of a shipped recipe (``deepmimic``: :mod:`amprl.recipes`)."""
+    from amprl.recipes import recipe_names, recipe_path
+
+    p = Path(path)
+    if not p.exists() and recipe_path(str(path)) is not None:
+        return recipe_path(str(path))
+    if not p.exists():
+        raise ConfigError(f"{p}: no such config file, and not a shipped recipe ({', '.join(recipe_names())})")
+    return p
+
+
 def load_model(cls, path: str | Path | None = None, overrides: list[str] | None = None):
     data: dict = {}
     if path is not None:
-        p = Path(path)
+        p = resolve_config_path(path)
         try:
             data = yaml.safe_load(p.read_text()) or {}
         except (OSError, yaml.YAMLError) as e:

@@ -15,6 +15,9 @@ import typer
 
 from amprl.cli.outputs import check_device
 from amprl.errors import AmprlError
+from amprl.recipes import recipe_names
+
+RECIPES = ", ".join(recipe_names())  # (listed in --help)
 
 REDIS_HELP = "Redis URL, redis://[:password@]host:port/db (weights, heartbeats, the run registry)."
 RUN_ID_HELP = "Run id: every Redis key of this run is under amprl:<run id>:."
@@ -152,7 +155,7 @@ def learner_cmd(
                                          help="With --out: continue the run there if it has a checkpoint, else start "
                                               "it, or start it again if this run id started it and died before its "
                                               "first checkpoint (for supervisors that restart the learner)."),
-    config: Path = typer.Option(None, "--config", "-c", envvar="AMPRL_CONFIG", help="YAML file of config overrides."),
+    config: Path = typer.Option(None, "--config", "-c", envvar="AMPRL_CONFIG", help="YAML file of config overrides, or a shipped recipe: " + RECIPES + "."),
     overrides: list[str] = typer.Option(None, "--set", envvar="AMPRL_SET", help="One config override section.key=value; repeatable (AMPRL_SET: space-separated)."),
     max_samples: int = typer.Option(None, "--max-samples", envvar="AMPRL_MAX_SAMPLES", help="Stop after this many env steps."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace a run already in --out."),
@@ -247,7 +250,7 @@ def cluster_up(
     out: Path = typer.Option(None, "--out", "-o", help="Run folder (default: runs/cluster-<time>)."),
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out from its checkpoints."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace a run already in --out."),
-    config: Path = typer.Option(None, "--config", "-c", help="YAML file of config overrides."),
+    config: Path = typer.Option(None, "--config", "-c", help="YAML file of config overrides, or a shipped recipe: " + RECIPES + "."),
     overrides: list[str] = typer.Option(None, "--set", help="One config override section.key=value; repeatable."),
     redis_url: str = typer.Option(None, "--redis-url", envvar="AMPRL_REDIS_URL", help="Use this Redis (default: cluster.redis_url, else a redis-server child on a free port)."),
     device: str = typer.Option("cpu", "--device", help="Learner and discriminator device: cpu or cuda."),

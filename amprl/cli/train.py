@@ -10,6 +10,9 @@ from pathlib import Path
 import typer
 
 from amprl.errors import AmprlError
+from amprl.recipes import recipe_names
+
+RECIPES = ", ".join(recipe_names())  # (listed in --help)
 
 
 def train(
@@ -17,7 +20,7 @@ def train(
     task: str = typer.Option(None, "--task", "-t", help="style, heading, location, dribble, strike or obstacles (default: style)."),
     out: Path = typer.Option(None, "--out", "-o", help="Run folder (default: runs/<task>-<time>)."),
     max_samples: int = typer.Option(None, "--max-samples", help="Stop cleanly after this many env steps (checkpoint written)."),
-    config: Path = typer.Option(None, "--config", "-c", help="YAML file of config overrides (sections env, task, motion, ppo, amp, train)."),
+    config: Path = typer.Option(None, "--config", "-c", help="YAML file of config overrides (sections env, task, motion, ppo, amp, train), or a shipped recipe: " + RECIPES + " (docs/recipes.md)."),
     overrides: list[str] = typer.Option(None, "--set", help="One config override, e.g. --set env.num_envs=32; repeatable. On --resume only some keys may change (README: run folders)."),
     seed: int = typer.Option(None, help="Random seed, >= 0 (default: train.seed = 0)."),
     resume: Path = typer.Option(None, "--resume", help="Continue the run in this folder exactly where its checkpoint left off."),
