@@ -34,7 +34,8 @@ def train(
     from amprl.cli.progress import TrainProgress
     from amprl.config import Config
     from amprl.run_folder import CHECKPOINT, CONFIG, HISTORY, METRICS, TB, MetricsLogger
-    from amprl.train import new_run, resumed_run, run_training
+    from amprl.run_loop import run_training
+    from amprl.train import new_run, resumed_run
 
     from amprl.cli.outputs import check_device
 
