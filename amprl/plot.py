@@ -10,7 +10,8 @@ from amprl.errors import AmprlError
 from amprl.run_folder import METRICS, parse_metrics
 
 PANELS = (("style_reward", "style reward"), ("task_reward", "task reward"), ("episode_length", "episode length (steps)"),
-          ("disc_accuracy", "discriminator accuracy"))
+          ("disc_accuracy", "discriminator accuracy"), ("style_reward_std", "style reward spread over the batch"),
+          ("style_reward_zero_fraction", "style reward saturated at 0 (share)"))
 
 
 def read_metrics(run_dir: Path) -> list[dict]:
@@ -33,7 +34,7 @@ def plot_run(run_dir: str | Path, out: str | Path) -> Path:
 
     rows = read_metrics(Path(run_dir))
     x = np.array([r["samples"] for r in rows]) / 1e6
-    fig, axes = plt.subplots(2, 2, figsize=(10, 6.5), sharex=True)
+    fig, axes = plt.subplots(3, 2, figsize=(10, 9), sharex=True)
     for ax, (key, title) in zip(axes.flat, PANELS):
         y = np.array([r.get(key, np.nan) for r in rows], dtype=float)
         ax.plot(x, y, lw=0.8, alpha=0.4)
@@ -43,7 +44,7 @@ def plot_run(run_dir: str | Path, out: str | Path) -> Path:
             ax.plot(x[k - 1:], smooth, lw=2)
         ax.set_title(title)
         ax.grid(alpha=0.3)
-    for ax in axes[1]:
+    for ax in axes[-1]:
         ax.set_xlabel("samples (millions)")
     fig.suptitle(str(run_dir))
     fig.tight_layout()

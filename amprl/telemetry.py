@@ -47,6 +47,8 @@ METRICS: dict[str, tuple[str, str, tuple[str, ...]]] = {
                                            "trained on, that the scoring D classifies as policy (D < 0)", ()),
     "amprl_style_reward_spread": ("gauge", "Standard deviation of the style reward r_S over the last trained batch "
                                   "(near 0: D gives every transition the same reward, no gradient)", ()),
+    "amprl_style_reward_zero_ratio": ("gauge", "Share of the last trained batch's transitions whose style reward is 0 "
+                                      "(LSGAN's clip, D <= -1: saturated, no gradient)", ()),
     "amprl_disc_strength_state": ("gauge", "D strength on the unseen batch: 1 too strong (above "
                                   "amp.unseen_accuracy_band for amp.strength_patience batches), -1 too weak "
                                   "(below it), 0 inside", ()),
@@ -109,7 +111,8 @@ ROW_GAUGES = {
     "disc_ref_accuracy": "amprl_disc_reference_accuracy_ratio",
     "disc_policy_accuracy": "amprl_disc_policy_accuracy_ratio", "disc_grad_penalty": "amprl_disc_grad_penalty",
     "unseen_policy_accuracy": "amprl_unseen_policy_accuracy_ratio",
-    "style_reward_std": "amprl_style_reward_spread", "unseen_strength_state": "amprl_disc_strength_state",
+    "style_reward_std": "amprl_style_reward_spread", "style_reward_zero_fraction": "amprl_style_reward_zero_ratio",
+    "unseen_strength_state": "amprl_disc_strength_state",
     "time_limit": "amprl_time_limit_steps", "disc_learning_rate": "amprl_disc_learning_rate",
 }
 DISC_ROW_KEYS = frozenset(k for k in ROW_GAUGES if k.startswith("disc_"))

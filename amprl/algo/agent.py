@@ -77,9 +77,12 @@ class AMPAgent:
         return score_transitions(self.disc, amp_obs, task_rewards, self.task_weight, self.cfg.amp)
 
     def strength_health(self, style_rewards: torch.Tensor, unseen_accuracy: float) -> dict:
-        """The D-strength part of a scored batch's metrics row: the style reward's spread over the batch and
-        the :class:`StrengthMonitor` state (+1 too strong, −1 too weak, 0 inside amp.unseen_accuracy_band)."""
+        """The D-strength part of a scored batch's metrics row: the style reward's spread over the batch, the share
+        of its transitions whose style reward is 0 (saturated), and the :class:`StrengthMonitor` state (+1 too
+        strong, −1 too weak, 0 inside amp.unseen_accuracy_band)."""
         return {"style_reward_std": style_rewards.std().item() if style_rewards.numel() > 1 else 0.0,
+                # LSGAN's clip: r_S = 0 where D <= -1 (or >= 3): those transitions give the policy no gradient
+                "style_reward_zero_fraction": (style_rewards <= 0).float().mean().item(),
                 "unseen_strength_state": self.strength.update(unseen_accuracy)}
 
     def policy_step(self, rollout, rewards: torch.Tensor, lags: torch.Tensor | None = None,

@@ -73,6 +73,8 @@ ROWS = [
             ("state (+1 strong, -1 weak) {{run_id}}", f"amprl_disc_strength_state{LEARN}")],
          {"band": (0.3, 0.95), "max": 1.0}),
         ("Style reward spread over the batch", "none", [("{{run_id}}", f"amprl_style_reward_spread{LEARN}")], {}),
+        ("Style reward saturated at 0 (share of the batch)", "percentunit",
+         [("{{run_id}}", f"amprl_style_reward_zero_ratio{LEARN}")], {"max": 1.0}),
         ("D loss", "none", [("{{run_id}}", f"amprl_disc_loss{DISC}")], {}),
         ("D gradient penalty", "none", [("{{run_id}}", f"amprl_disc_grad_penalty{DISC}")], {}),
         ("D step size", "none", [("{{run_id}}", f"amprl_disc_learning_rate{DISC}")], {}),

@@ -43,6 +43,18 @@ def test_trainer_row_reports_the_style_reward_spread_and_the_strength_state(tmp_
     assert m["unseen_strength_state"] == (1 if m["unseen_policy_accuracy"] > 0.0001 else 0)
     c = tr.state_dict()["counters"]
     assert c["strength_state"] == m["unseen_strength_state"]
+    assert 0 <= m["style_reward_zero_fraction"] <= 1
+
+
+def test_the_row_counts_the_transitions_whose_style_reward_is_saturated_at_zero(tmp_path):
+    """LSGAN clips r_S at 0 where D <= -1: a D pushed far negative on some policy samples shows as their share."""
+    tr = Trainer(Config.load(overrides=TINY), tmp_path)
+    h = tr.agent.strength_health(torch.tensor([0.0, 0.0, 0.0, 0.4, 1.0]), 0.5)
+    assert h["style_reward_zero_fraction"] == pytest.approx(0.6)
+    with torch.no_grad():  # D = -5 everywhere: every transition saturated
+        tr.disc.logit_layer.weight.zero_()
+        tr.disc.logit_layer.bias.fill_(-5.0)
+    assert tr.train_iteration()["style_reward_zero_fraction"] == 1.0
 
 
 # ------------------------------------------------------------------ steering D's step size (amp.target_policy_accuracy)
