@@ -65,7 +65,7 @@ class EnvConfig(_Strict):
 class TaskConfig(_Strict):
     name: Literal["style", "heading", "location", "dribble", "strike", "obstacles"] = "style"
     observe_goal: bool = Field(True, description="give the policy the task's goal features; false: zeros in "
-                               "their place, same observation size (issue 21's ablation: what the goal "
+                               "their place, same observation size (an ablation, BENCHMARKS.md: what the goal "
                                "observation is worth)")
     # heading / obstacles
     speed_min: float = Field(1.0, ge=0, description="target speed range, m/s [paper: 1–5]")
@@ -171,7 +171,7 @@ class AmpConfig(_Strict):
                                     "old one [DeepMimic: 1.0; the IsaacGym anchors: 0.01 with 200k, the old default]")
     replay_fifo: bool = Field(False, description="once full, each new policy sample replaces the oldest (a ring: the "
                               "replay holds exactly the last replay_size samples) instead of a random one with "
-                              "replay_keep_prob [issue 19: recency-biased negatives; not yet measured]")
+                              "replay_keep_prob [recency-biased negatives; not yet measured]")
     replay_iterations: int | None = Field(None, ge=1, description="replay size in iterations (× steps_per_iteration "
                                           "× num_envs transitions); overrides replay_size when set")
     current_batch_fraction: float = Field(0.5, ge=0, le=1, description="share of each D round's policy samples "
@@ -188,13 +188,13 @@ class AmpConfig(_Strict):
     style_termination_steps: int = Field(10, ge=1, description="control steps in a row below style_termination_reward")
     overpower_accuracy: float = Field(0.99, gt=0.5, le=1, description="warn when D accuracy stays above this")
     unseen_accuracy_band: tuple[float, float] = Field((0.3, 0.95), description="warn when D's accuracy on the batch "
-                                                      "it scores (unseen by it) stays outside [low, high] [issue 19: "
+                                                      "it scores (unseen by it) stays outside [low, high] ["
                                                       "the band where the style reward keeps a gradient]")
     strength_patience: int = Field(20, ge=1, description="batches outside unseen_accuracy_band before the warning")
     target_policy_accuracy: float | None = Field(None, gt=0, lt=1, description="steer D's step size so that its "
                                                  "accuracy on each round's policy samples, measured before it trains "
                                                  "on them, stays near this (None: off, the fixed amp.learning_rate) "
-                                                 "[issue 19: D drifts above unseen_accuracy_band late in training; the "
+                                                 "[D drifts above unseen_accuracy_band late in training; the "
                                                  "sign rule of StyleGAN2-ADA's adaptive augmentation; measured at 0.8 "
                                                  "on walk: it oscillated, 0.149 m at 3M vs the default's 0.109, "
                                                  "BENCHMARKS.md 'D's step size steered']")
