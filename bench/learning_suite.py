@@ -262,6 +262,15 @@ def plot(results: list[dict], path: Path) -> None:
     fig.savefig(path, dpi=110)
 
 
+def package_versions() -> dict:
+    import platform
+
+    import mujoco
+    import torch
+
+    return {"torch": torch.__version__, "mujoco": mujoco.__version__, "python": platform.python_version()}
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--samples", type=int, default=1_462_272, help="sample budget per clip")
@@ -294,13 +303,17 @@ def main() -> int:
         futures = [pool.submit(suite_clip, c, s, a, cores) for s in (a.seeds or [None]) for c in a.clips]
         results = [r for r in (f.result() for f in futures) if r is not None]
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True, text=True).stdout.strip()
-    doc = {"samples": a.samples, "sets": a.set, "commit": commit, "command": " ".join(sys.argv), "results": results}
+    doc = {"samples": a.samples, "sets": a.set, "commit": commit, "command": " ".join(sys.argv),
+           "versions": package_versions(), "results": results}
     if a.seeds:
         doc["over_seeds"] = over_seeds(results)
     short = any(r["trained"]["samples"] < a.samples for r in results) or len(results) < len(a.clips) * len(a.seeds or [0])
     tag = ".partial" if a.report and short else ""  # (a report on an unfinished suite never overwrites its files)
     (out / f"suite{tag}.json").write_text(json.dumps(doc, indent=1))
-    md = table(results) + (f"\n\nMean over seeds:\n\n{seed_table(doc['over_seeds'])}" if a.seeds else "")
+    v = doc["versions"]
+    stamp = (f"commit `{commit}`, torch {v['torch']}, mujoco {v['mujoco']}, python {v['python']}; "
+             f"`{doc['command']}`; settings {' '.join(a.set) or '(defaults)'}\n\n")
+    md = stamp + table(results) + (f"\n\nMean over seeds:\n\n{seed_table(doc['over_seeds'])}" if a.seeds else "")
     (out / f"table{tag}.md").write_text(md + "\n")
     plot(results, out / f"pose_error{tag}.png")
     print(md)
