@@ -81,6 +81,7 @@ class Trainer:
             self.behaviour = copy.deepcopy(self.policy).to("cpu" if host_copy else self.device)
         self.collector = BackgroundCollector() if self.overlap else None
         self.pending: Rollout | None = None  # collected by the last policy version, not trained on yet
+        self.pending_seconds = 0.0  # (how long its collection took)
         noise_device = self.loop.device if self.loop is not None else "cpu"
         self.gen = torch.Generator(device=noise_device).manual_seed(cfg.train.seed + 2)  # action noise (an actor's stream)
         if self.loop is not None:
@@ -189,8 +190,6 @@ class Trainer:
                   "collect_wait_seconds": (t1 - t0) + (t3 - t2), "overlap": ahead,
                   "samples_per_second": rollout.num_samples / (t3 - t0), "wall_time": time.time()})
         return m
-
-    pending_seconds = 0.0
 
     def describe(self) -> str:
         """The start-up line of how this trainer runs: precision, overlap and threads."""
