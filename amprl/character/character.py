@@ -48,6 +48,10 @@ class CharacterSpec:
     key_bodies: tuple[str, ...]  # bodies whose positions enter Φ (end effectors)
     contact_bodies: tuple[str, ...]  # bodies allowed to touch the ground
     foot_bodies: tuple[str, ...]  # bodies whose geoms define "the feet" (lowest point, sliding)
+    # a converted DeepMimic character (amprl characters convert): its motion frames' layout, (joint, first
+    # column, "quat" | "angle", body) per joint, and the frame width; empty: humanoid3d's (amprl.motion.deepmimic)
+    deepmimic_columns: tuple[tuple[str, int, str, str], ...] = ()
+    deepmimic_frame_width: int = 0
 
 
 HUMANOID = CharacterSpec(
@@ -84,8 +88,12 @@ class Character:
         self.dof_names = tuple(m.joint(j).name for j in hinge_ids)
         self.dof_body = np.array([m.jnt_bodyid[j] for j in hinge_ids])
         self.dof_axis = np.array([m.jnt_axis[j] for j in hinge_ids], dtype=np.float64)
-        self.dof_low = np.array([m.jnt_range[j, 0] for j in hinge_ids])
-        self.dof_high = np.array([m.jnt_range[j, 1] for j in hinge_ids])
+        # An unlimited hinge (a converted DeepMimic character's) takes its actuator's range: actions are
+        # normalised over it, and it is what joint-limit excess is measured against.
+        ctrl = {int(m.actuator_trnid[a, 0]): m.actuator_ctrlrange[a] for a in range(m.nu)}
+        ranges = [m.jnt_range[j] if m.jnt_limited[j] else ctrl.get(j, (-np.pi, np.pi)) for j in hinge_ids]
+        self.dof_low = np.array([r[0] for r in ranges], dtype=np.float64)
+        self.dof_high = np.array([r[1] for r in ranges], dtype=np.float64)
         self.body_names = tuple(m.body(b).name for b in range(1, m.nbody))  # without world
 
         groups: list[JointGroup] = []
@@ -224,10 +232,36 @@ class Character:
         return low
 
 
+def spec_from_mapping(xml: str | Path) -> CharacterSpec:
+    """The spec of an MJCF written by ``amprl characters convert``, from the mapping file beside it: key bodies
+    are its end effectors, feet the bodies whose ground contact DeepMimic does not count as a fall."""
+    import json
+
+    xml = Path(xml).resolve()
+    side = xml.with_name(xml.stem + ".mapping.json")
+    try:
+        m = json.loads(side.read_text())
+    except OSError:
+        raise CharacterError(f"{xml}: no mapping file {side.name} beside it (write both with amprl characters "
+                             "convert)") from None
+    except json.JSONDecodeError as e:
+        raise CharacterError(f"{side}: not valid JSON ({e.msg})") from None
+    if m.get("format") != "amprl-deepmimic-mapping":
+        raise CharacterError(f"{side}: not an amprl character mapping (format {m.get('format')!r})")
+    bodies = [m["root"]["body"], *(j["name"] for j in m["joints"])]
+    feet = tuple(b for b in bodies if b not in set(m["fall_contact_bodies"]))
+    columns = tuple((j["name"], j["columns"][0], "quat" if j["type"] == "spherical" else "angle", j["name"])
+                    for j in m["joints"] if j["columns"])
+    return CharacterSpec(name=xml.stem, xml=str(xml), key_bodies=tuple(m["end_effectors"]), contact_bodies=feet,
+                         foot_bodies=feet, deepmimic_columns=columns, deepmimic_frame_width=int(m["frame_size"]))
+
+
 @functools.lru_cache(maxsize=None)
 def load_character(name: str = "humanoid") -> Character:
-    """The named character (cached; treat it as read-only)."""
-    try:
+    """The named character, or an MJCF written by ``amprl characters convert`` (its path); cached, read-only."""
+    if name in SPECS:
         return Character(SPECS[name])
-    except KeyError:
-        raise CharacterError(f"unknown character '{name}' (known: {', '.join(SPECS)})") from None
+    if name.endswith(".xml") and Path(name).is_file():
+        return Character(spec_from_mapping(name))
+    raise CharacterError(f"unknown character '{name}' (known: {', '.join(SPECS)}; or the path of an MJCF written by "
+                         "amprl characters convert)")

@@ -16,13 +16,17 @@ from amprl.errors import AmprlError
 app = typer.Typer(help="Inspect, convert, download and render motion clips.", no_args_is_help=True)
 
 
-def inspect_report(spec: str) -> dict:
+CHARACTER_HELP = ("The character: humanoid (amprl's), or the path of an MJCF written by amprl characters convert "
+                  "(its mapping file beside it says the clips' frame layout).")
+
+
+def inspect_report(spec: str, character: str = "humanoid") -> dict:
     """The numbers ``inspect`` prints for one clip (the keys of ``--json``)."""
     from amprl.character import load_character
     from amprl.motion import quality
     from amprl.motion.sources import load_spec
 
-    c = load_character()
+    c = load_character(character)
     m = load_spec(spec, c)
     return {
         "frames": m.num_frames,
@@ -39,6 +43,7 @@ def inspect_report(spec: str) -> dict:
 def inspect(
     files: list[str] = typer.Argument(..., help="Motion files, folders, or names (builtin:walk, deepmimic:walk)."),
     as_json: bool = typer.Option(False, "--json", help="One JSON object per file, one per line, in argument order."),
+    character: str = typer.Option("humanoid", "--character", help=CHARACTER_HELP),
 ):
     """Frames, fps, duration, loop mode, joint-limit violations, lowest foot and Φ replay parity."""
     from amprl.motion.sources import expand_specs
@@ -47,7 +52,7 @@ def inspect(
     rows = []
     for spec in expand_specs(files):
         try:
-            rep = inspect_report(spec)
+            rep = inspect_report(spec, character)
         except AmprlError as e:
             failed += 1
             print(f"error: {e}", file=sys.stderr, flush=True)
@@ -121,6 +126,7 @@ def render(
     cycles: int = typer.Option(2, help="How many times to play a looping clip."),
     still: Path = typer.Option(None, help="Also save the middle frame as a PNG here."),
     force: bool = typer.Option(False, "--force", help=FORCE_HELP),
+    character: str = typer.Option("humanoid", "--character", help=CHARACTER_HELP),
 ):
     """Kinematic playback video with MuJoCo's offscreen renderer (MUJOCO_GL=egl by default)."""
     from amprl.character import load_character
@@ -136,7 +142,7 @@ def render(
     from amprl.motion.sources import load_spec
     from amprl.render import render_motion
 
-    c = load_character()
+    c = load_character(character)
     m = load_spec(file, c)
     path = render_motion(c, m, out, fps=fps, width=width, height=height, cycles=max(1, cycles), still=still)
     print(f"wrote {path}" + (f" and {still}" if still else ""), file=sys.stdout)

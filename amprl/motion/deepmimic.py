@@ -45,7 +45,10 @@ def convert_pos(p: np.ndarray) -> np.ndarray:
     return np.stack([p[..., 0], -p[..., 2], p[..., 1]], axis=-1)
 
 
-def load_deepmimic(path: str | Path) -> RawClip:
+def load_deepmimic(path: str | Path, columns=COLUMNS, width: int = FRAME_WIDTH, skeleton: str = "humanoid3d") -> RawClip:
+    """A DeepMimic motion file as a :class:`RawClip`. ``columns`` (joint, first column, ``quat`` | ``angle``, the
+    model's body) and ``width`` describe the frame layout: humanoid3d's by default, a converted character's from
+    its mapping file (:func:`amprl.character.character.spec_from_mapping`)."""
     path = Path(path)
     text = path.read_text(encoding="utf-8", errors="replace")
     try:
@@ -62,10 +65,10 @@ def load_deepmimic(path: str | Path) -> RawClip:
     if not isinstance(frames, list) or len(frames) < 2:
         raise MotionFormatError(path, "'Frames' must be a list of at least 2 frames", field="Frames")
     for i, f in enumerate(frames):
-        if not isinstance(f, list) or len(f) != FRAME_WIDTH:
+        if not isinstance(f, list) or len(f) != width:
             n = len(f) if isinstance(f, list) else type(f).__name__
             raise MotionFormatError(
-                path, f"has {n} numbers, expected {FRAME_WIDTH} (duration + 43 pose values of humanoid3d)", frame=i
+                path, f"has {n} numbers, expected {width} (duration + {width - 1} pose values of {skeleton})", frame=i
             )
         for c, v in enumerate(f):
             if isinstance(v, bool) or not isinstance(v, (int, float)):
@@ -73,14 +76,14 @@ def load_deepmimic(path: str | Path) -> RawClip:
     data = np.asarray(frames, dtype=np.float64)
     for name, cols in (("duration", slice(0, 1)), ("root position", slice(1, 4)), ("root rotation", slice(4, 8))):
         check_finite(path, name, data[:, cols])
-    for joint, c, kind, _ in COLUMNS:
+    for joint, c, kind, _ in columns:
         check_finite(path, joint, data[:, c : c + (4 if kind == "quat" else 1)])
 
     times = times_from_durations(path, data[:, 0])
     root_pos = convert_pos(data[:, 1:4])
     root_quat = convert_quat(normalize_quats(path, "root rotation", data[:, 4:8]))
     local: dict[str, np.ndarray] = {}
-    for joint, c, kind, body in COLUMNS:
+    for joint, c, kind, body in columns:
         if kind == "quat":
             local[body] = convert_quat(normalize_quats(path, joint, data[:, c : c + 4]))
         else:

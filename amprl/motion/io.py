@@ -50,6 +50,10 @@ def load_motion(path: str | Path, character: Character | None = None) -> Motion:
         raise MotionFormatError(path, "is a folder; pass a motion file (or use load_motions for folders)")
     suffix = path.suffix.lower()
     if suffix in (".txt", ".json"):
+        spec = character.spec
+        if spec.deepmimic_columns:  # a converted DeepMimic character: its own frame layout
+            raw = load_deepmimic(path, spec.deepmimic_columns, spec.deepmimic_frame_width, spec.name)
+            return Motion.from_raw(raw, character)
         _reject_other_skeletons(path)
         return Motion.from_raw(load_deepmimic(path), character)
     if suffix == ".npy":

@@ -117,3 +117,47 @@ def test_the_cli_writes_the_mjcf_and_its_mapping_checks_clips_and_refuses_a_fore
     foreign = subprocess.run([*cli, "--force", "--check", str(HUMANOID / "motions" / "humanoid3d_walk.txt")], cwd=REPO,
                              capture_output=True, text=True)
     assert foreign.returncode == 2 and "44 numbers" in foreign.stderr and "needs 84" in foreign.stderr
+
+
+@pytest.fixture(scope="module")
+def dog_files(tmp_path_factory):
+    out = tmp_path_factory.mktemp("dog") / "dog3d.xml"
+    dm.write_character(load_character_file(DOG / "characters" / "dog3d.txt", DOG / "controllers" / "dog3d_rot_ctrl.txt"),
+                       out)
+    return out
+
+
+def test_the_converted_dog_is_a_character_whose_clips_load_replay_and_validate(dog_files):
+    """Its toes and fingers are the key bodies and the feet (DeepMimic's EnableFallContact 0); every clip loads
+    through the mapping's frame layout, replays Φ exactly, and stays inside the joint ranges (spin's tail aside)."""
+    from amprl.character import load_character as load
+    from amprl.motion import quality
+    from amprl.motion.io import load_motion
+
+    c = load(str(dog_files))
+    names = [c.body_names[i - 1] for i in c.foot_body_ids]
+    assert names == ["left_finger", "right_finger", "left_toe", "right_toe"] and c.num_dof == 58
+    assert (c.dof_high > c.dof_low).all()  # unlimited hinges take their actuators' ±180°, not MuJoCo's [0, 0]
+    for clip in DOG_CLIPS:
+        m = load_motion(DOG / "motions" / f"dog3d_{clip}.txt", c)
+        assert m.qpos.shape[1] == c.nq and m.loop == "wrap" and m.fps == pytest.approx(60, abs=0.01)
+        assert quality.replay_feature_error(c, m) <= 1e-5
+        violations = quality.joint_limit_violations_deg(c, m)
+        assert not violations or (clip == "spin" and set(violations) == {"tail0_x"})
+        assert -0.04 < quality.min_foot_height(c, m) < 0  # the clips' paws go 1-3 cm into the floor
+
+
+def test_motions_inspect_takes_the_converted_character_and_names_a_bad_one(dog_files, tmp_path):
+    clip = str(DOG / "motions" / "dog3d_trot.txt")
+    r = subprocess.run([sys.executable, "-m", "amprl.cli.main", "motions", "inspect", "--json", "--character",
+                        str(dog_files), clip], cwd=REPO, capture_output=True, text=True)
+    assert r.returncode == 0, r.stderr
+    assert json.loads(r.stdout)["frames"] == 32
+    bare = tmp_path / "bare.xml"
+    bare.write_text(dog_files.read_text())  # an MJCF without its mapping
+    r = subprocess.run([sys.executable, "-m", "amprl.cli.main", "motions", "inspect", "--character", str(bare), clip],
+                       cwd=REPO, capture_output=True, text=True)
+    assert r.returncode == 2 and "no mapping file bare.mapping.json" in r.stderr
+    r = subprocess.run([sys.executable, "-m", "amprl.cli.main", "motions", "inspect", clip], cwd=REPO,
+                       capture_output=True, text=True)  # the humanoid: the dog's 84-number frames are refused
+    assert r.returncode == 2 and "84 numbers, expected 44" in r.stderr
