@@ -37,7 +37,7 @@ class ModelDims:
 
 
 def build_motion_library(cfg: Config, character: Character | None = None) -> MotionLibrary:
-    character = character or load_character()
+    character = character or load_character(cfg.character.name)
     motions = load_specs(cfg.motion.clips, character)
     if cfg.motion.reference_poses == "reachable":
         motions = [m.within_joint_ranges(character) for m in motions]

@@ -111,6 +111,27 @@ class TaskConfig(_Strict):
         return self
 
 
+class CharacterConfig(_Strict):
+    """The simulated character: its model, DoF layout, key bodies, feet and PD gains (amprl.character)."""
+
+    name: str = Field("humanoid", description="humanoid (amprl's DeepMimic humanoid3d MJCF), or the path of an MJCF "
+                      "written by `amprl characters convert` (its mapping file beside it; docs/characters.md); a "
+                      "path is stored absolute")
+
+    @model_validator(mode="after")
+    def _absolute(self):
+        if self.name.endswith(".xml"):
+            p = Path(self.name).expanduser()
+            if not p.is_file():
+                raise ValueError(f"character.name: no MJCF at {p}")
+            absolute = str(p.resolve())
+            if absolute != self.name:
+                self.name = absolute
+        elif self.name != "humanoid":
+            raise ValueError(f"character.name must be humanoid or the path of a converted MJCF (.xml), got {self.name!r}")
+        return self
+
+
 class MotionConfig(_Strict):
     clips: list[str] = Field(default_factory=lambda: ["builtin:walk"], description="files, folders or names (builtin:walk, deepmimic:walk)")
     weights: list[float] | None = Field(None, description="sampling weight per clip (default: equal)")
@@ -298,6 +319,7 @@ TASK_DISCOUNT = {"style": 0.99, "heading": 0.99, "location": 0.99, "dribble": 0.
 class Config(_Strict):
     env: EnvConfig = Field(default_factory=EnvConfig)
     task: TaskConfig = Field(default_factory=TaskConfig)
+    character: CharacterConfig = Field(default_factory=CharacterConfig)
     motion: MotionConfig = Field(default_factory=MotionConfig)
     ppo: PPOConfig = Field(default_factory=PPOConfig)
     amp: AmpConfig = Field(default_factory=AmpConfig)

@@ -1,7 +1,7 @@
 """ONNX export of a trained policy, observation normaliser baked in: ``action = policy(obs_raw)``.
 
 Input ``obs`` float32 ``[batch, obs_dim]`` (raw env observations), output ``action`` float32
-``[batch, 28]``: the deterministic (mean) action in the env's normalised [-1, 1] action space.
+``[batch, action_dim]`` (28 for the humanoid): the deterministic (mean) action in the env's normalised [-1, 1] action space.
 """
 
 from __future__ import annotations
@@ -23,7 +23,8 @@ class _Deterministic(torch.nn.Module):
         return self.policy.mean(obs)
 
 
-def export_onnx(run_dir: str | Path, out: str | Path) -> tuple[Path, int]:
+def export_onnx(run_dir: str | Path, out: str | Path) -> tuple[Path, int, int]:
+    """Write the ONNX file; returns (its path, the observation size, the action size)."""
     run = load_trained_run(run_dir)
     policy, env = run.policy, run.env
     policy.eval()
@@ -35,7 +36,7 @@ def export_onnx(run_dir: str | Path, out: str | Path) -> tuple[Path, int]:
     dummy = torch.zeros(2, env.obs_dim)
     torch.onnx.export(model, (dummy,), str(out), input_names=["obs"], output_names=["action"],
                       dynamic_axes={"obs": {0: "batch"}, "action": {0: "batch"}}, dynamo=False)
-    return out, env.obs_dim
+    return out, env.obs_dim, env.action_dim
 
 
 def check_onnx(run_dir: str | Path, onnx_path: str | Path, num: int = 64, seed: int = 0) -> float:

@@ -98,7 +98,8 @@ def _ghost_model(env):
     for g in ghost.geoms:
         g.rgba = [0.95, 0.75, 0.3, 0.35]
         g.contype, g.conaffinity = 0, 0
-    spec.worldbody.add_frame().attach_body(ghost.body("pelvis"), "ghost_", "")
+    root = env.character.body_names[0]  # (the free joint's body: pelvis for the humanoid)
+    spec.worldbody.add_frame().attach_body(ghost.body(root), "ghost_", "")
     model = spec.compile()
     return model, int(model.joint("ghost_root").qposadr[0])
 

@@ -97,6 +97,7 @@ def export_cmd(
 
     check_output_file(onnx, "--onnx", (".onnx",), force)
 
-    path, obs_dim = export_onnx(run, onnx)
+    path, obs_dim, action_dim = export_onnx(run, onnx)
     err = check_onnx(run, path)
-    print(f"wrote {path} (input obs [batch, {obs_dim}] float32 → action [batch, 28]); onnxruntime vs torch max error {err:.2e}")
+    print(f"wrote {path} (input obs [batch, {obs_dim}] float32 → action [batch, {action_dim}]); onnxruntime vs torch "
+          f"max error {err:.2e}")

@@ -161,3 +161,35 @@ def test_motions_inspect_takes_the_converted_character_and_names_a_bad_one(dog_f
     r = subprocess.run([sys.executable, "-m", "amprl.cli.main", "motions", "inspect", clip], cwd=REPO,
                        capture_output=True, text=True)  # the humanoid: the dog's 84-number frames are refused
     assert r.returncode == 2 and "84 numbers, expected 44" in r.stderr
+
+
+def test_the_dog_trains_evaluates_and_exports_through_character_name(dog_files, tmp_path):
+    """`character.name` = a converted MJCF reaches the env, the networks' sizes, the motion library and eval."""
+    from amprl.config import Config
+    from amprl.eval import evaluate
+    from amprl.export import check_onnx, export_onnx
+    from amprl.train import new_run
+
+    cfg = Config.load(overrides=[f"character.name={dog_files}", f'motion.clips=["{DOG / "motions" / "dog3d_trot.txt"}"]',
+                                 "env.num_envs=4", "train.steps_per_iteration=16", "ppo.hidden=[32]", "amp.hidden=[32]",
+                                 "amp.replay_size=1000", "amp.batch_size=16", "amp.updates_per_iteration=1"])
+    with new_run(cfg, tmp_path / "run") as tr:
+        assert (tr.env.obs_dim, tr.env.action_dim, tr.dims.amp_obs_dim) == (343, 58, tr.dims.amp_obs_dim)
+        assert tr.env.character.xml_path == dog_files.resolve()
+        rows = [tr.train_iteration() for _ in range(2)]
+        tr.save()
+    assert all(np.isfinite(r["policy_loss"]) for r in rows)
+    ev = evaluate(tmp_path / "run", episodes=2)
+    assert 0 < ev["pose_error_m"] < 1 and ev["episode_length"] >= 1
+    path, obs_dim, action_dim = export_onnx(tmp_path / "run", tmp_path / "p.onnx")
+    assert (obs_dim, action_dim) == (343, 58) and check_onnx(tmp_path / "run", path) < 1e-4
+
+
+def test_a_bad_character_name_is_one_line():
+    from amprl.config import Config
+    from amprl.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="character.name must be humanoid or the path"):
+        Config.load(overrides=["character.name=dog"])
+    with pytest.raises(ConfigError, match="no MJCF at /nonexistent/dog.xml"):
+        Config.load(overrides=["character.name=/nonexistent/dog.xml"])
