@@ -43,13 +43,35 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 CLI = [sys.executable, "-m", "amprl.cli.main"]
 CLIPS = ["walk", "jog", "run", "spinkick", "backflip", "roll"]
+DOG_CLIPS = ["trot", "pace", "canter", "spin"]  # the paper's dog (DeepMimic's dog3d, converted: docs/characters.md)
 # AMP's pose error on these clips [paper, Table 3: 3 seeds x 32 episodes, 100-300M samples each]
-PAPER_POSE_ERROR_M = {"walk": 0.030, "jog": 0.056, "run": 0.075, "spinkick": 0.058, "backflip": 0.150, "roll": 0.088}
+PAPER_POSE_ERROR_M = {"walk": 0.030, "jog": 0.056, "run": 0.075, "spinkick": 0.058, "backflip": 0.150, "roll": 0.088,
+                      "canter": 0.034, "pace": 0.024, "spin": 0.086, "trot": 0.026}
+
+
+def fixtures_root() -> Path:
+    return Path(os.environ.get("AMPRL_FIXTURES", REPO.parent / "shared" / "fixtures"))
 
 
 def fixture(clip: str) -> Path:
-    root = Path(os.environ.get("AMPRL_FIXTURES", REPO.parent / "shared" / "fixtures"))
-    return root / "deepmimic" / "motions" / f"humanoid3d_{clip}.txt"
+    if clip in DOG_CLIPS:
+        return fixtures_root() / "deepmimic_dog3d" / "motions" / f"dog3d_{clip}.txt"
+    return fixtures_root() / "deepmimic" / "motions" / f"humanoid3d_{clip}.txt"
+
+
+def character_of(clip: str, runs: Path) -> str:
+    """``humanoid``, or for a dog clip the converted dog (written once beside the run folders, outside the tree)."""
+    if clip not in DOG_CLIPS:
+        return "humanoid"
+    from amprl.character.deepmimic_file import load_character_file
+    from amprl.character.deepmimic_mjcf import write_character
+
+    out = runs.parent / "characters" / "dog3d.xml"
+    if not out.exists():
+        src = fixtures_root() / "deepmimic_dog3d"
+        write_character(load_character_file(src / "characters" / "dog3d.txt", src / "controllers" / "dog3d_rot_ctrl.txt"),
+                        out)
+    return str(out)
 
 
 def cli(args: list[str], core: int | None, log: Path) -> str:
@@ -154,6 +176,9 @@ def _suite_clip(clip: str, seed: int | None, a, core: int) -> dict:
     log = runs / f"{name}.log"
     run = runs / name
     extra = [] if seed is None else [f"train.seed={seed}"]
+    character = character_of(clip, runs)
+    if character != "humanoid":
+        extra.append(f"character.name={character}")
     sets = [x for s in [*a.set, *extra] for x in ("--set", s)]
     curve_file = out / f"{name}.curve.json"
     if a.report and not curve_file.exists():
@@ -168,7 +193,7 @@ def _suite_clip(clip: str, seed: int | None, a, core: int) -> dict:
         last.update(evaluate(run, a.episodes, core, log))  # the run folder holds the last point's weights
         curve_file.write_text(json.dumps(curve, indent=1))
     rows = training_rows(run, curve[-1]["samples"])  # (--report: a piece may be under way)
-    violation = inspect_report(str(fixture(clip)))["joint_limit_violations_deg"]
+    violation = inspect_report(str(fixture(clip)), character)["joint_limit_violations_deg"]
     return {"clip": clip, "seed": seed, "budget": a.samples, "untrained": before, "trained": curve[-1], "curve": curve,
             "disc_ref_accuracy": float(np.mean([r["disc_ref_accuracy"] for r in rows])) if rows else float("nan"),
             "disc_policy_accuracy": float(np.mean([r["disc_policy_accuracy"] for r in rows])) if rows else float("nan"),
@@ -274,7 +299,8 @@ def package_versions() -> dict:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--samples", type=int, default=1_462_272, help="sample budget per clip")
-    ap.add_argument("--clips", nargs="+", default=CLIPS, choices=CLIPS)
+    ap.add_argument("--clips", nargs="+", default=CLIPS, choices=CLIPS + DOG_CLIPS, help="humanoid clips, or the "
+                    "dog's (trot pace canter spin: the converted dog3d, written to RUNS/characters/)")
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="clips trained at once (one core each)")
     ap.add_argument("--cores", type=int, nargs="+", help="the cores to run on (default: the first --jobs this "
                     "process may use); two suites at once take different cores")
