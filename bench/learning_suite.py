@@ -184,13 +184,13 @@ def _suite_clip(clip: str, seed: int | None, a, core: int) -> dict:
     if a.report and not curve_file.exists():
         return None  # not started
     base = untrained(clip, runs, [*a.set, *extra], name)
-    before = evaluate(base, a.episodes, core, log)
+    before = evaluate(base, a.episodes, core, log, a.eval_steps)
     targets = [int(round(a.samples * (k + 1) / a.points)) for k in range(a.points)]
     curve = train_in_pieces(run, targets, ["--motion", str(fixture(clip)), *sets], a.episodes, core, log, curve_file,
-                            a.report)
+                            a.report, a.eval_steps)
     last = curve[-1]
     if a.refresh_last and samples_of(run) == last["samples"]:
-        last.update(evaluate(run, a.episodes, core, log))  # the run folder holds the last point's weights
+        last.update(evaluate(run, a.episodes, core, log, a.eval_steps))  # the run folder holds the last point's weights
         curve_file.write_text(json.dumps(curve, indent=1))
     rows = training_rows(run, curve[-1]["samples"])  # (--report: a piece may be under way)
     violation = inspect_report(str(fixture(clip)), character)["joint_limit_violations_deg"]
@@ -308,6 +308,8 @@ def main() -> int:
                     "adds the mean and spread over seeds at each point); default: the config's seed, in OUT/<clip>")
     ap.add_argument("--points", type=int, default=4, help="evaluations along the way (the curve)")
     ap.add_argument("--episodes", type=int, default=16, help="amprl eval episodes per evaluation")
+    ap.add_argument("--eval-steps", type=int, help="evaluation episodes' time limit in control steps (default: the "
+                    "run's; the paper's protocol is 20 s = 600)")
     ap.add_argument("--out", default=str(REPO / "bench" / "results" / "suite"))
     ap.add_argument("--runs", default=str(runs_root()), help="run folders go in RUNS/<name of OUT>/ (default: "
                     "$AMPRL_RUNS or ~/.local/state/amprl/runs); OUT keeps the curves and tables")
