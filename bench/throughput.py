@@ -126,6 +126,8 @@ def main() -> int:
     ap.add_argument("--repeats", type=int, default=3)
     ap.add_argument("--iterations", type=int, default=6)
     ap.add_argument("--box-samples", type=int, default=40 * 4096)
+    ap.add_argument("--box-variants", action="store_true", help="also this tree on the box in fp32, and without "
+                    "the overlap: what each change gives alone")
     ap.add_argument("--core", type=int, help="the core of the per-core runs (default: the last this process may use)")
     ap.add_argument("--set", action="append", default=[], help="config override for this tree's runs")
     ap.add_argument("--out", default=str(REPO / "bench" / "results" / "throughput"))
@@ -149,6 +151,9 @@ def main() -> int:
                     print(f"repeat {i + 1}/{a.repeats} {name}: {runs[name][-1]['samples_per_second']:.0f} samples/s "
                           f"on core {core}", flush=True)
             box = {"baseline": box_rate(base, a.box_samples, []), "this": box_rate(REPO, a.box_samples, a.set)}
+            if a.box_variants:  # each of the two changes alone, on the whole box
+                box["this, fp32"] = box_rate(REPO, a.box_samples, [*a.set, "train.precision=fp32"])
+                box["this, no overlap"] = box_rate(REPO, a.box_samples, [*a.set, "train.overlap=false"])
         finally:
             subprocess.run(["git", "-C", str(REPO), "worktree", "remove", "--force", str(base)], capture_output=True)
     flops = phase_flops(Config.load(overrides=a.set))
@@ -192,7 +197,10 @@ def table(doc: dict) -> str:
              f"| samples/s of `amprl train` on the box ({doc['box']['this']['cores']} cores) | "
              f"{doc['box']['baseline']['samples_per_second']:.0f} | {doc['box']['this']['samples_per_second']:.0f} | "
              f"{doc['box']['this']['samples_per_second'] / doc['box']['baseline']['samples_per_second']:.2f}x "
-             f"({doc['box_ratio_to_baseline_core']:.2f}x the baseline's one core) |", "",
+             f"({doc['box_ratio_to_baseline_core']:.2f}x the baseline's one core) |",
+             *[f"| samples/s of `amprl train` on the box, {k} | | {v['samples_per_second']:.0f} | "
+               f"{v['samples_per_second'] / doc['box']['baseline']['samples_per_second']:.2f}x |"
+               for k, v in doc["box"].items() if k.startswith("this, ")], "",
              f"Roofline, one core (matmul peak here: {peak['fp32']:.0f} GFLOP/s fp32, {peak['bf16']:.0f} bf16):", "",
              "| phase | baseline s/iteration | this tree s/iteration | this tree's share | GFLOP/s baseline → this | "
              "of the peak (fp32 → bf16) |", "|---|---|---|---|---|---|"]
