@@ -34,6 +34,7 @@ from pathlib import Path
 
 import numpy as np
 
+from amprl import rotations as rot
 from amprl.errors import AmprlError
 
 C = np.array([[1.0, 0.0, 0.0], [0.0, 0.0, -1.0], [0.0, 1.0, 0.0]])  # DeepMimic (Y-up) → MuJoCo (Z-up)
@@ -181,19 +182,13 @@ def load_gains(path: str | Path, char: DMCharacter) -> dict[str, tuple[float, fl
 # ------------------------------------------------------------------------------------------ rotations
 def euler_matrix(theta: np.ndarray) -> np.ndarray:
     """DeepMimic's ``cMathUtil::RotateMat(euler)``: Rz(z)·Ry(y)·Rx(x)."""
-    x, y, z = theta
-    cx, sx, cy, sy, cz, sz = np.cos(x), np.sin(x), np.cos(y), np.sin(y), np.cos(z), np.sin(z)
-    return np.array([[cy * cz, sx * sy * cz - cx * sz, cx * sy * cz + sx * sz],
-                     [cy * sz, sx * sy * sz + cx * cz, cx * sy * sz - sx * cz],
-                     [-sy, sx * cy, cx * cy]])
+    x, y, z = (rot.axis_angle_to_matrix(np.eye(3)[i], theta[i]) for i in range(3))
+    return z @ y @ x
 
 
 def quat_matrix(q: np.ndarray) -> np.ndarray:
-    """Rotation matrix of a (w, x, y, z) quaternion (normalised here)."""
-    w, x, y, z = np.asarray(q, dtype=float) / np.linalg.norm(q)
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
+    """Rotation matrix of a (w, x, y, z) quaternion, normalised first (:func:`amprl.rotations.to_matrix`)."""
+    return rot.to_matrix(rot.normalize(np.asarray(q, dtype=float)))
 
 
 def matrix_quat(r: np.ndarray) -> np.ndarray:

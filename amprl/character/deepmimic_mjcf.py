@@ -9,6 +9,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
+from amprl import rotations as rot
 from amprl.character.deepmimic_file import (C, ROOT_SIZE, DMCharacter, DMJoint, euler_matrix, matrix_quat, quat_matrix,
                                             xyz_euler)
 
@@ -183,16 +184,11 @@ def dm_joint_positions(char: DMCharacter, frame: np.ndarray) -> np.ndarray:
             continue
         cols = frame[1 + j.offset:]
         local = {"spherical": lambda: quat_matrix(cols[:4]),
-                 "revolute": lambda: _rot_z(cols[0]), "fixed": lambda: np.eye(3)}[j.type]()
+                 "revolute": lambda: rot.axis_angle_to_matrix(np.array([0.0, 0.0, 1.0]), cols[0]), "fixed": lambda: np.eye(3)}[j.type]()
         pr, pp = world_r[j.parent], world_p[j.parent]
         world_p[j.id] = pp + pr @ j.attach
         world_r[j.id] = pr @ euler_matrix(j.attach_theta) @ local
     return np.stack(world_p)
-
-
-def _rot_z(t: float) -> np.ndarray:
-    c, s = np.cos(t), np.sin(t)
-    return np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
 
 
 def fk_errors(char: DMCharacter, model, frames: np.ndarray) -> np.ndarray:
