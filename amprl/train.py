@@ -169,9 +169,9 @@ class Trainer:
         t1 = time.perf_counter()
         # The next rollout, by this policy version, trains one update old. It is collected after the last iteration
         # too, and kept in the checkpoint: a run stopped at max_samples and resumed continues exactly.
+        # (the behaviour copy is this version already: synced by collect(), after the last update, or on load)
         ahead = self.collector is not None
         if ahead:
-            self.sync_behaviour()
             self.collector.start(self._collect, self.policy_version)
         r_style, rewards, unseen_acc = self.score(rollout)  # before D's round: a D that has not seen this batch
         m = self.update_disc(rollout)
