@@ -331,6 +331,8 @@ def main() -> int:
         futures = [pool.submit(suite_clip, c, s, a, cores) for s in (a.seeds or [None]) for c in a.clips]
         results = [r for r in (f.result() for f in futures) if r is not None]
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True, text=True).stdout.strip()
+    if not commit and (REPO / "COMMIT").exists():  # a frozen copy (git archive) of the tree runs the long suites
+        commit = (REPO / "COMMIT").read_text().strip()
     doc = {"samples": a.samples, "sets": a.set, "commit": commit, "command": " ".join(sys.argv),
            "versions": package_versions(), "results": results}
     if a.seeds:
