@@ -63,7 +63,9 @@ class EnvConfig(_Strict):
 
 
 class TaskConfig(_Strict):
-    name: Literal["style", "heading", "location", "dribble", "strike", "obstacles"] = "style"
+    name: Literal["style", "heading", "location", "dribble", "strike", "obstacles", "track"] = Field(
+        "style", description="track: DeepMimic's motion tracking (the paper's Table 3 baseline, docs/tasks.md), "
+        "the others the paper's §7 tasks")
     observe_goal: bool = Field(True, description="give the policy the task's goal features; false: zeros in "
                                "their place, same observation size (an ablation, BENCHMARKS.md: what the goal "
                                "observation is worth)")
@@ -102,6 +104,10 @@ class TaskConfig(_Strict):
     terrain_seed: int = 0
     course_speed: float = Field(2.0, gt=0, description="v* along the course, m/s (not stated in the paper)")
     observe_ceiling: bool = Field(True, description="add 100 overhead-clearance samples to the height map")
+    # track
+    track_termination_distance: float | None = Field(None, gt=0, description="track: end an episode (as a fall) "
+                                                     "when the mean distance of the body origins to the reference "
+                                                     "exceeds this, m; none: falls only [DeepMimic's code]")
 
     @model_validator(mode="after")
     def _ranges(self):
@@ -313,7 +319,8 @@ class ClusterConfig(_Strict):
 
 # The discount each task trains with when ppo.gamma is not set [paper appendix: 0.99 for the tasks,
 # 0.95 for single-clip imitation; DeepMimic's AMP agent: "Discount": 0.95].
-TASK_DISCOUNT = {"style": 0.99, "heading": 0.99, "location": 0.99, "dribble": 0.99, "strike": 0.99, "obstacles": 0.99}
+TASK_DISCOUNT = {"style": 0.99, "heading": 0.99, "location": 0.99, "dribble": 0.99, "strike": 0.99, "obstacles": 0.99,
+                 "track": 0.95}  # (track: DeepMimic's ct_agent_humanoid_ppo.txt "Discount": 0.95)
 
 
 class Config(_Strict):

@@ -52,6 +52,9 @@ class CharacterSpec:
     # column, "quat" | "angle", body) per joint, and the frame width; empty: humanoid3d's (amprl.motion.deepmimic)
     deepmimic_columns: tuple[tuple[str, int, str, str], ...] = ()
     deepmimic_frame_width: int = 0
+    # the motion-tracking task's per-joint weights (DeepMimic's DiffWeight), by joint group name, "root" included,
+    # and fixed joints (weight 0) too: their count is DeepMimic's joint count, which scales the pose term
+    joint_weights: tuple[tuple[str, float], ...] = ()
 
 
 HUMANOID = CharacterSpec(
@@ -60,6 +63,11 @@ HUMANOID = CharacterSpec(
     key_bodies=("right_hand", "left_hand", "right_foot", "left_foot"),
     contact_bodies=("right_foot", "left_foot"),
     foot_bodies=("right_foot", "left_foot"),
+    # humanoid3d.txt's DiffWeight (its chest joint is our abdomen; the wrists are fixed joints)
+    joint_weights=(("root", 1.0), ("abdomen", 0.5), ("neck", 0.3), ("right_hip", 0.5), ("right_knee", 0.3),
+                   ("right_ankle", 0.2), ("right_shoulder", 0.3), ("right_elbow", 0.2), ("right_wrist", 0.0),
+                   ("left_hip", 0.5), ("left_knee", 0.3), ("left_ankle", 0.2), ("left_shoulder", 0.3),
+                   ("left_elbow", 0.2), ("left_wrist", 0.0)),
 )
 
 SPECS = {HUMANOID.name: HUMANOID}
@@ -252,8 +260,11 @@ def spec_from_mapping(xml: str | Path) -> CharacterSpec:
     feet = tuple(b for b in bodies if b not in set(m["fall_contact_bodies"]))
     columns = tuple((j["name"], j["columns"][0], "quat" if j["type"] == "spherical" else "angle", j["name"])
                     for j in m["joints"] if j["columns"])
+    weights = (("root", float(m["root"]["diff_weight"])), *((j["name"], float(j["diff_weight"])) for j in m["joints"])) \
+        if "diff_weight" in m["root"] else ()  # (mappings written before 2026-12-21 lack them)
     return CharacterSpec(name=xml.stem, xml=str(xml), key_bodies=tuple(m["end_effectors"]), contact_bodies=feet,
-                         foot_bodies=feet, deepmimic_columns=columns, deepmimic_frame_width=int(m["frame_size"]))
+                         foot_bodies=feet, deepmimic_columns=columns, deepmimic_frame_width=int(m["frame_size"]),
+                         joint_weights=weights)
 
 
 @functools.lru_cache(maxsize=None)

@@ -59,6 +59,7 @@ class DMJoint:
     high: list[float]
     torque_lim: float
     end_effector: bool
+    diff_weight: float = 1.0  # DiffWeight: the joint's weight in DeepMimic's imitation reward (amprl.tasks.track)
     offset: int = -1  # first column of this joint in a frame (after the duration column)
 
 
@@ -136,7 +137,8 @@ def load_character_file(path: str | Path, controller: str | Path | None = None) 
                     np.array([_number(e, f"AttachTheta{a}", where, 0) for a in "XYZ"]),
                     [_number(e, f"LimLow{i}", where, 1) for i in range(n)],
                     [_number(e, f"LimHigh{i}", where, 0) for i in range(n)],
-                    _number(e, "TorqueLim", where, 0), bool(e.get("IsEndEffector", 0)), offset)
+                    _number(e, "TorqueLim", where, 0), bool(e.get("IsEndEffector", 0)),
+                    _number(e, "DiffWeight", where, 1), offset)
         offset += ROOT_SIZE if k == 0 else PARAM_SIZE[jtype]
         joints.append(j)
     if len({j.name for j in joints}) != len(joints):

@@ -128,11 +128,12 @@ def mapping(char: DMCharacter) -> dict:
     for j in char.joints[1:]:
         size = {"spherical": 4, "revolute": 1, "fixed": 0}[j.type]
         joints.append({"name": j.name, "type": j.type, "columns": list(range(1 + j.offset, 1 + j.offset + size)),
-                       "hinges": [h[0] for h in hinges(j)], "sign": -1 if j.type == "revolute" else 1})
+                       "hinges": [h[0] for h in hinges(j)], "sign": -1 if j.type == "revolute" else 1,
+                       "diff_weight": j.diff_weight})
     return {"format": MAPPING_FORMAT, "version": 1, "character_file": Path(char.source).name,
             "frame_size": char.frame_size, "axis_change": "DeepMimic (x, y, z) -> MuJoCo (x, -z, y)",
             "root": {"body": char.joints[0].name, "position_columns": [1, 2, 3], "quaternion_columns": [4, 5, 6, 7],
-                     "attach_offset_left_out": char.joints[0].attach.tolist()},
+                     "attach_offset_left_out": char.joints[0].attach.tolist(), "diff_weight": char.joints[0].diff_weight},
             "joints": joints,
             "end_effectors": [j.name for j in char.joints if j.end_effector],
             "fall_contact_bodies": [j.name for j, b in zip(char.joints, char.bodies) if b.fall_contact]}

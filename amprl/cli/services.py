@@ -244,7 +244,7 @@ def health_cmd(
 @cluster_app.command("up")
 def cluster_up(
     motion: list[str] = typer.Option(None, "--motion", "-m", help="Clip files, folders or names (builtin:walk, deepmimic:walk); repeatable. Default: builtin:walk."),
-    task: str = typer.Option(None, "--task", "-t", help="style, heading, location, dribble, strike or obstacles (default: style)."),
+    task: str = typer.Option(None, "--task", "-t", help="style, heading, location, dribble, strike, obstacles, or track (motion tracking, the paper's baseline) (default: style)."),
     actors: int = typer.Option(None, "--actors", help="Actor processes (default: cluster.actors = 2)."),
     max_samples: int = typer.Option(None, "--max-samples", help="Stop all roles cleanly after this many env steps."),
     out: Path = typer.Option(None, "--out", "-o", help="Run folder (default: runs/cluster-<time>)."),

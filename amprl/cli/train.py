@@ -17,7 +17,7 @@ RECIPES = ", ".join(recipe_names())  # (listed in --help)
 
 def train(
     motion: list[str] = typer.Option(None, "--motion", "-m", help="Clip files, folders or names (builtin:walk, deepmimic:walk); repeatable. Default: builtin:walk."),
-    task: str = typer.Option(None, "--task", "-t", help="style, heading, location, dribble, strike or obstacles (default: style)."),
+    task: str = typer.Option(None, "--task", "-t", help="style, heading, location, dribble, strike, obstacles, or track (motion tracking, the paper's baseline) (default: style)."),
     out: Path = typer.Option(None, "--out", "-o", help="Run folder (default: runs/<task>-<time>)."),
     max_samples: int = typer.Option(None, "--max-samples", help="Stop cleanly after this many env steps (checkpoint written)."),
     config: Path = typer.Option(None, "--config", "-c", help="YAML file of config overrides (sections env, task, motion, ppo, amp, train), or a shipped recipe: " + RECIPES + " (docs/recipes.md)."),

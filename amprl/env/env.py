@@ -310,7 +310,12 @@ class CharacterEnv:
         cfg = self.cfg
         terminated = self.unstable.copy()
         terminated |= self.fallen & self.termination_enabled() & (self.episode_step > cfg.termination_grace_steps)
+        task_end, task_cut = self.task.terminated(self), self.task.truncated(self)
+        if task_end is not None:
+            terminated |= task_end
         truncated = (self.episode_step >= self.time_limit) & ~terminated
+        if task_cut is not None:
+            truncated |= task_cut & ~terminated
         obs = self.observe()
         info = {"amp_obs": self.amp_hist.reshape(self.num_envs, -1).copy()}
         done = np.flatnonzero(terminated | truncated)

@@ -14,11 +14,13 @@ def _registry() -> dict[str, type[Task]]:
     from amprl.tasks.obstacles import ObstaclesTask
     from amprl.tasks.strike import StrikeTask
     from amprl.tasks.style import StyleTask
+    from amprl.tasks.track import TrackTask
 
-    return {t.name: t for t in (StyleTask, HeadingTask, LocationTask, DribbleTask, StrikeTask, ObstaclesTask)}
+    return {t.name: t for t in (StyleTask, HeadingTask, LocationTask, DribbleTask, StrikeTask, ObstaclesTask,
+                                        TrackTask)}
 
 
-TASK_NAMES = ("style", "heading", "location", "dribble", "strike", "obstacles")
+TASK_NAMES = ("style", "heading", "location", "dribble", "strike", "obstacles", "track")
 
 
 def make_task(cfg: TaskConfig | str) -> Task:

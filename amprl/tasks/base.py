@@ -47,6 +47,14 @@ class Task:
     def post_step(self, env: "CharacterEnv") -> None:
         """After physics and state read-out: goal timers, hit detection, …"""
 
+    def terminated(self, env: "CharacterEnv") -> np.ndarray | None:
+        """Per env: does the task end the episode as a failure now (beside falls)? None: never."""
+        return None
+
+    def truncated(self, env: "CharacterEnv") -> np.ndarray | None:
+        """Per env: does the task end the episode without failure now (beside the time limit)? None: never."""
+        return None
+
     def goal_obs(self, env: "CharacterEnv") -> np.ndarray:
         return np.zeros((env.num_envs, 0), dtype=np.float32)
 
