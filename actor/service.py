@@ -24,7 +24,6 @@ Redis and streams (s, s') segments to the replay.
 from __future__ import annotations
 
 import collections
-import hashlib
 import logging
 import os
 import signal
@@ -36,7 +35,9 @@ import uuid
 import grpc
 import torch
 
+from amprl import seeds
 from amprl.algo.lag import Decision, LagBudget
+from amprl.seeds import identity_seed
 from amprl.algo.rollout import collect_device_rollout, collect_rollout
 from amprl.algo.style_termination import StyleTermination
 from amprl.env.curriculum import apply_time_limit
@@ -84,12 +85,6 @@ class StopSignals:
 
 def new_actor_id() -> str:
     return f"{socket.gethostname()}-{os.getpid()}-{uuid.uuid4().hex[:6]}"
-
-
-def identity_seed(actor_id: str, base_seed: int) -> int:
-    """The env and action seed of an actor started without ``--seed``: from its id and the run's seed."""
-    digest = hashlib.sha256(f"{base_seed}:{actor_id}".encode()).digest()
-    return int.from_bytes(digest[:4], "little") & 0x3FFFFFFF  # leaves room for the +offsets of the streams
 
 
 class Sender:
@@ -296,7 +291,7 @@ def _serve(store, replay_address, num_envs, seed, max_rollouts, cfg, telemetry, 
     disc.to(device)
     log.info("actor %s: %s", actor_id, describe_precision(cfg.train.precision, device))
     set_precision((policy, disc), cfg.train.precision, device)  # the rollout's forward at the learner's precision
-    gen = torch.Generator(device=device).manual_seed(seed + 2)
+    gen = torch.Generator(device=device).manual_seed(seeds.stream(seed, seeds.ACTION_NOISE))
     stop = stops.event
     # compact segments send each state once (cluster/wire.py); the frame is one Φ of the AMP window
     frame_dim = model_dims(cfg, env.character).amp_obs_dim // cfg.env.num_amp_obs_steps if c.wire_format == "compact" else None

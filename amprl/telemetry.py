@@ -56,6 +56,9 @@ METRICS: dict[str, tuple[str, str, tuple[str, ...]]] = {
                                  "amp.target_policy_accuracy steers it)", ()),
     "amprl_disc_grad_penalty": ("gauge", "Mean squared gradient norm of D on reference samples (the penalty's term)", ()),
     "amprl_disc_rounds_total": ("counter", "Discriminator update rounds completed", ()),
+    "amprl_disc_scoring_fallbacks_total": ("counter", "Batches the learner scored with the newest D because the D "
+                                           "that had not trained on them had expired from Redis (that D may have "
+                                           "seen the batch)", ()),
     # weight versions
     "amprl_policy_version_updates": ("gauge", "PPO updates of the policy version this process published (learner) "
                                      "or acts with (actor)", ()),

@@ -17,18 +17,18 @@ from pathlib import Path
 
 import torch
 
+from amprl import seeds
 from amprl.algo.agent import AMPAgent
-from amprl.algo.amp import PolicyFeatureReplay, replay_capacity
+from amprl.algo.amp import feature_replay
 from amprl.algo.lag import policy_lag
 from amprl.algo.overlap import BackgroundCollector, learner_threads, resolve_overlap
 from amprl.algo.ppo import ppo_batch
-from amprl.algo.rollout import (Rollout, collect_device_rollout, collect_rollout, rollout_from_state, rollout_metrics,
-                                rollout_state)
+from amprl.algo.rollout import (Rollout, collect_device_rollout, collect_rollout, rollout_from_state, rollout_state)
 from amprl.algo.style_termination import StyleTermination
 from amprl.builder import build_env, model_dims
 from amprl.checkpoint import load_checkpoint, save_checkpoint, to_numpy_tree
 from amprl.config import Config, resume_changes
-from amprl.env.curriculum import apply_time_limit, version_time_limit
+from amprl.env.curriculum import apply_time_limit
 from amprl.env.device_loop import make_device_loop
 from amprl.errors import AmprlError
 from amprl.nn.precision import describe_precision
@@ -63,9 +63,7 @@ class Trainer:
         self.policy, self.value, self.disc = self.agent.policy, self.agent.value, self.agent.disc
         self.terminator = (StyleTermination(self.disc, cfg.amp, cfg.env.num_envs)
                            if cfg.amp.style_termination_reward is not None else None)
-        self.replay = PolicyFeatureReplay(replay_capacity(cfg), self.dims.amp_obs_dim, cfg.amp.replay_keep_prob,
-                                          recent_capacity=cfg.train.steps_per_iteration * cfg.env.num_envs,
-                                          fifo=cfg.amp.replay_fifo)
+        self.replay = feature_replay(cfg, self.dims.amp_obs_dim)
         self.rng = self.agent.rng  # one stream for the replay and D's reference samples (the replay's order)
         self.obs, _ = self.env.reset(seed=cfg.train.seed)
         # The policy the env runs (the action-noise stream is on the host either way): the learner's own, or a
@@ -83,7 +81,7 @@ class Trainer:
         self.pending: Rollout | None = None  # collected by the last policy version, not trained on yet
         self.pending_seconds = 0.0  # (how long its collection took)
         noise_device = self.loop.device if self.loop is not None else "cpu"
-        self.gen = torch.Generator(device=noise_device).manual_seed(cfg.train.seed + 2)  # action noise (an actor's stream)
+        self.gen = torch.Generator(device=noise_device).manual_seed(seeds.stream(cfg.train.seed, seeds.ACTION_NOISE))
         if self.loop is not None:
             self.obs = self.loop.observe()
         self.iteration = 0
@@ -131,27 +129,26 @@ class Trainer:
         return self.agent.score(rollout.amp_obs, rollout.task_rewards)
 
     def update_disc(self, rollout: Rollout) -> dict:
-        a = self.cfg.amp
+        """The embedded D side of an iteration: the batch into the replay, then D's round on it."""
         self.replay.insert(rollout.amp_obs.reshape(-1, rollout.amp_obs.shape[-1]).cpu(), self.rng)  # (host replay)
         n = self.agent.disc_samples_per_round
         if n == 0:
             return {}
         ref = self.agent.reference(n)  # (drawn before the replay's sample: one stream, this order)
-        m = self.agent.disc_step(self.replay.sample(n, self.rng, a.current_batch_fraction), ref)
-        m.update(self.agent.disc_health(m))
-        return m
+        return self.agent.disc_step(self.replay.sample(n, self.rng, self.cfg.amp.current_batch_fraction), ref)
 
     def ppo_batch(self, rollout: Rollout, rewards: torch.Tensor) -> tuple[dict, torch.Tensor]:
         """The flat PPO batch and V(s_t) the policy step would train on (for tests and benchmarks)."""
         return ppo_batch(self.value, rollout, rewards, self.cfg.ppo)
 
-    def update_policy(self, rollout: Rollout, rewards: torch.Tensor) -> dict:
-        """The policy step on ``rollout``; a rollout of an older policy version (overlap) trains with the
-        decoupled objective. The behaviour copy is refreshed by the caller (:meth:`train_iteration`)."""
+    def learn(self, rollout: Rollout) -> dict:
+        """The agent's iteration on ``rollout`` with the embedded D round; a rollout of an older policy version
+        (overlap) trains with the decoupled objective. The behaviour copy is refreshed by the caller."""
         lag = policy_lag(rollout.policy_version, self.policy_version)
         lags = None if lag == 0 else torch.full((rollout.num_samples,), lag, dtype=torch.long)
         same = self.behaviour_device == self.device and self.behaviour.bf16 == self.policy.bf16
-        return {**self.agent.policy_step(rollout, rewards, lags, same_numerics=same), "policy_lag": lag}
+        m = self.agent.iteration(rollout, lambda: self.update_disc(rollout), lags, same_numerics=same)
+        return {**m, "policy_lag": lag}
 
     def sync_behaviour(self) -> None:
         if self.behaviour is not self.policy:
@@ -173,9 +170,7 @@ class Trainer:
         ahead = self.collector is not None
         if ahead:
             self.collector.start(self._collect, self.policy_version)
-        r_style, rewards, unseen_acc = self.score(rollout)  # before D's round: a D that has not seen this batch
-        m = self.update_disc(rollout)
-        m.update(self.update_policy(rollout, rewards))
+        m = self.learn(rollout)
         t2 = time.perf_counter()
         if ahead:
             self.pending, self.pending_seconds = self.collector.result()
@@ -183,9 +178,7 @@ class Trainer:
         self.sync_behaviour()  # (after every update, as an actor's copy)
         self.iteration += 1
         self.samples += rollout.num_samples
-        m.update({"iteration": self.iteration, "samples": self.samples, **rollout_metrics(rollout, r_style, rewards),
-                  "unseen_policy_accuracy": unseen_acc, **self.agent.strength_health(r_style, unseen_acc),
-                  "time_limit": version_time_limit(self.cfg, rollout.policy_version[1]), **self.style_terminations(),
+        m.update({"iteration": self.iteration, "samples": self.samples, **self.style_terminations(),
                   **self.loop_counters(), "collect_seconds": collect_seconds, "update_seconds": t2 - t1,
                   "collect_wait_seconds": (t1 - t0) + (t3 - t2), "overlap": ahead,
                   "samples_per_second": rollout.num_samples / (t3 - t0), "wall_time": time.time()})

@@ -35,6 +35,7 @@ from redis import exceptions as redis_errors
 from amprl.config import Config
 from amprl.errors import AmprlError
 from amprl.run_folder import check_new_run_folder, clear_run_files
+from amprl.seeds import cluster_actor_seed
 from cluster.rpc import channel, wait_healthy
 from cluster.store import Store, redact
 
@@ -203,7 +204,7 @@ class Cluster:
         # restarted without --seed: its seed then derives from its fresh id (not its predecessor's stream again)
         self.restart_cmds[f"actor-{i}"] = self._cmd("actor", "--replay", self.replay_address)
         return self._spawn(f"actor-{i}", self._cmd("actor", "--replay", self.replay_address, "--seed",
-                                                   str(self.cfg.train.seed + 1000 * i)))
+                                                   str(cluster_actor_seed(self.cfg.train.seed, i))))
 
     def _wait(self, role: str, port: int, timeout: float = 120.0) -> None:
         deadline = time.monotonic() + timeout

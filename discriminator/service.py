@@ -86,7 +86,7 @@ def serve(store: Store, replay_address: str, device: str = "cpu", port: int | No
     ckpt = run_dir / CHECKPOINT
     if ckpt.exists():
         d.load_state_dict(load_checkpoint(ckpt))
-    n = cfg.amp.updates_per_iteration * cfg.amp.batch_size
+    n = d.agent.disc_samples_per_round
     if n == 0:
         raise AmprlError("amp.updates_per_iteration is 0: there is nothing for a discriminator service to do")
     t_start, r_start = time.perf_counter(), d.rounds

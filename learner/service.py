@@ -28,11 +28,9 @@ import torch
 from amprl.algo.agent import AMPAgent
 from amprl.nn.precision import describe_precision
 from amprl.algo.lag import policy_lag
-from amprl.algo.rollout import rollout_metrics
 from amprl.builder import build_motion_library, model_dims
 from amprl.checkpoint import load_checkpoint, save_checkpoint
 from amprl.config import Config, resume_changes
-from amprl.env.curriculum import version_time_limit
 from amprl.errors import AmprlError
 from amprl.run_folder import (CHECKPOINT, CONFIG, MetricsLogger, RunLock, append_history, check_new_run_folder,
                               clear_run_files, read_history, reconcile_metrics, write_text_atomic)
@@ -63,6 +61,8 @@ class Learner:
         self.disc_version: tuple[int, int] | None = None
         self.disc_meta: dict = {}
         self.stale_dropped = 0
+        self.scoring_fallback = False  # this batch was scored by a D other than the one it should have been
+        self.scoring_fallbacks = 0  # (since this learner started)
         self.telemetry = Telemetry("learner", store.run_id)
         self.started = time.time()
 
@@ -121,12 +121,14 @@ class Learner:
         if v == self.disc_version:
             return
         state = self.store.fetch_version("disc", *v) if target != head["updates"] else self.store.fetch(head)
-        if state is None:  # expired, or from a D incarnation that never reached it: the newest then
-            got = self.store.latest_weights("disc")
+        if state is None:  # expired, or from a D incarnation that never reached it: the newest then, which may
+            got = self.store.latest_weights("disc")  # have trained on this batch (counted, and flagged in the row)
             if got is None:
                 return
             head, state = got
             v = (head["incarnation"], head["updates"])
+            self.scoring_fallback = True
+            self.scoring_fallbacks += 1
         self.disc.load_state_dict({k: t.to(self.device) for k, t in state.items()})
         self.disc_version = v
         if v[1] == head["updates"] and head["published_at"] >= self.started:  # its publish time is in the head
@@ -143,23 +145,20 @@ class Learner:
         lags = [policy_lag(s.policy_version, self.version) for s in segs]
         if None in lags:  # the replay drops these (lost policies): one here is a bug, not data to train on
             raise RuntimeError(f"the replay handed out a segment of a policy this learner never had: {segs[lags.index(None)].policy_version}")
+        self.scoring_fallback = False
         self.refresh_disc()
-        r_style, rewards, unseen_acc = self.agent.score(rollout.amp_obs, rollout.task_rewards)
         T = rollout.task_rewards.shape[0]  # the batch is flat [T·N], env (segment) index fastest
-        limit = version_time_limit(self.cfg, self.agent.updates)  # what the actors used (lag 0)
-        m = self.agent.policy_step(rollout, rewards, torch.tensor(lags).repeat(T))
+        # D's round is the discriminator service's: the row reports its newest one
+        m = self.agent.iteration(rollout, lambda: {k: v for k, v in self.disc_meta.items() if k.startswith("disc_")},
+                                 torch.tensor(lags).repeat(T))
         self.publish()
         t1 = time.perf_counter()
         self.iteration += 1
         self.samples += rollout.num_samples
         self.stale_dropped += stale_dropped
-        d = {k: v for k, v in self.disc_meta.items() if k.startswith("disc_")}
-        if d:
-            d.update(self.agent.disc_health(d))
-        m.update(d)
-        m.update({"iteration": self.iteration, "samples": self.samples, **rollout_metrics(rollout, r_style, rewards),
-                  "unseen_policy_accuracy": unseen_acc, **self.agent.strength_health(r_style, unseen_acc),
-                  "time_limit": limit, "collect_seconds": t_wait, "update_seconds": t1 - t0,
+        m.update({"iteration": self.iteration, "samples": self.samples, "collect_seconds": t_wait,
+                  "update_seconds": t1 - t0, "disc_scoring_fallback": self.scoring_fallback,
+                  "disc_scoring_fallbacks": self.scoring_fallbacks,
                   "samples_per_second": rollout.num_samples / max(t1 - t0 + t_wait, 1e-9),
                   "policy_lag_mean": float(np.mean(lags)), "policy_lag_max": int(max(lags)),
                   "policy_lag_counts": np.bincount(lags).tolist(), "wall_time": time.time(),
@@ -167,6 +166,7 @@ class Learner:
         tm = self.telemetry
         tm.observe_row(m, skip=DISC_ROW_KEYS)  # the D metrics in the row are the discriminator's; it exports them
         tm.inc("amprl_iterations_total")
+        tm.inc("amprl_disc_scoring_fallbacks_total", int(self.scoring_fallback))
         tm.inc("amprl_trained_samples_total", rollout.num_samples)
         for lag in lags:
             tm.observe("amprl_policy_lag_updates", lag)

@@ -21,7 +21,8 @@ import numpy as np
 import redis
 from google.protobuf.message import DecodeError
 
-from amprl.algo.amp import replay_capacity
+from amprl import seeds
+from amprl.algo.amp import disc_samples_per_insert, disc_samples_per_round, feature_replay, iteration_samples
 from amprl.builder import model_dims
 from amprl.character import load_character
 from amprl.config import Config
@@ -42,11 +43,6 @@ COUNTER_FIELDS = ("inserted_segments_total", "inserted_transitions_total", "cons
                   "amp_rounds_ahead_total", "amp_ahead_transitions_total")
 
 
-def amp_samples_per_insert(cfg: Config) -> float:
-    """The embedded trainer's ratio: D samples per iteration / transitions per iteration."""
-    return cfg.amp.updates_per_iteration * cfg.amp.batch_size / (cfg.train.steps_per_iteration * cfg.env.num_envs)
-
-
 def _empty_pending() -> dict:
     return {"last_seq": {}, "consumed_seq": {}, "counters": {}}
 
@@ -54,15 +50,13 @@ def _empty_pending() -> dict:
 class ReplayService(pb_grpc.ReplayServicer):
     def __init__(self, cfg: Config, store: Store):
         self.cfg, self.store = cfg, store
-        self.dims = model_dims(cfg, load_character())
+        self.dims = model_dims(cfg, load_character(cfg.character.name))
         self.steps = cfg.train.steps_per_iteration
-        batch = cfg.train.steps_per_iteration * cfg.env.num_envs
         self.tables = ReplayTables(
-            capacity_transitions=cfg.cluster.queue_capacity_batches * batch, amp_dim=self.dims.amp_obs_dim,
-            amp_capacity=replay_capacity(cfg), amp_keep_prob=cfg.amp.replay_keep_prob,
-            amp_recent=(batch, cfg.amp.current_batch_fraction), amp_fifo=cfg.amp.replay_fifo,
-            samples_per_insert=amp_samples_per_insert(cfg), round_size=cfg.amp.updates_per_iteration * cfg.amp.batch_size,
-            rounds_behind=cfg.cluster.amp_rounds_behind, seed=cfg.train.seed + 11)
+            capacity_transitions=cfg.cluster.queue_capacity_batches * iteration_samples(cfg),
+            amp=feature_replay(cfg, self.dims.amp_obs_dim), samples_per_insert=disc_samples_per_insert(cfg),
+            round_size=disc_samples_per_round(cfg), rounds_behind=cfg.cluster.amp_rounds_behind,
+            seed=seeds.stream(cfg.train.seed, seeds.REPLAY), amp_recent_fraction=cfg.amp.current_batch_fraction)
         self.last_seq: dict[str, int] = {k.decode(): int(v) for k, v in store.r.hgetall(store.key("replay", "last_seq")).items()}
         self.streams = 0
         self.lock = threading.Lock()

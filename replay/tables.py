@@ -44,15 +44,15 @@ class QueuedSegment:
 
 
 class ReplayTables:
-    def __init__(self, capacity_transitions: int, amp_dim: int, amp_capacity: int, amp_keep_prob: float,
-                 samples_per_insert: float, round_size: int, rounds_behind: int, seed: int = 0,
-                 amp_recent: tuple[int, float] = (0, 0.0), amp_fifo: bool = False):
+    def __init__(self, capacity_transitions: int, amp: PolicyFeatureReplay, samples_per_insert: float, round_size: int,
+                 rounds_behind: int, seed: int = 0, amp_recent_fraction: float = 0.0):
         self.capacity = capacity_transitions
         self.queue: collections.deque[QueuedSegment] = collections.deque()
         self.queue_transitions = 0
-        # amp_recent: (transitions of the newest batch kept in order, share of each D sample drawn from them)
-        self.amp = PolicyFeatureReplay(amp_capacity, amp_dim, amp_keep_prob, recent_capacity=amp_recent[0], fifo=amp_fifo)
-        self.amp_recent_fraction = amp_recent[1]
+        # amp: the D's policy-feature table, built as the embedded trainer builds its own (amprl.algo.amp.feature_replay);
+        # amp_recent_fraction: the share of each D sample drawn from its newest batch
+        self.amp = amp
+        self.amp_recent_fraction = amp_recent_fraction
         self.rng = np.random.default_rng(seed)
         self.spi, self.round_size, self.rounds_behind = samples_per_insert, round_size, rounds_behind
         self.cond = threading.Condition()

@@ -12,30 +12,32 @@ every decision that is the algorithm:
 * **the D step** — :meth:`disc_step` (reference samples drawn here, vs the policy samples it is given:
   what D sees is the driver's replay of policy features, :class:`amprl.algo.amp.PolicyFeatureReplay`);
 * **lag** — :func:`amprl.algo.lag.policy_lag`, the one definition (drivers call it directly);
-* **state** — the pieces of a checkpoint (:meth:`policy_state`, :meth:`disc_state` and their loaders).
+* **state** — the pieces of a checkpoint (:meth:`policy_state`, :meth:`disc_state` and their loaders);
+* **the iteration** — :meth:`iteration` runs those in order on one batch and assembles its metrics row.
 
-The embedded trainer calls score → disc_step → policy_step on each rollout; the learner service calls
-score → policy_step on batches from the replay, the discriminator service disc_step on its samples.
-Each service builds only the side it trains (``train_policy`` / ``train_disc``).
+The embedded trainer and the learner service both call :meth:`iteration` (the trainer's D round inside it,
+the learner's D round being the discriminator service's, which calls :meth:`disc_step` on its samples);
+each service builds only the side it trains (``train_policy`` / ``train_disc``).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import numpy as np
 import torch
 
-from amprl.algo.amp import discriminator_round, sample_reference, score_transitions
+from amprl.algo.amp import disc_samples_per_round, discriminator_round, sample_reference, score_transitions
 from amprl.algo.health import OverpowerMonitor, StepSizeController, StrengthMonitor
 from amprl.algo.ppo import add_proximal_log_probs, policy_round, ppo_batch
+from amprl.algo.rollout import rollout_metrics
 from amprl.builder import (build_disc_optimizer, build_models, build_policy_optimizers, restore_config_settings,
                            set_learning_rates, task_reward_weight)
 from amprl.config import Config
+from amprl.env.curriculum import version_time_limit
 from amprl.nn.precision import set_precision
+from amprl import seeds
 
-# The agent's random streams, offsets from train.seed (the same in every driver, so that one actor at
-# lag 0 reproduces the embedded trainer): D's reference sampling (and the embedded replay), the PPO
-# minibatch order. The actors' action noise is seed + 2.
-DISC_RNG_OFFSET, PPO_GEN_OFFSET = 1, 3
 
 
 class AMPAgent:
@@ -56,8 +58,8 @@ class AMPAgent:
             if a.target_policy_accuracy is not None:
                 self.step_size = StepSizeController(a.target_policy_accuracy, a.lr_adapt_rate, tuple(a.lr_scale_bounds),
                                                     a.learning_rate)
-        self.rng = np.random.default_rng(cfg.train.seed + DISC_RNG_OFFSET)
-        self.ppo_gen = torch.Generator().manual_seed(cfg.train.seed + PPO_GEN_OFFSET)
+        self.rng = np.random.default_rng(seeds.stream(cfg.train.seed, seeds.DISC))
+        self.ppo_gen = torch.Generator().manual_seed(seeds.stream(cfg.train.seed, seeds.PPO))
         self.task_weight = task_reward_weight(cfg)
         self.monitor = OverpowerMonitor(cfg.amp.overpower_accuracy, optimizer=cfg.amp.optimizer)
         self.strength = StrengthMonitor(tuple(cfg.amp.unseen_accuracy_band), cfg.amp.strength_patience)
@@ -70,6 +72,27 @@ class AMPAgent:
         """The D round that scores batch ``iteration`` (0-based): the newest one that has not trained on it.
         The embedded D has done exactly one round per earlier batch; a D that is behind is used as it is."""
         return min(newest_round, iteration)
+
+    def iteration(self, rollout, disc_round: Callable[[], dict] | None = None, lags: torch.Tensor | None = None,
+                  same_numerics: bool = False) -> dict:
+        """One AMP iteration on a batch, in the one order every driver uses (paper Algorithm 1):
+
+        1. score the batch with the D that has not trained on it (the style reward, mixed with the task's);
+        2. ``disc_round()``: the D side's part (the embedded trainer inserts the batch into its replay and takes
+           D's round; the cluster learner reports the D service's newest round, trained elsewhere), its
+           metrics flagged by the overpowering monitor;
+        3. the policy step (GAE → PPO; ``lags``/``same_numerics`` as in :meth:`policy_step`);
+        4. the metrics row: the rollout's numbers, D's accuracy on the unseen batch, D strength, the time limit
+           the batch was collected under. A driver adds only its own timings and counters."""
+        r_style, rewards, unseen_acc = self.score(rollout.amp_obs, rollout.task_rewards)
+        m = disc_round() if disc_round is not None else {}
+        if "disc_ref_accuracy" in m:
+            m.update(self.disc_health(m))
+        m.update(self.policy_step(rollout, rewards, lags, same_numerics))
+        m.update({**rollout_metrics(rollout, r_style, rewards), "unseen_policy_accuracy": unseen_acc,
+                  **self.strength_health(r_style, unseen_acc),
+                  "time_limit": version_time_limit(self.cfg, rollout.policy_version[1])})
+        return m
 
     def score(self, amp_obs: torch.Tensor, task_rewards: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, float]:
         """(style reward, the reward PPO sees) shaped like ``task_rewards``, and the scoring D's accuracy on
@@ -124,7 +147,7 @@ class AMPAgent:
 
     @property
     def disc_samples_per_round(self) -> int:
-        return self.cfg.amp.updates_per_iteration * self.cfg.amp.batch_size
+        return disc_samples_per_round(self.cfg)
 
     # ------------------------------------------------------------------------------ state
     def policy_state(self) -> dict:

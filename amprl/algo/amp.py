@@ -98,11 +98,34 @@ def discriminator_round(disc: Discriminator, optimizer, ref: torch.Tensor, pol: 
     return update_discriminator(disc, optimizer, ref.split(k), pol.split(k), cfg)
 
 
+def iteration_samples(cfg) -> int:
+    """Transitions per iteration: one rollout, ``train.steps_per_iteration × env.num_envs``."""
+    return cfg.train.steps_per_iteration * cfg.env.num_envs
+
+
+def disc_samples_per_round(cfg) -> int:
+    """Policy transitions one D round trains on (and as many reference transitions)."""
+    return cfg.amp.updates_per_iteration * cfg.amp.batch_size
+
+
+def disc_samples_per_insert(cfg) -> float:
+    """The sample-to-insert ratio of the D table: one round per iteration's batch (the replay service's limiter
+    holds the cluster's D to it)."""
+    return disc_samples_per_round(cfg) / iteration_samples(cfg)
+
+
+def feature_replay(cfg, amp_dim: int) -> "PolicyFeatureReplay":
+    """D's policy-feature replay, as both drivers build it: :func:`replay_capacity` transitions, the newest
+    batch kept in order beside it."""
+    return PolicyFeatureReplay(replay_capacity(cfg), amp_dim, cfg.amp.replay_keep_prob,
+                               recent_capacity=iteration_samples(cfg), fifo=cfg.amp.replay_fifo)
+
+
 def replay_capacity(cfg) -> int:
     """Transitions the policy-feature replay holds: ``amp.replay_iterations`` batches, or ``amp.replay_size``."""
     a = cfg.amp
     if a.replay_iterations is not None:
-        return a.replay_iterations * cfg.train.steps_per_iteration * cfg.env.num_envs
+        return a.replay_iterations * iteration_samples(cfg)
     return a.replay_size
 
 

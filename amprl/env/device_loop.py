@@ -32,6 +32,7 @@ import math
 import numpy as np
 import torch
 
+from amprl import seeds
 from amprl.env.device_features import DeviceFeatures, heading_reward, unyaw, heading_cos_sin
 from amprl.errors import AmprlError, ConfigError
 from amprl.features import amp_features
@@ -69,7 +70,7 @@ def make_device_loop(env, cfg, learner_device, terminator=None) -> "DeviceLoop |
             return None
         raise ConfigError(f"env.warp_loop=device runs the {' and '.join(SUPPORTED_TASKS)} tasks, not "
                           f"{cfg.task.name!r}: set env.warp_loop=host")
-    return DeviceLoop(env, seed=cfg.train.seed + 3, steps_per_rollout=cfg.train.steps_per_iteration,
+    return DeviceLoop(env, seed=seeds.stream(cfg.train.seed, seeds.DEVICE_LOOP), steps_per_rollout=cfg.train.steps_per_iteration,
                       terminator=terminator)
 
 

@@ -38,3 +38,28 @@ def test_the_learner_scores_batch_i_with_d_round_i_even_when_d_published_later_r
             assert torch.all(w == float(expected)), iteration  # those weights, not the newest
     finally:
         store.clear_run()
+
+
+def test_a_batch_whose_unseen_d_has_expired_is_scored_by_the_newest_and_the_fallback_is_counted(tmp_path):
+    from cluster.store import Store
+    from learner.service import Learner
+
+    store = Store(REDIS_URL, f"test-fallback-{uuid.uuid4().hex[:8]}")
+    try:
+        learner = Learner(Config.load(None, TINY), tmp_path, store)
+        for r in range(3):
+            store.publish("disc", (0, r), {k: torch.full_like(v, float(r)) for k, v in learner.disc.state_dict().items()})
+        learner.iteration = 1
+        learner.refresh_disc()
+        assert learner.disc_version == (0, 1) and not learner.scoring_fallback
+        store.r.delete(store.key("weights", "disc", 0, 1))  # round 1 expired (its TTL)
+        learner.disc_version = None
+        learner.refresh_disc()
+        assert learner.disc_version == (0, 2)  # the newest, which may have trained on this batch …
+        assert learner.scoring_fallback and learner.scoring_fallbacks == 1  # … and the row will say so
+        learner.scoring_fallback = False
+        learner.iteration = 2
+        learner.refresh_disc()
+        assert learner.disc_version == (0, 2) and not learner.scoring_fallback and learner.scoring_fallbacks == 1
+    finally:
+        store.clear_run()

@@ -11,6 +11,7 @@ from amprl.builder import ModelDims
 from amprl.v1 import amprl_pb2 as pb
 from cluster.wire import (SegmentData, WireError, sample_ppo_response_bytes, segment_from_proto, segment_to_proto,
                           tensor_from_proto, tensor_to_proto, tensor_view)
+from amprl.algo.amp import PolicyFeatureReplay
 from replay.tables import QueuedSegment, ReplayTables, policy_lag
 
 DIMS = ModelDims(obs_dim=3, action_dim=2, amp_obs_dim=4)
@@ -33,7 +34,7 @@ def put(t: ReplayTables, segs: list[SegmentData], seq_no: int, timeout=None) -> 
 
 
 def tables(capacity=16, spi=0.0, round_size=8, behind=2) -> ReplayTables:
-    return ReplayTables(capacity, 4, 100, 0.5, spi, round_size, behind)
+    return ReplayTables(capacity, PolicyFeatureReplay(100, 4, 0.5), spi, round_size, behind)
 
 
 def test_policy_lag_counts_updates_and_flags_lost_or_future_policies():
@@ -101,12 +102,12 @@ def test_a_discriminator_round_sampling_after_the_next_batch_arrived_is_counted_
 
 
 def test_amp_table_draws_the_current_batch_fraction_from_the_newest_batch():
-    t = ReplayTables(1000, 4, 100, 0.5, 1.0, 8, 100, amp_recent=(8, 1.0))  # ring = 8 transitions, all D samples
+    t = ReplayTables(1000, PolicyFeatureReplay(100, 4, 0.5, recent_capacity=8), 1.0, 8, 100, amp_recent_fraction=1.0)  # ring = 8 transitions, all D samples
     for i in range(5):
         put(t, [seg(env_index=i, fill=float(i))], i + 1)
     x, _ = t.sample_amp(16, timeout=1)
     assert set(np.unique(x).tolist()) == {3.0, 4.0}  # only the last two segments (8 transitions)
-    half = ReplayTables(1000, 4, 100, 0.5, 1.0, 8, 100, amp_recent=(4, 0.5))
+    half = ReplayTables(1000, PolicyFeatureReplay(100, 4, 0.5, recent_capacity=4), 1.0, 8, 100, amp_recent_fraction=0.5)
     for i in range(5):
         put(half, [seg(env_index=i, fill=float(i))], i + 1)
     assert (half.sample_amp(20, timeout=1)[0] == 4.0).all(axis=1).sum() >= 10  # half from the newest batch
