@@ -8,6 +8,8 @@ except :func:`build_env`: the learner and the discriminator get their dimensions
 
 from __future__ import annotations
 
+import logging
+
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -39,8 +41,6 @@ class ModelDims:
 def build_motion_library(cfg: Config, character: Character | None = None) -> MotionLibrary:
     character = character or load_character(cfg.character.name)
     motions = load_specs(cfg.motion.clips, character)
-    if cfg.motion.reference_poses == "reachable":
-        motions = [m.within_joint_ranges(character) for m in motions]
     return MotionLibrary(motions, cfg.motion.weights, character)
 
 
@@ -87,9 +87,8 @@ def build_policy_optimizers(cfg: Config, policy: GaussianPolicy, value: ValueNet
 
 
 def build_disc_optimizer(cfg: Config, disc: Discriminator):
-    if cfg.amp.optimizer == "sgd":
-        return torch.optim.SGD(disc.net.parameters(), lr=cfg.amp.learning_rate, momentum=cfg.amp.momentum)
-    return torch.optim.Adam(disc.net.parameters(), lr=cfg.amp.learning_rate)
+    """SGD with momentum [paper; Adam was measured worse and retired: docs/changelog.md]."""
+    return torch.optim.SGD(disc.net.parameters(), lr=cfg.amp.learning_rate, momentum=cfg.amp.momentum)
 
 
 def set_learning_rates(cfg: Config, policy_opt=None, value_opt=None, disc_opt=None) -> None:
@@ -129,24 +128,26 @@ def load_run_config(run_dir: str | Path) -> tuple[Config, dict]:
     run_dir = Path(run_dir)
     if not (run_dir / CONFIG).exists():
         raise AmprlError(f"{run_dir}: not a run folder (no {CONFIG})")
-    return Config.load_run(run_dir / CONFIG), load_checkpoint(run_dir / CHECKPOINT)
+    cfg = Config.load_run(run_dir / CONFIG)
+    if cfg.retired:
+        logging.getLogger("amprl").warning(
+            "%s trained with %s, an option this amprl no longer has (docs/changelog.md): its env is built as amprl "
+            "builds it now", run_dir, ", ".join(f"{k}={v!r}" for k, v in cfg.retired.items()))
+    return cfg, load_checkpoint(run_dir / CHECKPOINT)
 
 
 def load_trained_run(run_dir: str | Path, num_envs: int = 1, seed: int | None = None,
-                     episode_steps: int | None = None, reference_poses: str | None = None,
+                     episode_steps: int | None = None,
                      backend: str = "mujoco") -> TrainedRun:
     """Load a run folder → build its env and networks → load the trained weights (eval, render, export).
 
-    ``reference_poses``: build the clips as_recorded / reachable instead of as the run did (the reset
-    states and the reference a run is scored against; the networks do not depend on it). ``backend``:
+    ``backend``:
     the simulator the trained policy is run on, C MuJoCo by default whatever the run trained with (the two
     agree, tests/unit/test_warp_backend.py), so a run trained on a GPU evaluates and renders anywhere."""
     cfg, state = load_run_config(run_dir)
     cfg.env = cfg.env.model_copy(update={"backend": backend})
     if episode_steps is not None:
         cfg.env.episode_steps = episode_steps
-    if reference_poses is not None:
-        cfg.motion = cfg.motion.model_copy(update={"reference_poses": reference_poses})
     env = build_env(cfg, seed=seed, num_envs=num_envs)
     policy, value, disc = build_models(cfg, model_dims(cfg, env.character), env.motion_lib)
     policy.load_state_dict(state["policy"])

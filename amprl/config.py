@@ -8,14 +8,17 @@ AMP files, [cpu] = sized for a 2-core CPU box (the GPU anchors use 4096 envs).
 
 from __future__ import annotations
 
+import copy
 import math
 from pathlib import Path
 from typing import Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, model_validator
 
 from amprl.errors import ConfigError
+
+CONFIG_VERSION = 2  # the layout of saved configs (Config.config_version): 2 since the retired options went
 
 
 class _Strict(BaseModel):
@@ -48,14 +51,10 @@ class EnvConfig(_Strict):
     default_pose_prob: float = Field(0.0, ge=0, le=1, description="reset to the standing pose instead of RSI")
     reset_max_dof_vel: float = Field(20.0, gt=0, description="rad/s; reference hinge rates are clamped to this at reset")
     early_termination: bool | Literal["auto"] = Field(
-        "auto", description="end an episode when a non-foot body touches the ground; auto: not while an episode "
-        "started from a contact-rich clip (one whose own non-foot bodies go 1 cm into the floor, e.g. roll) is exempt, "
-        "see contact_rich_exemption")
-    contact_rich_exemption: Literal["clip", "episode"] = Field(
-        "clip", description="early_termination=auto: how long an episode started from a contact-rich clip may touch "
-        "the ground: clip = until that clip, played on from the episode's start, ends; episode = the whole episode "
-        "(the rule until 2026-12-18; it let the obstacles policy earn its return lying down, BENCHMARKS.md "
-        "'Obstacles on Run + Roll')")
+        "auto", description="end an episode when a non-foot body touches the ground; auto: an episode started from a "
+        "contact-rich clip (one whose own non-foot bodies go 1 cm into the floor, e.g. roll) is exempt until that "
+        "clip, played on from the episode's start, ends [measured: exempting the whole episode let the obstacles "
+        "policy earn its return lying down, BENCHMARKS.md 'Obstacles on Run + Roll']")
     termination_grace_steps: int = Field(5, ge=0, description="control steps after reset without early termination")
     fall_contact_bodies: list[str] | None = Field(None, description="bodies whose ground contact ends an episode (None: all but the feet)")
     num_amp_obs_steps: int = Field(2, ge=2, description="states per discriminator sample: (s, s') = 2 [paper]")
@@ -66,16 +65,9 @@ class TaskConfig(_Strict):
     name: Literal["style", "heading", "location", "dribble", "strike", "obstacles", "track"] = Field(
         "style", description="track: DeepMimic's motion tracking (the paper's Table 3 baseline, docs/tasks.md), "
         "the others the paper's §7 tasks")
-    observe_goal: bool = Field(True, description="give the policy the task's goal features; false: zeros in "
-                               "their place, same observation size (an ablation, BENCHMARKS.md: what the goal "
-                               "observation is worth)")
     # heading / obstacles
     speed_min: float = Field(1.0, ge=0, description="target speed range, m/s [paper: 1–5]")
     speed_max: float = Field(5.0, ge=0)
-    zero_reward_unless_advancing: bool = Field(True, description="heading and obstacles: r_G = 0 while the CoM "
-                                               "speed along d* is <= 0 [code; Eq. 11 as written (false) pays a "
-                                               "character at rest exp(-0.25 v*^2): 0.78 at v* = 1 m/s, and the "
-                                               "Zombie policy learned to stand, BENCHMARKS.md 'Heading on Zombie']")
     resample_steps_min: int = Field(150, ge=1, description="goal re-sampled after a random number of control steps")
     resample_steps_max: int = Field(300, ge=1)
     # location / dribble / strike
@@ -141,12 +133,6 @@ class CharacterConfig(_Strict):
 class MotionConfig(_Strict):
     clips: list[str] = Field(default_factory=lambda: ["builtin:walk"], description="files, folders or names (builtin:walk, deepmimic:walk)")
     weights: list[float] | None = Field(None, description="sampling weight per clip (default: equal)")
-    reference_poses: Literal["as_recorded", "reachable"] = Field(
-        "as_recorded", description="reachable: clamp every clip's joint angles into the character's ranges once, "
-        "in the motion library, so reset states and the discriminator's reference features are poses the "
-        "character can take (velocities recomputed); as_recorded: only reset clamps [measured: BENCHMARKS.md "
-        "'Reference poses the character can reach': reachable did not lower pose error on spinkick, backflip or roll, "
-        "with either D optimiser]")
 
 
 class PPOConfig(_Strict):
@@ -176,10 +162,7 @@ class AmpConfig(_Strict):
                                  "new discriminator defaults': with the fresh negatives below, 1e-5 made D separate "
                                  "the policy completely (unseen-batch accuracy 0.98-0.99, walk 0.212 m at 3M); 2.5e-6 "
                                  "kept it at 0.6-0.9 and walk reached 0.064 m at 3M]")
-    optimizer: Literal["adam", "sgd"] = Field("sgd", description="D optimiser: sgd with amp.momentum [paper: SGD, "
-                                              "momentum 0.9; measured: BENCHMARKS.md 'Discriminator health', walk "
-                                              "0.085 m vs 0.131 m with adam at 1.46M samples], or adam")
-    momentum: float = Field(0.9, ge=0, lt=1, description="momentum of amp.optimizer=sgd [paper 0.9]")
+    momentum: float = Field(0.9, ge=0, lt=1, description="momentum of D's SGD [paper 0.9]")
     updates_per_iteration: int = Field(4, ge=0, description="D minibatch steps per iteration [code: 2 per batch; "
                                        "measured: 1 was worse on walk, BENCHMARKS.md 'Discriminator health']")
     batch_size: int = Field(256, ge=1, description="K reference + K policy samples per D step [paper]")
@@ -196,9 +179,6 @@ class AmpConfig(_Strict):
                              "policy as reference, BENCHMARKS.md 'A longer horizon']")
     replay_keep_prob: float = Field(1.0, gt=0, le=1, description="once full, chance a new sample replaces a random "
                                     "old one [DeepMimic: 1.0; the IsaacGym anchors: 0.01 with 200k, the old default]")
-    replay_fifo: bool = Field(False, description="once full, each new policy sample replaces the oldest (a ring: the "
-                              "replay holds exactly the last replay_size samples) instead of a random one with "
-                              "replay_keep_prob [recency-biased negatives; not yet measured]")
     replay_iterations: int | None = Field(None, ge=1, description="replay size in iterations (× steps_per_iteration "
                                           "× num_envs transitions); overrides replay_size when set")
     current_batch_fraction: float = Field(0.5, ge=0, le=1, description="share of each D round's policy samples "
@@ -218,26 +198,11 @@ class AmpConfig(_Strict):
                                                       "it scores (unseen by it) stays outside [low, high] ["
                                                       "the band where the style reward keeps a gradient]")
     strength_patience: int = Field(20, ge=1, description="batches outside unseen_accuracy_band before the warning")
-    target_policy_accuracy: float | None = Field(None, gt=0, lt=1, description="steer D's step size so that its "
-                                                 "accuracy on each round's policy samples, measured before it trains "
-                                                 "on them, stays near this (None: off, the fixed amp.learning_rate) "
-                                                 "[D drifts above unseen_accuracy_band late in training; the "
-                                                 "sign rule of StyleGAN2-ADA's adaptive augmentation; measured at 0.8 "
-                                                 "on walk: it oscillated, 0.149 m at 3M vs the default's 0.109, "
-                                                 "BENCHMARKS.md 'D's step size steered']")
-    lr_adapt_rate: float = Field(0.02, gt=0, le=1, description="with target_policy_accuracy: the step size changes by "
-                                 "a factor exp(±rate) per D round (×10 in 115 rounds)")
-    lr_scale_bounds: tuple[float, float] = Field((0.01, 10.0), description="with target_policy_accuracy: the step "
-                                                 "size stays within [low, high] × amp.learning_rate")
-
     @model_validator(mode="after")
     def _band(self):
         lo, hi = self.unseen_accuracy_band
         if not 0 <= lo < hi <= 1:
             raise ValueError(f"unseen_accuracy_band must be 0 <= low < high <= 1, got [{lo}, {hi}]")
-        lo, hi = self.lr_scale_bounds
-        if not 0 < lo <= 1 <= hi:
-            raise ValueError(f"lr_scale_bounds must be 0 < low <= 1 <= high, got [{lo}, {hi}]")
         return self
 
 
@@ -325,6 +290,9 @@ TASK_DISCOUNT = {"style": 0.99, "heading": 0.99, "location": 0.99, "dribble": 0.
 
 class Config(_Strict):
     env: EnvConfig = Field(default_factory=EnvConfig)
+    config_version: int = Field(CONFIG_VERSION, description="the layout of a saved config: 2 since the retired "
+                                "options went (2026-12-21); a saved config without it is older")
+    _retired: dict = PrivateAttr(default_factory=dict)  # (see Config.retired)
     task: TaskConfig = Field(default_factory=TaskConfig)
     character: CharacterConfig = Field(default_factory=CharacterConfig)
     motion: MotionConfig = Field(default_factory=MotionConfig)
@@ -356,14 +324,25 @@ class Config(_Strict):
     def load_run(cls, path, overrides=None) -> "Config":
         """A run folder's ``config.yaml`` (a full dump of the config it was started with), plus ``overrides``.
         A key the dump lacks was added to amprl after the run started: it takes the value that reproduces
-        what the run trained with (:data:`RUN_CONFIG_BEFORE`), not today's default."""
-        cfg = load_model(cls, path, overrides)
+        what the run trained with (:data:`RUN_CONFIG_BEFORE`), not today's default; a retired key is dropped
+        (:data:`RETIRED`; :attr:`retired` keeps those whose value differs from what amprl now does)."""
+        cfg = load_model(cls, path, overrides, saved=True)
         return cfg.as_saved(yaml.safe_load(Path(path).read_text()) or {}, {o.split("=", 1)[0] for o in overrides or ()})
 
     @classmethod
     def from_saved(cls, data: dict) -> "Config":
         """The config a checkpoint saved (``model_dump``), read as :meth:`load_run` reads a config.yaml."""
-        return cls.model_validate(data).as_saved(data)
+        data = copy.deepcopy(data)
+        retired = strip_retired(data)
+        cfg = cls.model_validate(data).as_saved(data)
+        cfg._retired = retired
+        return cfg
+
+    @property
+    def retired(self) -> dict:
+        """Retired options this (saved) config held at another value than amprl now always uses: the run
+        trained differently from what this amprl would do (it evaluates; it does not resume)."""
+        return dict(self._retired)
 
     def as_saved(self, raw: dict, given=frozenset()) -> "Config":
         for key, old in RUN_CONFIG_BEFORE.items():
@@ -379,11 +358,57 @@ class Config(_Strict):
 # Keys added after runs had been saved whose default is not what those runs trained with: the value a
 # run folder's config.yaml without the key means (Config.load_run).
 RUN_CONFIG_BEFORE = {
-    "task.zero_reward_unless_advancing": False,  # 2026-12-18: Eq. 11 as written until then
-    "env.contact_rich_exemption": "episode",  # 2026-12-18: the whole episode until then
     "train.precision": "fp32",  # 2026-12-20: fp32 until then
     "train.overlap": False,  # 2026-12-20: collection and update in turn until then
 }
+
+# Options removed after they were measured and not adopted (docs/changelog.md has the measurement that retired
+# each): the value whose behaviour amprl now always has (ANY: the option did nothing at the kept setting), the
+# value a saved config without the key meant (it predates the key), and why it went. A run folder's config that
+# holds one is read without it; if it held another value the run trained differently: it still evaluates and
+# renders (with a warning), it does not resume. A config file or --set that names one is refused.
+ANY = object()
+RETIRED: dict[str, tuple[object, object, str]] = {
+    "amp.target_policy_accuracy": (None, None, "steering D's step size oscillated: walk 0.149 m vs 0.109 m at 3M"),
+    "amp.lr_adapt_rate": (ANY, ANY, "it tuned amp.target_policy_accuracy, retired with it"),
+    "amp.lr_scale_bounds": (ANY, ANY, "it bounded amp.target_policy_accuracy, retired with it"),
+    "amp.optimizer": ("sgd", "adam", "Adam for D: walk 0.131 m vs SGD's 0.085 m at 1.46M"),
+    "amp.replay_fifo": (False, False, "never measured"),
+    "motion.reference_poses": ("as_recorded", "as_recorded", "clamping clips into the joint ranges did not lower "
+                               "the pose error on spinkick, backflip or roll"),
+    "task.observe_goal": (True, True, "an ablation (the goal observation's worth), measured once"),
+    "task.zero_reward_unless_advancing": (True, False, "Eq. 11 as written paid a character at rest; the Zombie "
+                                          "policy learned to stand"),
+    "env.contact_rich_exemption": ("clip", "episode", "the whole-episode exemption let the obstacles policy "
+                                   "earn its return lying down"),
+}
+
+
+def _same(a, b) -> bool:
+    return a is ANY or (list(a) == list(b) if isinstance(a, (list, tuple)) and isinstance(b, (list, tuple)) else a == b)
+
+
+def strip_retired(data: dict) -> dict:
+    """Remove the retired keys from a saved config ``data`` (in place); → the ones whose value differs from
+    what amprl now does (a key an older saved config lacks means what it meant before the key existed)."""
+    older = "config_version" not in data
+    differs = {}
+    for key, (kept, before, _) in RETIRED.items():
+        section, name = key.split(".")
+        sec = data.get(section)
+        if not isinstance(sec, dict):
+            continue
+        value = sec.pop(name) if name in sec else before if older else kept
+        if not _same(kept, value):
+            differs[key] = value
+    return differs
+
+
+def refuse_retired(data: dict, where: str) -> None:
+    for key, (_, _, why) in RETIRED.items():
+        section, name = key.split(".")
+        if isinstance(data.get(section), dict) and name in data[section]:
+            raise ConfigError(f"{where}: {key} was removed ({why}; docs/changelog.md)")
 
 # What ``amprl train --resume RUN --set key=value`` may change. These take effect from the next
 # iteration (learning rates are written into the restored optimisers); every other key shapes the
@@ -396,7 +421,7 @@ RESUME_MAY_CHANGE = frozenset({
     "amp.learning_rate", "amp.updates_per_iteration", "amp.batch_size", "amp.grad_penalty", "amp.logit_reg",
     "amp.weight_decay", "amp.replay_keep_prob", "amp.current_batch_fraction", "amp.style_reward_scale", "amp.task_reward_weight",
     "amp.overpower_accuracy", "amp.unseen_accuracy_band", "amp.strength_patience", "amp.style_termination_reward",
-    "amp.style_termination_steps", "amp.target_policy_accuracy", "amp.lr_adapt_rate", "amp.lr_scale_bounds",
+    "amp.style_termination_steps",
     "train.steps_per_iteration", "train.max_samples", "train.checkpoint_every", "train.torch_threads",
     "train.overlap", "train.precision",  # (checkpoints are fp32 whatever the precision: a run resumes under another)
     "env.episode_steps", "env.episode_steps_start", "env.episode_anneal_samples", "env.episode_anneal_power",
@@ -463,7 +488,9 @@ def resolve_config_path(path: str | Path) -> Path:
     return p
 
 
-def load_model(cls, path: str | Path | None = None, overrides: list[str] | None = None):
+def load_model(cls, path: str | Path | None = None, overrides: list[str] | None = None, saved: bool = False):
+    """``cls`` from a YAML file (or a recipe) and ``--set`` overrides; ``saved``: the file is a run folder's own
+    config.yaml, whose retired keys are dropped (a user's file or --set naming one is refused)."""
     data: dict = {}
     if path is not None:
         p = resolve_config_path(path)
@@ -473,9 +500,16 @@ def load_model(cls, path: str | Path | None = None, overrides: list[str] | None 
             raise ConfigError(f"{p}: cannot read config: {e}") from None
         if not isinstance(data, dict):
             raise ConfigError(f"{p}: a config file must be a mapping of sections")
+        if not saved:
+            refuse_retired(data, str(p))
+    retired = strip_retired(data) if saved else {}
+    refuse_retired(apply_overrides({}, overrides or []), "--set")
     data = apply_overrides(data, overrides or [])
     try:
-        return cls.model_validate(data)
+        model = cls.model_validate(data)
+        if retired:
+            model._retired = retired
+        return model
     except ValidationError as e:
         lines = [": ".join(filter(None, (".".join(map(str, err["loc"])), err["msg"]))) for err in e.errors()]
         raise ConfigError("invalid config: " + "; ".join(lines)) from None

@@ -120,13 +120,12 @@ def still_task_return(env, seed: int, rounds: int = 8) -> float:
 
 @torch.no_grad()
 def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = None, seed: int = 1234,
-             policy_override=None, reference_poses: str | None = None, horizon: int = 60) -> dict:
+             policy_override=None, horizon: int = 60) -> dict:
     """Run ``episodes`` deterministic episodes (RSI starts) of the run's policy; see module docstring.
 
-    ``policy_override``: a function obs → actions used instead of the run's policy (baselines).
-    ``reference_poses``: score against the clips built this way instead of the run's setting."""
+    ``policy_override``: a function obs → actions used instead of the run's policy (baselines)."""
     n = min(episodes, 32)
-    run = load_trained_run(run_dir, num_envs=n, seed=seed, episode_steps=max_steps, reference_poses=reference_poses)
+    run = load_trained_run(run_dir, num_envs=n, seed=seed, episode_steps=max_steps)
     cfg, env, disc = run.cfg, run.env, run.disc
     env.auto_reset = False
     act = policy_actor(run.policy, deterministic=True)

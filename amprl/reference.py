@@ -15,6 +15,8 @@ import sys
 import typing
 from pathlib import Path
 
+from pydantic import BaseModel
+
 from amprl.config import RESUME_MAY_CHANGE, TASK_DISCOUNT, Config
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
@@ -49,9 +51,12 @@ def configuration_page() -> str:
              "Set a key with `--set section.key=value` (values are YAML) or a `--config` YAML file of sections; "
              "the two drivers take the same keys. A run folder's `config.yaml` holds the resolved config it was "
              "started with. Sources in brackets: [paper] the AMP paper, [code] the authors' released code, [cpu] "
-             "sized for a 2-core CPU box, [measured] a benchmark of ours. **resume**: may change on `--resume`.", ""]
+             "sized for a 2-core CPU box, [measured] a benchmark of ours. **resume**: may change on `--resume`. "
+             "Options measured and not adopted are gone: [changelog](changelog.md).", ""]
     for name, f in Config.model_fields.items():
         section = getattr(defaults, name)
+        if not isinstance(section, BaseModel):  # (config_version: a stamp, not a setting)
+            continue
         doc = (type(section).__doc__ or "").strip().splitlines()
         lines += [f"## `{name}`", ""] + ([doc[0], ""] if doc else [])
         lines += ["| key | type | default | resume | description |", "|---|---|---|---|---|"]

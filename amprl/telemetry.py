@@ -52,8 +52,7 @@ METRICS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "amprl_disc_strength_state": ("gauge", "D strength on the unseen batch: 1 too strong (above "
                                   "amp.unseen_accuracy_band for amp.strength_patience batches), -1 too weak "
                                   "(below it), 0 inside", ()),
-    "amprl_disc_learning_rate": ("gauge", "D's step size in its last round (amp.learning_rate, or as "
-                                 "amp.target_policy_accuracy steers it)", ()),
+    "amprl_disc_learning_rate": ("gauge", "D's step size in its last round (amp.learning_rate; a resumed run's --set may change it)", ()),
     "amprl_disc_grad_penalty": ("gauge", "Mean squared gradient norm of D on reference samples (the penalty's term)", ()),
     "amprl_disc_rounds_total": ("counter", "Discriminator update rounds completed", ()),
     "amprl_disc_scoring_fallbacks_total": ("counter", "Batches the learner scored with the newest D because the D "

@@ -10,7 +10,6 @@ from __future__ import annotations
 
 import copy
 import logging
-import shutil
 import time
 from contextlib import contextmanager
 from pathlib import Path
@@ -26,14 +25,14 @@ from amprl.algo.ppo import ppo_batch
 from amprl.algo.rollout import (Rollout, collect_device_rollout, collect_rollout, rollout_from_state, rollout_state)
 from amprl.algo.style_termination import StyleTermination
 from amprl.builder import build_env, model_dims
-from amprl.checkpoint import load_checkpoint, save_checkpoint, to_numpy_tree
-from amprl.config import Config, resume_changes
+from amprl.checkpoint import save_checkpoint, to_numpy_tree
+from amprl.config import Config
 from amprl.env.curriculum import apply_time_limit
 from amprl.env.device_loop import make_device_loop
 from amprl.errors import AmprlError
 from amprl.nn.precision import describe_precision
-from amprl.run_folder import (CHECKPOINT, CONFIG, RunLock, append_history, check_new_run_folder, clear_run_files,
-                              is_run_folder, reconcile_metrics, write_text_atomic)
+from amprl.run_folder import CHECKPOINT, CONFIG, is_run_folder
+from amprl.run_open import resume_run, start_run
 
 log = logging.getLogger("amprl")
 
@@ -259,40 +258,10 @@ class Trainer:
         return save_checkpoint(self.state_dict(), self.run_dir / CHECKPOINT)
 
 
-@contextmanager
 def new_run(cfg: Config, run_dir: Path, overwrite: bool = False, device: str = "cpu"):
-    """Start a run in ``run_dir`` and hold its lock while the ``with`` body trains: yields the Trainer.
-
-    Everything that can fail on bad input (the folder, the config, the clips) fails before anything is
-    written; a folder this call created is removed again if the start fails."""
-    run_dir = Path(run_dir)
-    check_new_run_folder(run_dir, overwrite)
-    trainer = Trainer(cfg, run_dir, device)  # loads the clips and builds the env: nothing written yet
-    created = not run_dir.exists()
-    try:
-        run_dir.mkdir(parents=True, exist_ok=True)
-    except OSError as e:
-        raise AmprlError(f"--out {run_dir}: cannot create the run folder ({e.strerror})") from None
-    try:
-        lock = RunLock(run_dir).acquire()
-    except BaseException:
-        if created:
-            shutil.rmtree(run_dir, ignore_errors=True)
-        raise
-    try:
-        try:
-            if overwrite:
-                clear_run_files(run_dir)
-            write_text_atomic(run_dir / CONFIG, cfg.to_yaml())
-            append_history(run_dir, "start", samples=0, iteration=0, overwrite=overwrite)
-        except BaseException:
-            if created:
-                shutil.rmtree(run_dir, ignore_errors=True)
-            raise
-        yield trainer
-    finally:
-        trainer.close()
-        lock.release()
+    """Start a run in ``run_dir`` and hold its lock while the ``with`` body trains: yields the Trainer
+    (:func:`amprl.run_open.start_run`: nothing is written until the clips have loaded)."""
+    return start_run(cfg, run_dir, lambda: Trainer(cfg, run_dir, device), overwrite)
 
 
 @contextmanager
@@ -301,34 +270,16 @@ def resumed_run(run_dir: Path, overrides: list[str] | None = None, device: str =
 
     The config is the folder's ``config.yaml`` plus ``overrides``; keys that differ from the config
     the checkpoint was trained with must be in :data:`amprl.config.RESUME_MAY_CHANGE` (else a
-    one-line error, nothing written). Allowed changes are applied, written to ``config.yaml`` and
-    recorded in ``history.jsonl``; metrics rows past the checkpoint are superseded."""
+    one-line error, nothing written); :func:`amprl.run_open.resume_run` has the rest."""
     run_dir = Path(run_dir)
     if not is_run_folder(run_dir):
         raise AmprlError(f"{run_dir}: not a run folder (no {CONFIG})")
     cfg = Config.load_run(run_dir / CONFIG, overrides)
 
-    def checked_state() -> tuple[dict, dict]:
-        state = load_checkpoint(run_dir / CHECKPOINT)
-        if state.get("driver") == "cluster":
-            raise AmprlError(f"{run_dir} was trained by the cluster; continue it with amprl cluster up --resume --out {run_dir}")
-        try:
-            saved = Config.from_saved(state["config"])
-        except Exception as e:
-            raise AmprlError(f"{run_dir / CHECKPOINT}: its saved config is not valid for this amprl: {e}") from None
-        return state, resume_changes(saved, cfg)
-
-    checked_state()  # a mistake in the request is reported even while another process holds the folder
-    with RunLock(run_dir):
-        state, changes = checked_state()  # again under the lock: the checkpoint may have moved on since
+    def build(state: dict) -> Trainer:
         trainer = Trainer(cfg, run_dir, device)
         trainer.load_state_dict(state)
-        superseded = reconcile_metrics(run_dir, trainer.iteration)
-        write_text_atomic(run_dir / CONFIG, cfg.to_yaml())
-        append_history(run_dir, "resume", samples=trainer.samples, iteration=trainer.iteration,
-                       incarnation=trainer.incarnation, superseded_metrics_rows=superseded,
-                       changes={k: {"old": o, "new": n} for k, (o, n) in changes.items()})
-        try:
-            yield trainer, changes
-        finally:
-            trainer.close()
+        return trainer
+
+    with resume_run(run_dir, cfg, build) as opened:
+        yield opened

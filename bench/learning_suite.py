@@ -18,8 +18,7 @@ budget, evaluated along the way and next to the untrained policy on the same cli
   ``--report`` makes them from what OUT holds (``*.partial.*`` while clips are short of the budget),
   ``--report --refresh-last`` first evaluates each clip's last point again with this ``amprl eval``.
 
-Columns: episode length, fall rate, DTW pose error (always against the clip as recorded, whatever the
-run's ``motion.reference_poses``), the same error over the first 2 s of every episode with the
+Columns: episode length, fall rate, DTW pose error against the clip as recorded, the same error over the first 2 s of every episode with the
 frames after a fall included (``pose_error_horizon_m``: policies that fall at different times compared
 over one window), eval style reward, D accuracy on reference and
 on policy samples from its replay and on the unseen batch it scores (means of the last 10 training
@@ -85,11 +84,9 @@ def cli(args: list[str], core: int | None, log: Path) -> str:
 
 
 def evaluate(run: Path, episodes: int, core: int | None, log: Path, steps: int | None = None) -> dict:
-    """Always against the clip as recorded, so runs with either ``motion.reference_poses`` compare;
-    ``steps``: the episodes' time limit (default: the run's)."""
+    """``steps``: the episodes' time limit (default: the run's)."""
     limit = ["--steps", str(steps)] if steps else []
-    return json.loads(cli(["eval", str(run), "--json", "--episodes", str(episodes), "--reference-poses", "as_recorded",
-                           *limit], core, log))
+    return json.loads(cli(["eval", str(run), "--json", "--episodes", str(episodes), *limit], core, log))
 
 
 def fresh_run(run: Path, overrides: list[str]) -> Path:

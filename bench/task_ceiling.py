@@ -53,7 +53,7 @@ def heading_ceiling(rng, n, limit, speed, cfg: TaskConfig) -> float:
     v_star = rng.uniform(cfg.speed_min, cfg.speed_max, n)
     direction = np.stack([np.ones(n), np.zeros(n)], axis=1)
     com = np.concatenate([direction * np.minimum(v_star, speed)[:, None], np.zeros((n, 1))], axis=1)
-    return float(np.mean(heading_reward(direction, v_star, com, cfg.zero_reward_unless_advancing)))
+    return float(np.mean(heading_reward(direction, v_star, com, zero_unless_advancing=True)))
 
 
 def location_ceiling(rng, n, limit, speed, cfg: TaskConfig) -> float:

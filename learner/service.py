@@ -19,6 +19,7 @@ import os
 import signal
 import threading
 import time
+from contextlib import contextmanager
 from pathlib import Path
 
 import grpc
@@ -29,11 +30,11 @@ from amprl.algo.agent import AMPAgent
 from amprl.nn.precision import describe_precision
 from amprl.algo.lag import policy_lag
 from amprl.builder import build_motion_library, model_dims
-from amprl.checkpoint import load_checkpoint, save_checkpoint
-from amprl.config import Config, resume_changes
+from amprl.checkpoint import save_checkpoint
+from amprl.config import Config
 from amprl.errors import AmprlError
-from amprl.run_folder import (CHECKPOINT, CONFIG, MetricsLogger, RunLock, append_history, check_new_run_folder,
-                              clear_run_files, read_history, reconcile_metrics, write_text_atomic)
+from amprl.run_folder import CHECKPOINT, MetricsLogger, read_history
+from amprl.run_open import resume_run, start_run
 from amprl.telemetry import DISC_ROW_KEYS, Telemetry
 from amprl.v1 import amprl_pb2 as pb
 from amprl.v1 import amprl_pb2_grpc as pb_grpc
@@ -78,19 +79,17 @@ class Learner:
     def state_dict(self) -> dict:
         a = self.agent
         return {"driver": DRIVER, "config": self.cfg.model_dump(mode="json"), **a.policy_state(),
-                "disc": self.disc.state_dict(), "torch_rng": a.ppo_gen.get_state(),
+                "disc": self.disc.state_dict(), "torch_ppo_rng": a.ppo_gen.get_state(),
                 "counters": {"iteration": self.iteration, "samples": self.samples, "updates": a.updates,
                              "incarnation": self.incarnation, "monitor_streak": a.monitor.streak,
                              **a.strength_counters()}}
 
     def load_state_dict(self, s: dict) -> None:
-        if s.get("driver") != DRIVER:
-            raise AmprlError(f"{self.run_dir / CHECKPOINT}: written by the embedded trainer; continue it with "
-                             f"amprl train --resume {self.run_dir}")
+        # (the driver and the saved config were checked by amprl.run_open.checkpoint_state)
         a = self.agent
         a.load_policy_state(s)
         self.disc.load_state_dict(s["disc"])
-        a.ppo_gen.set_state(s["torch_rng"])
+        a.ppo_gen.set_state(s["torch_ppo_rng"] if "torch_ppo_rng" in s else s["torch_rng"])  # (before 2026-12-21)
         c = s["counters"]
         self.iteration, self.samples, a.updates = int(c["iteration"]), int(c["samples"]), int(c["updates"])
         self.incarnation = int(c["incarnation"]) + 1
@@ -180,42 +179,37 @@ def started_by(run_dir: Path) -> str | None:
 
 
 def open_learner(cfg: Config, run_dir: Path, store: Store, resume: bool, overwrite: bool, device: str,
-                 restart: bool = False) -> Learner:
-    """A new run folder (refused if one is there, unless ``overwrite``) or the one to resume. ``restart``:
-    a folder this run (``store.run_id``) started but never checkpointed is started again."""
+                 restart: bool = False):
+    """The learner of a new run folder (refused if one is there, unless ``overwrite``) or of the one to resume,
+    as a context manager holding the folder's lock (:mod:`amprl.run_open`: the embedded trainer's guards and
+    clean-up). ``restart``: a folder this run (``store.run_id``) started but never checkpointed is started again."""
+    tag = {"driver": DRIVER, "run_id": store.run_id}
     if resume and (run_dir / CHECKPOINT).exists():
-        state = load_checkpoint(run_dir / CHECKPOINT)
-        # the same rules as `amprl train --resume`: what may change is applied, the rest refused
-        changes = resume_changes(Config.from_saved(state["config"]), cfg)
-        learner = Learner(cfg, run_dir, store, device)
-        learner.load_state_dict(state)
-        learner.incarnation = next_incarnation(store, learner.incarnation)
-        superseded = reconcile_metrics(run_dir, learner.iteration)
-        write_text_atomic(run_dir / CONFIG, cfg.to_yaml())
-        append_history(run_dir, "resume", samples=learner.samples, iteration=learner.iteration,
-                       incarnation=learner.incarnation, superseded_metrics_rows=superseded, driver=DRIVER,
-                       run_id=store.run_id, changes={k: {"old": o, "new": n} for k, (o, n) in changes.items()})
-        return learner
-    if restart and not overwrite and started_by(run_dir) == store.run_id:
+        def resumed(state: dict) -> Learner:
+            learner = Learner(cfg, run_dir, store, device)
+            learner.load_state_dict(state)
+            learner.incarnation = next_incarnation(store, learner.incarnation)
+            return learner
+
+        return _first(resume_run(run_dir, cfg, resumed, driver=DRIVER, history=tag))
+
+    def fresh() -> Learner:
         learner = Learner(cfg, run_dir, store, device)
         learner.incarnation = next_incarnation(store, 0)
-        superseded = reconcile_metrics(run_dir, 0)
-        write_text_atomic(run_dir / CONFIG, cfg.to_yaml())
-        append_history(run_dir, "restart", samples=0, iteration=0, incarnation=learner.incarnation,
-                       superseded_metrics_rows=superseded, driver=DRIVER, run_id=store.run_id,
-                       reason="the previous learner of this run stopped before its first checkpoint")
-        print(f"learner: {run_dir} was started by this run ({store.run_id}) but never checkpointed: starting it "
-              f"again (incarnation {learner.incarnation})", flush=True)
         return learner
-    check_new_run_folder(run_dir, overwrite)
-    learner = Learner(cfg, run_dir, store, device)
-    learner.incarnation = next_incarnation(store, 0)
-    run_dir.mkdir(parents=True, exist_ok=True)
-    if overwrite:
-        clear_run_files(run_dir)
-    write_text_atomic(run_dir / CONFIG, cfg.to_yaml())
-    append_history(run_dir, "start", samples=0, iteration=0, overwrite=overwrite, driver=DRIVER, run_id=store.run_id)
-    return learner
+
+    again = restart and not overwrite and started_by(run_dir) == store.run_id
+    if again:
+        print(f"learner: {run_dir} was started by this run ({store.run_id}) but never checkpointed: starting it "
+              "again", flush=True)
+        tag["reason"] = "the previous learner of this run stopped before its first checkpoint"
+    return start_run(cfg, run_dir, fresh, overwrite, restart=again, history=tag)
+
+
+@contextmanager
+def _first(opened):
+    with opened as (learner, _changes):
+        yield learner
 
 
 def next_incarnation(store: Store, at_least: int) -> int:
@@ -230,15 +224,11 @@ def serve(cfg: Config, run_dir: Path, store: Store, replay_address: str, resume:
           restart: bool = False) -> str:
     """Train until ``train.max_samples`` or SIGINT/SIGTERM; checkpoint and return why it stopped."""
     run_dir = Path(run_dir)
-    if not resume and not (restart and started_by(run_dir) == store.run_id):
-        check_new_run_folder(run_dir, overwrite)
-    run_dir.mkdir(parents=True, exist_ok=True)
     store.ride_out(cfg.cluster.redis_outage_seconds)
     stop = threading.Event()
     for sig in (signal.SIGTERM, signal.SIGINT):
         signal.signal(sig, lambda *_: stop.set())
-    with RunLock(run_dir):
-        learner = open_learner(cfg, run_dir, store, resume, overwrite, device, restart=restart)
+    with open_learner(cfg, run_dir, store, resume, overwrite, device, restart=restart) as learner:
         store.set_learner_busy(None)  # a mark a killed predecessor left: not ours (readers ignore it anyway)
         store.put_config(cfg, str(run_dir))
         learner.publish()

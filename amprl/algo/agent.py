@@ -28,7 +28,7 @@ import numpy as np
 import torch
 
 from amprl.algo.amp import disc_samples_per_round, discriminator_round, sample_reference, score_transitions
-from amprl.algo.health import OverpowerMonitor, StepSizeController, StrengthMonitor
+from amprl.algo.health import OverpowerMonitor, StrengthMonitor
 from amprl.algo.ppo import add_proximal_log_probs, policy_round, ppo_batch
 from amprl.algo.rollout import rollout_metrics
 from amprl.builder import (build_disc_optimizer, build_models, build_policy_optimizers, restore_config_settings,
@@ -51,17 +51,12 @@ class AMPAgent:
         self.policy_opt = self.value_opt = self.disc_opt = None
         if train_policy:
             self.policy_opt, self.value_opt = build_policy_optimizers(cfg, self.policy, self.value)
-        self.step_size = None  # amp.target_policy_accuracy: D's step size steered (None: fixed)
         if train_disc:
             self.disc_opt = build_disc_optimizer(cfg, self.disc)
-            a = cfg.amp
-            if a.target_policy_accuracy is not None:
-                self.step_size = StepSizeController(a.target_policy_accuracy, a.lr_adapt_rate, tuple(a.lr_scale_bounds),
-                                                    a.learning_rate)
         self.rng = np.random.default_rng(seeds.stream(cfg.train.seed, seeds.DISC))
         self.ppo_gen = torch.Generator().manual_seed(seeds.stream(cfg.train.seed, seeds.PPO))
         self.task_weight = task_reward_weight(cfg)
-        self.monitor = OverpowerMonitor(cfg.amp.overpower_accuracy, optimizer=cfg.amp.optimizer)
+        self.monitor = OverpowerMonitor(cfg.amp.overpower_accuracy)
         self.strength = StrengthMonitor(tuple(cfg.amp.unseen_accuracy_band), cfg.amp.strength_patience)
         self.updates = 0  # policy updates (the policy version's second part)
         self.rounds = 0  # D rounds
@@ -136,10 +131,9 @@ class AMPAgent:
         (``ref``, drawn by the caller when its own draws share the stream, else drawn here)."""
         ref = self.reference(len(pol)) if ref is None else ref
         pol = pol.to(self.device)
-        pre = self.step_size.before_round(self.disc, pol, self.disc_opt) if self.step_size is not None else {}
         m = discriminator_round(self.disc, self.disc_opt, ref.to(self.device), pol, self.cfg.amp)
         self.rounds += 1
-        return {**m, **pre, "disc_learning_rate": self.disc_opt.param_groups[0]["lr"]}
+        return {**m, "disc_learning_rate": self.disc_opt.param_groups[0]["lr"]}
 
     def disc_health(self, m: dict) -> dict:
         """The overpowering flag of a D round's metrics (warns once per streak; see OverpowerMonitor)."""
@@ -168,16 +162,11 @@ class AMPAgent:
         self.strength.state = int(c.get("strength_state", 0))
 
     def disc_state(self) -> dict:
-        s = {"disc": self.disc.state_dict(), "disc_opt": self.disc_opt.state_dict()}
-        if self.step_size is not None:
-            s["disc_lr_log_scale"] = self.step_size.log_scale
-        return s
+        return {"disc": self.disc.state_dict(), "disc_opt": self.disc_opt.state_dict()}
 
     def load_disc_state(self, s: dict) -> None:
         self.disc.load_state_dict(s["disc"])
         self.disc_opt.load_state_dict(s["disc_opt"])
-        if self.step_size is not None:  # (a checkpoint from before the controller, or without it: scale 1)
-            self.step_size.log_scale = float(s.get("disc_lr_log_scale", 0.0))
 
     def restore_config_settings(self) -> None:
         """After a restore the config wins: learning rates, the fixed action log-std."""
@@ -185,6 +174,3 @@ class AMPAgent:
             restore_config_settings(self.cfg, self.policy, self.policy_opt, self.value_opt, self.disc_opt)
         else:
             set_learning_rates(self.cfg, disc_opt=self.disc_opt)
-        if self.step_size is not None and self.disc_opt is not None:  # the steered scale × the config's rate
-            self.step_size.base_lr = self.cfg.amp.learning_rate
-            self.step_size.apply(self.disc_opt)

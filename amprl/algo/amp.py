@@ -118,7 +118,7 @@ def feature_replay(cfg, amp_dim: int) -> "PolicyFeatureReplay":
     """D's policy-feature replay, as both drivers build it: :func:`replay_capacity` transitions, the newest
     batch kept in order beside it."""
     return PolicyFeatureReplay(replay_capacity(cfg), amp_dim, cfg.amp.replay_keep_prob,
-                               recent_capacity=iteration_samples(cfg), fifo=cfg.amp.replay_fifo)
+                               recent_capacity=iteration_samples(cfg))
 
 
 def replay_capacity(cfg) -> int:
@@ -139,14 +139,12 @@ class PolicyFeatureReplay:
 
     Guarantees: until full, every inserted sample is kept (FIFO order irrelevant); once full,
     each new sample replaces a uniformly random old one with probability ``keep_prob`` (so old
-    policies stay represented) — or, with ``fifo``, the oldest one (the buffer is then exactly the
-    last ``capacity`` samples; no randomness is drawn). Besides it, the last ``recent_capacity`` inserted
+    policies stay represented). Besides it, the last ``recent_capacity`` inserted
     samples are all kept in order (the newest batch). :meth:`sample` draws ``recent_fraction`` of its
     samples uniformly from those and the rest uniformly from the buffer, with replacement, shuffled."""
 
-    def __init__(self, capacity: int, dim: int, keep_prob: float, recent_capacity: int = 0, fifo: bool = False):
-        self.capacity, self.keep_prob, self.fifo = capacity, keep_prob, fifo
-        self.head = 0  # fifo: the next slot to overwrite once full
+    def __init__(self, capacity: int, dim: int, keep_prob: float, recent_capacity: int = 0):
+        self.capacity, self.keep_prob = capacity, keep_prob
         self.data = torch.zeros((capacity, dim), dtype=torch.float32)
         self.size = 0
         self.recent = torch.zeros((recent_capacity, dim), dtype=torch.float32)
@@ -159,12 +157,7 @@ class PolicyFeatureReplay:
         head, rest = x[:free], x[free:]
         self.data[self.size : self.size + len(head)] = head
         self.size += len(head)
-        if len(rest) and self.fifo:
-            rest = rest[-self.capacity:]
-            slots = (self.head + torch.arange(len(rest))) % self.capacity
-            self.data[slots] = rest
-            self.head = int((self.head + len(rest)) % self.capacity)
-        elif len(rest):
+        if len(rest):
             keep = rng.random(len(rest)) < self.keep_prob
             idx = rng.integers(0, self.capacity, size=int(keep.sum()))
             self.data[torch.from_numpy(idx)] = rest[torch.from_numpy(keep)]
@@ -189,7 +182,7 @@ class PolicyFeatureReplay:
     def state_dict(self) -> dict:
         # the ring as it lies (slots, head, size), so that a resumed run samples exactly the same rows
         return {"data": self.data[: self.size].clone(), "size": self.size, "recent": self.recent.clone(),
-                "recent_head": self.recent_head, "recent_size": self.recent_size, "head": self.head}
+                "recent_head": self.recent_head, "recent_size": self.recent_size}
 
     def newest(self, n: int) -> torch.Tensor:
         """The last ``n`` (≤ ``recent_size``) inserted samples, oldest first."""
@@ -198,7 +191,6 @@ class PolicyFeatureReplay:
     def load_state_dict(self, s: dict) -> None:
         self.size = int(s["size"])
         self.data[: self.size] = s["data"]
-        self.head = int(s.get("head", 0))  # (checkpoints from before the fifo mode: 0)
         self.recent_size = self.recent_head = 0
         if "recent" not in s or not len(self.recent):  # a checkpoint from before the ring: it starts empty
             return

@@ -8,36 +8,29 @@
   samples; fresh negatives on walk); below it, D calls the current policy "reference": its negatives
   are stale, it grades an old policy (walk from 2M samples with the default replay).
 
-Both warn once per streak with what our measurements say helps, and report a flag in the metrics row.
-:class:`StepSizeController` steers instead (``amp.target_policy_accuracy``): it scales D's step size so that
-D's accuracy on the policy samples of its next round, before it trains on them, stays near a target.
+Both warn once per streak with what our measurements say helps, and report a flag in the metrics row. (Steering
+D's step size towards a target accuracy instead was measured and retired: docs/changelog.md.)
 """
 
 from __future__ import annotations
 
 import logging
-import math
-
-import torch
 
 log = logging.getLogger("amprl")
 
 
 class OverpowerMonitor:
     """Warns when the discriminator's accuracy stays above ``threshold`` (style reward collapsing),
-    with what helped in our measurements for the run's D optimiser."""
+    with what helped in our measurements."""
 
-    HINTS = {  # BENCHMARKS.md, "Discriminator health": the six-clip suite and the walk ablations at 1.46M samples
-        "adam": "switch to the paper's amp.optimizer=sgd (walk: 0.085 m pose error vs 0.131 m with adam), or raise "
-                "amp.grad_penalty (50 gave 0.093 m with adam); fewer amp.updates_per_iteration did not help",
-        "sgd": "raise amp.grad_penalty (50 helped with adam) or lower amp.learning_rate (neither measured with "
-               "sgd); fewer amp.updates_per_iteration did not help with adam, amp.style_reward_scale=2 did not "
-               "help with sgd (walk: 0.134 m vs 0.085 m)",
-    }
+    # BENCHMARKS.md, "Discriminator health": the six-clip suite and the walk ablations at 1.46M samples
+    HINT = ("raise amp.grad_penalty (50 helped with the retired Adam D) or lower amp.learning_rate (neither measured "
+            "with sgd); fewer amp.updates_per_iteration did not help with adam, amp.style_reward_scale=2 did not help "
+            "with sgd (walk: 0.134 m vs 0.085 m)")
 
-    def __init__(self, threshold: float = 0.99, patience: int = 10, optimizer: str = "sgd"):
+    def __init__(self, threshold: float = 0.99, patience: int = 10):
         self.threshold, self.patience, self.streak = threshold, patience, 0
-        self.hint = self.HINTS[optimizer]
+        self.hint = self.HINT
 
     def update(self, ref_acc: float, pol_acc: float) -> bool:
         acc = 0.5 * (ref_acc + pol_acc)
@@ -63,7 +56,7 @@ class StrengthMonitor:
             "w_gp 50 kept walk at 0.97-0.99)",
         -1: "D calls the current policy's transitions 'reference': it is grading an older policy, whose samples "
             "fill its replay. Give it fresher negatives: amp.current_batch_fraction=0.5 (walk: accuracy 0.01-0.22 "
-            "→ 0.86-0.89), amp.replay_fifo=true or a smaller amp.replay_iterations",
+            "→ 0.86-0.89) or a smaller amp.replay_iterations",
     }
 
     def __init__(self, band: tuple[float, float] = (0.3, 0.95), patience: int = 20):
@@ -87,34 +80,3 @@ class StrengthMonitor:
                             self.high if side > 0 else self.low, self.patience, unseen_accuracy, self.HINTS[side])
             self.state = side
         return self.state
-
-
-class StepSizeController:
-    """Holds D's pre-round accuracy on its policy samples near ``target`` by scaling its step size.
-
-    Before each D round: D (as it is) classifies the round's policy samples; above the target the scale
-    shrinks by ``exp(-rate)``, below it grows by ``exp(rate)``, within ``bounds`` × the configured rate
-    (the sign rule StyleGAN2-ADA uses for its augmentation strength). Those samples are half the newest
-    batch, which D has not trained on, with the default ``amp.current_batch_fraction``: the signal is
-    computed the same way in the embedded trainer and the discriminator service, from what D is given."""
-
-    def __init__(self, target: float, rate: float, bounds: tuple[float, float], base_lr: float):
-        self.target, self.rate, self.base_lr = target, rate, base_lr
-        self.low, self.high = math.log(bounds[0]), math.log(bounds[1])
-        self.log_scale = 0.0
-
-    @property
-    def learning_rate(self) -> float:
-        return self.base_lr * math.exp(self.log_scale)
-
-    def apply(self, optimizer) -> None:
-        for group in optimizer.param_groups:
-            group["lr"] = self.learning_rate
-
-    @torch.no_grad()
-    def before_round(self, disc, pol: torch.Tensor, optimizer) -> dict:
-        acc = (disc(pol) < 0).float().mean().item()
-        step = self.rate if acc < self.target else -self.rate if acc > self.target else 0.0
-        self.log_scale = min(self.high, max(self.low, self.log_scale + step))
-        self.apply(optimizer)
-        return {"disc_pre_round_policy_accuracy": acc}

@@ -4,15 +4,12 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
-from typing import get_args
 
 import typer
 
 from amprl.cli.outputs import FORCE_HELP, check_output_file, plot_formats
-from amprl.config import MotionConfig
 from amprl.errors import AmprlError
 
-REFERENCE_POSES = get_args(MotionConfig.model_fields["reference_poses"].annotation)
 
 def eval_cmd(
     run: Path = typer.Argument(..., help="Run folder (holds config.yaml and checkpoint.pt)."),
@@ -24,22 +21,17 @@ def eval_cmd(
     seed: int = typer.Option(1234, help="Seed for the reference-state starts."),
     horizon: int = typer.Option(60, help="Control steps of pose_error_horizon_m: the pose error over this fixed "
                                 "window of every episode, falls included (60 = 2 s)."),
-    reference_poses: str = typer.Option(None, "--reference-poses", help="Score against the clips as_recorded or "
-                                        "reachable (clamped into the joint ranges) instead of the run's "
-                                        "motion.reference_poses: to compare runs trained with different settings."),
 ):
     """Deterministic rollouts: episode length, fall rate, task return, style reward, DTW pose error."""
     from amprl.eval import evaluate
 
-    if reference_poses is not None and reference_poses not in REFERENCE_POSES:
-        raise AmprlError(f"--reference-poses must be one of {', '.join(REFERENCE_POSES)}, got '{reference_poses}'")
     if episodes < 1:
         raise AmprlError(f"--episodes must be >= 1, got {episodes}")
     if steps is not None and steps < 1:
         raise AmprlError(f"--steps must be >= 1, got {steps}")
     if horizon < 1:
         raise AmprlError(f"--horizon must be >= 1, got {horizon}")
-    res = evaluate(run, episodes=episodes, max_steps=steps, seed=seed, reference_poses=reference_poses, horizon=horizon)
+    res = evaluate(run, episodes=episodes, max_steps=steps, seed=seed, horizon=horizon)
     if as_json:
         print(json.dumps(res))
     else:

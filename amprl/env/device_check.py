@@ -46,7 +46,7 @@ class HostCheck:
         env._read_device()
         self._sync_goals()
         t = env.task
-        reward = (heading_reward(t.direction, t.speed, env.com_vel, t.cfg.zero_reward_unless_advancing)
+        reward = (heading_reward(t.direction, t.speed, env.com_vel, zero_unless_advancing=True)
                   if t.name == "heading" else np.zeros(env.num_envs))
         self.host = {"obs": env.observe(), "phi": env.amp_features(), "reward": reward, "fallen": env.fallen.copy(),
                      "enabled": env.termination_enabled(), "rows": int(self.loop.pool_next)}

@@ -184,8 +184,6 @@ class DeviceLoop:
         c, s = heading_cos_sin(self.qpos[:, 3:7])
         d3 = torch.cat([self.direction, torch.zeros_like(self.speed)[:, None]], dim=1)
         goal = torch.cat([unyaw(c, s, d3)[:, :2], self.speed[:, None]], dim=1)
-        if not self.env.task.cfg.observe_goal:
-            goal = torch.zeros_like(goal)
         return torch.cat([body, goal], dim=1)
 
     def _falls(self) -> torch.Tensor:
@@ -201,7 +199,6 @@ class DeviceLoop:
         if mode == "auto":
             mid = self.reset_motion_id.clamp(min=0)  # the host env's rule (CharacterEnv.termination_enabled)
             in_clip = self.episode_step * self.env.dt < self.clip_lengths[mid] - self.reset_time
-            in_clip |= self.env.cfg.contact_rich_exemption == "episode"
             return ~((self.reset_motion_id >= 0) & self.contact_rich[mid] & in_clip)
         return torch.full((self.n,), bool(mode), device=self.device)
 
@@ -287,4 +284,4 @@ class DeviceLoop:
         self.timer -= 1
         self._sample_goals(self.timer <= 0)
         com_vel = self.f.com_vel(self.xpos, self.xquat, self.cvel)
-        return heading_reward(self.direction, self.speed, com_vel, self.env.task.cfg.zero_reward_unless_advancing)
+        return heading_reward(self.direction, self.speed, com_vel, zero_unless_advancing=True)

@@ -180,8 +180,6 @@ class CharacterEnv:
         com, _ = self._com_and_xipos(idx)
         body = policy_body_obs(self.xpos[idx], self.xquat[idx], self.cvel[idx], com)
         goal = self.task.goal_obs(self)[idx]
-        if not self.task.cfg.observe_goal:  # the ablation: the policy acts without seeing its goal
-            goal = np.zeros_like(goal)
         return np.concatenate([body, goal.astype(np.float32)], axis=1)
 
     # ------------------------------------------------------------------------------- reset
@@ -354,13 +352,12 @@ class CharacterEnv:
         Under ``auto``, an episode started from a contact-rich clip (roll) may touch the ground until that clip,
         played on from where the episode began, would have ended; from then on the fall rule holds as for
         every other episode. (Exempting the whole episode let a policy crawl: on obstacles it earned its
-        task return lying down in the episodes that began in the roll, and fell in all the others; that rule
-        stays as ``env.contact_rich_exemption=episode``, which runs saved before 2026-12-18 keep.)"""
+        task return lying down in the episodes that began in the roll, and fell in all the others; retired,
+        docs/changelog.md.)"""
         mode = self.cfg.early_termination
         if mode == "auto":
             mid = np.maximum(self.reset_motion_id, 0)
             in_clip = self.episode_step * self.dt < self.motion_lib.lengths[mid] - self.reset_time
-            in_clip |= self.cfg.contact_rich_exemption == "episode"
             return ~((self.reset_motion_id >= 0) & self.clip_contact_rich[mid] & in_clip)
         return np.full(self.num_envs, bool(mode))
 

@@ -63,18 +63,6 @@ class Motion:
         if np.any(np.diff(self.times) <= 0) or self.times[0] != 0:
             raise MotionFormatError(self.source or self.name, "frame times must start at 0 and strictly increase", field="times")
 
-    def within_joint_ranges(self, character: Character) -> "Motion":
-        """The clip with every joint angle clamped into the character's range (the pose reset puts the
-        character in), velocities recomputed from the clamped poses; the clip itself if nothing is out."""
-        dofs = self.qpos[:, 7 : 7 + character.num_dof]
-        clamped = np.clip(dofs, character.dof_low, character.dof_high)
-        if np.array_equal(clamped, dofs):
-            return self
-        qpos = self.qpos.copy()
-        qpos[:, 7 : 7 + character.num_dof] = clamped
-        return Motion(name=self.name, times=self.times, qpos=qpos, qvel=compute_qvel(self.times, qpos), loop=self.loop,
-                      source=self.source, character=self.character)
-
     @classmethod
     def from_raw(cls, raw: RawClip, character: Character, name: str | None = None) -> "Motion":
         qpos = retarget(raw, character)

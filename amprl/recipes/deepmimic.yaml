@@ -22,8 +22,7 @@ amp:
   # The authors' D loss is 0.5 * (0.5 E(d_ref - 1)^2 + 0.5 E(d_pol + 1)^2) + 10 * 0.5 E|grad|^2
   # + 0.05 * l2_loss(W_last) + 5e-4 * l2_loss(W) (l2_loss = sum w^2 / 2): a quarter of ours at the values
   # below, so that the same SGD steps (DiscStepsize 1e-5, momentum 0.9) are these (tests/unit/test_recipes.py)
-  optimizer: sgd
-  momentum: 0.9
+  momentum: 0.9           # (D's optimiser is SGD with momentum, as theirs)
   learning_rate: 2.5e-6   # 1e-5 / 4
   grad_penalty: 40.0      # DiscGradPenalty 10, x 0.5 there, x 0.5 here: 4 x 10
   logit_reg: 0.1          # DiscLogitRegWeight 0.05 on l2_loss: 4 x 0.05 / 2

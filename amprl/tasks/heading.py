@@ -3,8 +3,8 @@
 Goal (3): d* in the heading frame (x, y) and v* (m/s). v* ~ U[speed_min, speed_max] (paper [1, 5]);
 d* a uniformly random direction; both re-sampled after a random number of control steps.
 Reward: ``exp(-0.25 (v* − d*·ẋ_com)²)`` with ẋ_com the character's centre-of-mass velocity, and 0 while
-the character does not advance along d* (``task.zero_reward_unless_advancing``, the authors' code; Eq. 11
-as written gives a character at rest exp(−0.25 v*²), 0.78 at v* = 1 m/s).
+the character does not advance along d* (the authors' code; Eq. 11 as written gives a character at rest
+exp(−0.25 v*²), 0.78 at v* = 1 m/s, and a Zombie policy learned to stand: BENCHMARKS.md 'Heading on Zombie').
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ class HeadingTask(ResampledGoalTask):
         return np.concatenate([local, self.speed[:, None]], axis=1)
 
     def reward(self, env):
-        return heading_reward(self.direction, self.speed, env.com_vel, self.cfg.zero_reward_unless_advancing)
+        return heading_reward(self.direction, self.speed, env.com_vel, zero_unless_advancing=True)
 
     def markers(self, env, i):
         """An arrow on the ground from under the root along d*, 0.4 m per m/s of v*."""

@@ -105,5 +105,4 @@ class ObstaclesTask(Task):
 
     def reward(self, env):
         d = np.tile([1.0, 0.0], (env.num_envs, 1))
-        return heading_reward(d, np.full(env.num_envs, self.cfg.course_speed), env.com_vel,
-                              self.cfg.zero_reward_unless_advancing)
+        return heading_reward(d, np.full(env.num_envs, self.cfg.course_speed), env.com_vel, zero_unless_advancing=True)

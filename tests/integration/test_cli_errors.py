@@ -47,7 +47,6 @@ CASES = [
     ("eval-steps-zero", "eval {run} --steps 0", "--steps"),
     ("eval-episodes-zero", "eval {run} --episodes 0", "--episodes"),
     ("eval-horizon-zero", "eval {run} --horizon 0", "--horizon"),
-    ("eval-reference-poses", "eval {run} --reference-poses clamped", "--reference-poses"),
     ("eval-not-a-run", "eval {tmp}/nowhere", "not a run folder"),
     ("render-onto-a-folder", "render {run} -o {tmp}", "is a folder"),
     ("render-existing-file", "render {run} -o {tmp}/exists.mp4", "--force"),

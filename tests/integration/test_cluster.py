@@ -84,9 +84,7 @@ def test_one_actor_with_lag_zero_matches_the_embedded_trainer(tmp_path):
     version, the embedded trainer from its samples, and the two agree."""
     emb, clu = tmp_path / "embedded", tmp_path / "cluster"
     sets = [*SETS, "--set", "cluster.max_policy_lag=0", "--set", "env.episode_steps_start=5",
-            "--set", "env.episode_anneal_samples=1024",
-            # D's step size steered in both (a target below any pre-round accuracy here: it shrinks every round)
-            "--set", "amp.target_policy_accuracy=0.01", "--set", "amp.lr_adapt_rate=0.5"]
+            "--set", "env.episode_anneal_samples=1024"]
     e = subprocess.Popen([sys.executable, "-m", "amprl.cli.main", "train", "--out", str(emb), "--max-samples", "1024", *sets],
                          cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     amprl("cluster", "up", "--actors", "1", "--max-samples", "1024", "--out", clu, *sets, *ANY_PORT)

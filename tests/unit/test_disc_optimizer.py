@@ -1,5 +1,5 @@
-"""amp.optimizer: the paper's SGD with momentum for D, or Adam; the two take different first steps
-(SGD: −lr·g; Adam: ≈ −lr·sign(g)), so a config that silently built the other one is caught."""
+"""D's optimiser: the paper's SGD with momentum (Adam, measured worse, is retired: docs/changelog.md). Its first two
+steps are −lr·g1 and −lr·(μ·g1 + g2), so a builder that silently built another optimiser is caught."""
 
 import pytest
 import torch
@@ -10,8 +10,8 @@ from amprl.config import Config
 from amprl.nn.models import Discriminator
 
 
-def setup(optimizer: str):
-    cfg = Config.load(overrides=[f"amp.optimizer={optimizer}", "amp.learning_rate=0.01", "amp.momentum=0.5"])
+def setup():
+    cfg = Config.load(overrides=["amp.learning_rate=0.01", "amp.momentum=0.5"])
     torch.manual_seed(0)
     d = Discriminator(4, hidden=(8,))
     g = torch.Generator().manual_seed(1)
@@ -21,43 +21,36 @@ def setup(optimizer: str):
     return cfg, d, ref, pol, grads
 
 
-@pytest.mark.parametrize("optimizer", ["sgd", "adam"])
-def test_the_first_two_d_steps_follow_the_chosen_optimiser(optimizer):
-    cfg, d, ref, pol, g1 = setup(optimizer)
+def test_the_first_two_d_steps_are_sgd_with_momentum():
+    cfg, d, ref, pol, g1 = setup()
     opt = build_disc_optimizer(cfg, d)
     before = [p.detach().clone() for p in d.net.parameters()]
     update_discriminator(d, opt, [ref], [pol], cfg.amp)
     step1 = [p.detach() - b for p, b in zip(d.net.parameters(), before)]
-    if optimizer == "sgd":
-        assert isinstance(opt, torch.optim.SGD) and opt.defaults["momentum"] == 0.5
-        for s, g in zip(step1, g1):
-            torch.testing.assert_close(s, -0.01 * g, rtol=1e-4, atol=1e-7)
-        # second step: momentum buffer 0.5·g1 + g2
-        loss, _ = disc_loss(d, ref, pol, cfg.amp)
-        g2 = torch.autograd.grad(loss, list(d.net.parameters()))
-        mid = [p.detach().clone() for p in d.net.parameters()]
-        update_discriminator(d, opt, [ref], [pol], cfg.amp)
-        for p, m, a, b in zip(d.net.parameters(), mid, g1, g2):
-            torch.testing.assert_close(p.detach() - m, -0.01 * (0.5 * a + b), rtol=1e-4, atol=1e-7)
-    else:
-        assert isinstance(opt, torch.optim.Adam)
-        for s, g in zip(step1, g1):
-            big = g.abs() > 1e-4  # (Adam's eps blurs the sign of tiny gradients)
-            torch.testing.assert_close(s[big], -0.01 * g[big].sign(), rtol=1e-3, atol=1e-6)
+    assert isinstance(opt, torch.optim.SGD) and opt.defaults["momentum"] == 0.5
+    for s, g in zip(step1, g1):
+        torch.testing.assert_close(s, -0.01 * g, rtol=1e-4, atol=1e-7)
+    # second step: momentum buffer 0.5·g1 + g2
+    loss, _ = disc_loss(d, ref, pol, cfg.amp)
+    g2 = torch.autograd.grad(loss, list(d.net.parameters()))
+    mid = [p.detach().clone() for p in d.net.parameters()]
+    update_discriminator(d, opt, [ref], [pol], cfg.amp)
+    for p, m, a, b in zip(d.net.parameters(), mid, g1, g2):
+        torch.testing.assert_close(p.detach() - m, -0.01 * (0.5 * a + b), rtol=1e-4, atol=1e-7)
 
 
-def test_an_unknown_d_optimiser_is_refused_naming_the_key():
+def test_the_retired_optimiser_key_is_refused_naming_it_and_where_it_went():
     from amprl.errors import AmprlError
 
-    with pytest.raises(AmprlError, match="amp.optimizer"):
-        Config.load(overrides=["amp.optimizer=rmsprop"])
+    with pytest.raises(AmprlError, match="amp.optimizer .*changelog"):
+        Config.load(overrides=["amp.optimizer=adam"])
 
 
-@pytest.mark.parametrize("optimizer, advice", [("adam", "amp.optimizer=sgd"), ("sgd", "amp.grad_penalty")])
-def test_overpower_warning_fires_once_after_patience_and_names_what_helped(optimizer, advice, caplog):
+def test_overpower_warning_fires_once_after_patience_and_names_what_helped(caplog):
     from amprl.algo.health import OverpowerMonitor
 
-    m = OverpowerMonitor(0.99, patience=3, optimizer=optimizer)
+    advice = "amp.grad_penalty"
+    m = OverpowerMonitor(0.99, patience=3)
     with caplog.at_level("WARNING", logger="amprl"):
         assert [m.update(1.0, 1.0) for _ in range(5)] == [False, False, True, False, False]
         assert not m.update(1.0, 0.9)  # a round at 0.95 resets the streak

@@ -1,11 +1,10 @@
 """Issue 19, part 3: D strength on the unseen batch — the monitor, its warning and the metrics row."""
 
-import math
 
 import pytest
 import torch
 
-from amprl.algo.health import StepSizeController, StrengthMonitor
+from amprl.algo.health import StrengthMonitor
 from amprl.config import Config
 from amprl.errors import ConfigError
 from amprl.train import Trainer
@@ -55,58 +54,3 @@ def test_the_row_counts_the_transitions_whose_style_reward_is_saturated_at_zero(
         tr.disc.logit_layer.weight.zero_()
         tr.disc.logit_layer.bias.fill_(-5.0)
     assert tr.train_iteration()["style_reward_zero_fraction"] == 1.0
-
-
-# ------------------------------------------------------------------ steering D's step size (amp.target_policy_accuracy)
-class _ConstantD(torch.nn.Module):
-    """A D whose output on every sample is ``value`` (policy: D < 0)."""
-
-    def __init__(self, value: float):
-        super().__init__()
-        self.value = value
-
-    def forward(self, x):
-        return torch.full((len(x), 1), self.value)
-
-
-def _opt(lr=1e-5):
-    return torch.optim.SGD([torch.nn.Parameter(torch.zeros(1))], lr=lr)
-
-
-def test_step_size_shrinks_while_d_separates_the_policy_grows_while_it_does_not_and_stays_in_bounds():
-    ctl = StepSizeController(target=0.8, rate=0.1, bounds=(0.5, 2.0), base_lr=1e-5)
-    opt, pol = _opt(), torch.zeros(64, 3)
-    rates = []
-    for _ in range(3):  # D calls every policy sample policy: accuracy 1 > 0.8
-        assert ctl.before_round(_ConstantD(-1.0), pol, opt)["disc_pre_round_policy_accuracy"] == 1.0
-        rates.append(opt.param_groups[0]["lr"])
-    assert rates == pytest.approx([1e-5 * math.exp(-0.1 * k) for k in (1, 2, 3)])
-    for _ in range(20):  # down to the lower bound, no further
-        ctl.before_round(_ConstantD(-1.0), pol, opt)
-    assert opt.param_groups[0]["lr"] == pytest.approx(0.5e-5)
-    for _ in range(40):  # D calls the policy reference: accuracy 0 < 0.8 → up to the upper bound
-        ctl.before_round(_ConstantD(1.0), pol, opt)
-    assert opt.param_groups[0]["lr"] == pytest.approx(2e-5)
-
-
-def test_steered_step_size_is_in_every_d_rounds_metrics_and_survives_a_checkpoint(tmp_path):
-    sets = TINY + ["amp.target_policy_accuracy=0.01", "amp.lr_adapt_rate=0.5"]
-    tr = Trainer(Config.load(overrides=sets), tmp_path / "a")
-    base = tr.cfg.amp.learning_rate
-    rows = [tr.train_iteration() for _ in range(2)]
-    # a fresh D classifies far more than 1 % of the policy samples as policy: the step size falls each round
-    assert all(r["disc_pre_round_policy_accuracy"] > 0.01 for r in rows)
-    assert [r["disc_learning_rate"] for r in rows] == pytest.approx([base * math.exp(-0.5), base * math.exp(-1.0)])
-    from amprl.checkpoint import load_checkpoint
-
-    again = Trainer(Config.load(overrides=sets), tmp_path / "b")
-    again.load_state_dict(load_checkpoint(tr.save()))
-    assert again.agent.disc_opt.param_groups[0]["lr"] == pytest.approx(base * math.exp(-1.0))
-    assert again.train_iteration()["disc_learning_rate"] == pytest.approx(base * math.exp(-1.5))
-    off = Trainer(Config.load(overrides=TINY), tmp_path / "c")  # off by default: the configured rate, every round
-    assert off.train_iteration()["disc_learning_rate"] == off.cfg.amp.learning_rate
-
-
-def test_step_size_bounds_must_bracket_one():
-    with pytest.raises(ConfigError, match="lr_scale_bounds"):
-        Config.load(overrides=["amp.lr_scale_bounds=[2.0, 10.0]"])

@@ -256,21 +256,3 @@ def test_a_roll_started_episode_may_touch_the_ground_only_until_its_clip_ends(fi
         if (ended_at > 0).all():
             break
     np.testing.assert_array_equal(ended_at, [8, 12, 17, env.cfg.termination_grace_steps + 1])
-    env.cfg.contact_rich_exemption = "episode"  # the rule before 2026-12-18: the roll's episodes are never ended
-    np.testing.assert_array_equal(env.termination_enabled(), [False, False, False, True])
-
-
-def test_a_run_saved_before_the_clip_rule_keeps_the_whole_episode_exemption(tmp_path):
-    """Run folders written before env.contact_rich_exemption existed trained with the whole-episode rule:
-    resuming or evaluating them keeps it; new configs get the clip rule, and an explicit --set wins."""
-    import yaml
-
-    from amprl.config import Config, resume_changes
-
-    dump = Config.load().model_dump(mode="json")
-    assert dump["env"].pop("contact_rich_exemption") == "clip"
-    (tmp_path / "config.yaml").write_text(yaml.safe_dump(dump))
-    old = Config.load_run(tmp_path / "config.yaml")
-    assert old.env.contact_rich_exemption == "episode"
-    assert resume_changes(Config.from_saved(dump), old) == {}
-    assert Config.load_run(tmp_path / "config.yaml", ["env.contact_rich_exemption=clip"]).env.contact_rich_exemption == "clip"

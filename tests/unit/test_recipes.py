@@ -37,7 +37,7 @@ def test_the_deepmimic_recipe_resolves_by_name_and_states_the_authors_values():
     assert (e.episode_steps_start, e.episode_steps, e.episode_anneal_samples, e.episode_anneal_power) == (
         15, 600, 32_000_000, 4.0)
     assert (a.learning_rate, a.grad_penalty, a.logit_reg, a.weight_decay) == (2.5e-6, 40.0, 0.1, 1e-3)
-    assert (a.optimizer, a.momentum, a.batch_size, a.style_reward_scale) == ("sgd", 0.9, 256, 2.0)
+    assert (a.momentum, a.batch_size, a.style_reward_scale) == (0.9, 256, 2.0)
     assert a.updates_per_iteration == 32  # ceil(DiscStepsPerBatch 2 x 4,096 / 256)
     assert (p.gamma, p.lam, p.epochs, p.minibatch_size) == (0.95, 0.95, 1, 256)
     assert Config.load("deepmimic", ["env.num_envs=16"]).amp.updates_per_iteration == 8  # derived from the batch

@@ -341,50 +341,16 @@ def test_render_markers_show_the_heading_and_the_location_goal(lib):
     np.testing.assert_allclose(scene.geoms[n].size, arrow.size, rtol=1e-6)
 
 
-def test_a_character_at_rest_scores_the_heading_reward_of_zero_speed_and_nothing_on_the_style_task(lib):
-    """The still-character baseline of ``amprl eval``: with Eq. 11 as written, heading with v* = 1 m/s gives
-    exp(−0.25) every step (what a policy that only stays up earns), with v* ~ U[1, 5] the mean of exp(−0.25 v*²)
-    over the resampled goals; with the code's rule (the default) 0; location, far from its target and not
-    moving, little; the style task 0."""
+def test_a_character_at_rest_scores_nothing_on_heading_obstacles_and_style_and_little_on_location(lib):
+    """The still-character baseline of ``amprl eval``: with the code's rule (Eq. 11 as written would pay
+    exp(−0.25 v*²)), heading and obstacles pay a character at rest nothing, whatever the drawn speeds; location,
+    far from its target and not moving, little; the style task 0."""
     from amprl.eval import still_task_return
 
-    eq11 = {"zero_reward_unless_advancing": False}
-    slow = make(lib, "heading", n=8, speed_min=1.0, speed_max=1.0, **eq11)
-    assert still_task_return(slow, seed=0) == pytest.approx(math.exp(-0.25), abs=1e-6)
     assert still_task_return(make(lib, "heading", n=8, speed_min=1.0, speed_max=1.0), seed=0) == 0.0
-    assert still_task_return(make(lib, "obstacles", n=2), seed=0) == 0.0
-    wide = make(lib, "heading", n=32, **eq11)
-    grid = np.linspace(1, 5, 100_001)
-    assert still_task_return(wide, seed=0) == pytest.approx(np.exp(-0.25 * grid**2).mean(), abs=0.02)
+    wide = make(lib, "heading", n=32)
+    assert still_task_return(wide, seed=0) == 0.0
     assert wide.task.speed.std() > 0.5  # (the goals were drawn: speeds spread over [1, 5])
+    assert still_task_return(make(lib, "obstacles", n=2), seed=0) == 0.0
     assert still_task_return(make(lib, "location", n=8), seed=0) < 0.2
     assert still_task_return(make(lib, "style", n=2), seed=0) == 0.0
-
-
-def test_without_the_goal_observation_the_goal_slots_are_zeros_and_the_reward_still_follows_the_goal(lib):
-    seen, blind = make(lib, "heading", n=4), make(lib, "heading", n=4, observe_goal=False)
-    a, _ = seen.reset(seed=3)
-    b, _ = blind.reset(seed=3)
-    body = a.shape[1] - seen.task.goal_dim
-    assert a.shape == b.shape and np.array_equal(a[:, :body], b[:, :body])
-    assert np.abs(a[:, body:]).min() > 0 and not b[:, body:].any()
-    act = np.zeros((4, seen.action_dim))
-    np.testing.assert_array_equal(seen.step(act)[1], blind.step(act)[1])  # the same goals, the same reward
-
-
-def test_a_run_saved_before_the_advancing_rule_keeps_eq11_and_new_runs_get_the_rule(tmp_path):
-    """Run folders (and checkpoints) written before task.zero_reward_unless_advancing existed trained with
-    Eq. 11 as written: resuming or evaluating them must not change their reward; new configs take the
-    code's rule, and an explicit --set wins."""
-    import yaml
-
-    from amprl.config import Config, resume_changes
-
-    dump = Config.load(overrides=["task.name=heading"]).model_dump(mode="json")
-    assert dump["task"].pop("zero_reward_unless_advancing") is True
-    (tmp_path / "config.yaml").write_text(yaml.safe_dump(dump))
-    old = Config.load_run(tmp_path / "config.yaml")
-    assert old.task.zero_reward_unless_advancing is False
-    assert resume_changes(Config.from_saved(dump), old) == {}  # a resume is not refused as a change
-    assert Config.load_run(tmp_path / "config.yaml", ["task.zero_reward_unless_advancing=true"]).task.zero_reward_unless_advancing
-    assert Config.load(tmp_path / "config.yaml").task.zero_reward_unless_advancing  # a plain config file: today's

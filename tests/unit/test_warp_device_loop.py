@@ -120,11 +120,6 @@ def test_the_device_loop_ends_roll_started_episodes_where_the_host_env_does(fixt
         host = env.termination_enabled()
         assert host.tolist() == [mid != 0 or step > left] * N, (mid, left, step)
         assert loop._termination_enabled().cpu().numpy().tolist() == host.tolist(), (mid, left, step)
-    env.cfg.contact_rich_exemption = "episode"  # the whole-episode rule of runs saved before 2026-12-18
-    env.reset_motion_id[:], env.reset_time[:], env.episode_step[:] = [0, 0, 1, 1], roll - env.dt, 50
-    loop.pull()
-    assert env.termination_enabled().tolist() == loop._termination_enabled().cpu().numpy().tolist() == [False, False, True, True]
-    env.cfg.contact_rich_exemption = "clip"
     env.reset_time[:] = 0.25
     loop.pull()
     loop.reset_time.fill_(0.75)
