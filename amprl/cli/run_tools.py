@@ -53,7 +53,7 @@ def render_cmd(
 ):
     """Film the trained character with a tracking camera (offscreen, MUJOCO_GL=egl); the task's goal is
     drawn (heading: an arrow, location: a disc; strike, dribble and obstacles show their objects)."""
-    from amprl.render import render_run
+    from amprl.render_run import render_run
 
     check_output_file(out, "-o", (".mp4",), force)
     if still is not None:

@@ -14,7 +14,7 @@ of it on the device as torch tensors over the simulator's own arrays (``wp.to_to
   then one ``step1`` for all worlds (a world not reset recomputes the same kinematics) and the observation
   once more for all worlds: the price of not knowing, without a sync, which worlds reset;
 * **once per rollout** (:meth:`prepare`, :meth:`finish`): the pool is refilled when half of it is used,
-  on the device (:class:`~amprl.motion.device_library.DeviceMotionLibrary`: clips by weight, uniform
+  on the device (:class:`~amprl.env.device_library.DeviceMotionLibrary`: clips by weight, uniform
   times, interpolated states, forward kinematics, the host's clamping and floor lift, Φ history), the
   ended episodes' statistics come back, and the checks the host path makes per step are made: NaN
   actions (``env.action_nan``), contact-buffer overflow.
@@ -36,7 +36,7 @@ from amprl import seeds
 from amprl.env.device_features import DeviceFeatures, heading_reward, unyaw, heading_cos_sin
 from amprl.errors import AmprlError, ConfigError
 from amprl.features import amp_features
-from amprl.motion.device_library import DeviceMotionLibrary
+from amprl.env.device_library import DeviceMotionLibrary
 from amprl.state import state_from_qpos_qvel
 
 SUPPORTED_TASKS = ("style", "heading")

@@ -9,7 +9,7 @@ maximum"): every task reward is in [0, 1] per step, so an episode's normalised r
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import TYPE_CHECKING
+from typing import Protocol
 
 import mujoco
 import numpy as np
@@ -17,8 +17,30 @@ import numpy as np
 from amprl import rotations as rot
 from amprl.config import TaskConfig
 
-if TYPE_CHECKING:  # pragma: no cover
-    from amprl.env.env import CharacterEnv
+
+class TaskEnv(Protocol):
+    """What a task reads of the env it is bound to (:class:`amprl.env.env.CharacterEnv` is one): the tasks
+    depend on this, not on the env module, so that the env may import the tasks and not the other way round."""
+
+    num_envs: int
+    dt: float
+    rng: np.random.Generator
+    model: mujoco.MjModel
+    datas: list
+    character: object
+    motion_lib: object
+    cfg: object
+    qpos: np.ndarray  # [N, nq]
+    qvel: np.ndarray  # [N, nv]
+    xpos: np.ndarray  # [N, B, 3] character bodies
+    xquat: np.ndarray  # [N, B, 4]
+    episode_step: np.ndarray  # [N]
+    reset_motion_id: np.ndarray  # [N]
+    reset_time: np.ndarray  # [N]
+    time_limit: int
+
+    @property
+    def com_vel(self) -> np.ndarray: ...
 
 
 class Task:
@@ -33,7 +55,7 @@ class Task:
     def build(self, spec: mujoco.MjSpec) -> None:
         """Add this task's bodies to the scene (after the character, so its indices stay put)."""
 
-    def bind(self, env: "CharacterEnv") -> None:
+    def bind(self, env: "TaskEnv") -> None:
         """Look up ids in the compiled model and allocate per-env goal arrays."""
 
     def ground_geoms(self, model: mujoco.MjModel) -> list[int]:
@@ -41,31 +63,31 @@ class Task:
         return [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, "floor")]
 
     # --- episode -------------------------------------------------------------------------------
-    def reset(self, env: "CharacterEnv", env_ids: np.ndarray) -> None:
+    def reset(self, env: "TaskEnv", env_ids: np.ndarray) -> None:
         """Sample goals (and place objects in ``env.datas[i]``) for the envs being reset."""
 
-    def post_step(self, env: "CharacterEnv") -> None:
+    def post_step(self, env: "TaskEnv") -> None:
         """After physics and state read-out: goal timers, hit detection, …"""
 
-    def terminated(self, env: "CharacterEnv") -> np.ndarray | None:
+    def terminated(self, env: "TaskEnv") -> np.ndarray | None:
         """Per env: does the task end the episode as a failure now (beside falls)? None: never."""
         return None
 
-    def truncated(self, env: "CharacterEnv") -> np.ndarray | None:
+    def truncated(self, env: "TaskEnv") -> np.ndarray | None:
         """Per env: does the task end the episode without failure now (beside the time limit)? None: never."""
         return None
 
-    def goal_obs(self, env: "CharacterEnv") -> np.ndarray:
+    def goal_obs(self, env: "TaskEnv") -> np.ndarray:
         return np.zeros((env.num_envs, 0), dtype=np.float32)
 
-    def reward(self, env: "CharacterEnv") -> np.ndarray:
+    def reward(self, env: "TaskEnv") -> np.ndarray:
         return np.zeros(env.num_envs)
 
-    def focus(self, env: "CharacterEnv", i: int) -> np.ndarray | None:
+    def focus(self, env: "TaskEnv", i: int) -> np.ndarray | None:
         """A world point ``amprl render`` keeps in view beside the character (the goal), or None."""
         return None
 
-    def markers(self, env: "CharacterEnv", i: int) -> list["Marker"]:
+    def markers(self, env: "TaskEnv", i: int) -> list["Marker"]:
         """What ``amprl render`` draws for env ``i``'s goal that the scene does not show by itself."""
         return []
 
@@ -89,13 +111,13 @@ def arrow_marker(start: np.ndarray, direction_xy: np.ndarray, length: float, rgb
                   np.stack([x, np.cross(z, x), z], axis=1), rgba)
 
 
-def heading_frame(env: "CharacterEnv") -> tuple[np.ndarray, np.ndarray]:
+def heading_frame(env: "TaskEnv") -> tuple[np.ndarray, np.ndarray]:
     """(inverse heading quaternion [N, 4], root position [N, 3]) of the current state."""
     q = env.qpos[:, 3:7]
     return rot.about_z(-rot.heading_angle(q)), env.qpos[:, 0:3]
 
 
-def to_local_xy(env: "CharacterEnv", world_xy: np.ndarray) -> np.ndarray:
+def to_local_xy(env: "TaskEnv", world_xy: np.ndarray) -> np.ndarray:
     """World points ``[N, 2]`` (on the ground plane) → heading-frame xy relative to the root."""
     inv_h, root = heading_frame(env)
     rel = np.concatenate([world_xy - root[:, :2], np.zeros((len(root), 1))], axis=1)

@@ -12,7 +12,7 @@ import torch
 
 from amprl.builder import build_env
 from amprl.config import Config
-from amprl.motion.device_library import DeviceMotionLibrary
+from amprl.env.device_library import DeviceMotionLibrary
 
 from tests.conftest import FIXTURES
 
