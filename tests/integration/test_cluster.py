@@ -226,3 +226,19 @@ def test_sigkill_of_cluster_up_takes_every_role_down_and_the_learner_checkpoints
     assert not [x for x in pids if _alive(x)], "roles outlived their SIGKILLed launcher"
     assert (run / "checkpoint.pt").exists() and (run / "discriminator.pt").exists()  # SIGTERM: clean stops
     assert "learner stopped" in (run / "logs" / "learner.log").read_text()
+
+
+def test_the_cluster_trains_a_converted_character(tmp_path):
+    """The paper's dog through `cluster up`: actors, replay, learner and discriminator all build the character the
+    run's config names (a converted MJCF), the learner's rows count its samples, and its run folder evaluates."""
+    src = Path(os.environ.get("AMPRL_FIXTURES", REPO.parent / "shared" / "fixtures")) / "deepmimic_dog3d"
+    amprl("characters", "convert", src / "characters" / "dog3d.txt", "--controller",
+          src / "controllers" / "dog3d_rot_ctrl.txt", "-o", tmp_path / "dog3d.xml")
+    run = tmp_path / "run"
+    amprl("cluster", "up", "--actors", "1", "--max-samples", "512", "--out", run, *SETS, *ANY_PORT,
+          "--set", f"character.name={tmp_path / 'dog3d.xml'}", "--motion", src / "motions" / "dog3d_trot.txt")
+    r = rows(run)
+    assert r and r[-1]["samples"] >= 512
+    assert yaml.safe_load((run / "config.yaml").read_text())["character"]["name"] == str(tmp_path / "dog3d.xml")
+    res = json.loads(amprl("eval", run, "--json", "--episodes", "2", "--steps", "10").stdout)
+    assert res["episode_length"] > 0

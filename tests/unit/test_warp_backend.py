@@ -150,3 +150,29 @@ def test_amprl_train_runs_checkpoints_and_resumes_on_the_warp_backend(tmp_path):
     assert "warp_device: cuda" in cfg_file.read_text()
     assert type(load_trained_run(run).env) is CharacterEnv
     assert evaluate(run, episodes=2, max_steps=10)["episode_length"] > 0
+
+
+def test_a_converted_character_runs_on_the_warp_backend_as_on_the_c_one(tmp_path):
+    """The paper's dog (amprl characters convert) on env.backend=warp: identical resets, then 20 control steps of
+    near-reference actions with the same episode ends and observations and Φ within 5e-3 (measured: ≤ 2e-3)."""
+    import amprl.character.deepmimic_mjcf as dm
+    from amprl.character.deepmimic_file import load_character_file
+    from tests.conftest import FIXTURES
+
+    src = FIXTURES / "deepmimic_dog3d"
+    xml, _ = dm.write_character(load_character_file(src / "characters" / "dog3d.txt",
+                                                    src / "controllers" / "dog3d_rot_ctrl.txt"), tmp_path / "dog3d.xml")
+    sets = [*SETS, f"character.name={xml}", f'motion.clips=["{src / "motions" / "dog3d_trot.txt"}"]']
+    c = build_env(Config.load(overrides=sets), seed=3)
+    w = build_env(Config.load(overrides=[*sets, "env.backend=warp"]), seed=3)
+    assert w.character.spec.name == "dog3d" and w.action_dim == c.action_dim
+    oc, _ = c.reset(seed=1)
+    ow, _ = w.reset(seed=1)
+    np.testing.assert_array_equal(oc, ow)
+    rng = np.random.default_rng(0)
+    for _ in range(20):
+        a = actions(c, rng)
+        rc, rw = c.step(a), w.step(a)
+        np.testing.assert_allclose(rw[0], rc[0], atol=5e-3)
+        np.testing.assert_allclose(rw[4]["amp_obs"], rc[4]["amp_obs"], atol=5e-3)
+        assert rc[2].tolist() == rw[2].tolist() and rc[3].tolist() == rw[3].tolist()
