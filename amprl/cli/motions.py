@@ -35,6 +35,9 @@ def inspect_report(spec: str, character: str = "humanoid") -> dict:
         "loop": m.loop,
         "joint_limit_violations_deg": quality.joint_limit_violations_deg(c, m),
         "min_foot_height_m": round(quality.min_foot_height(c, m), 6),
+        "max_floor_penetration_m": (depth := quality.floor_penetration(c, m))[0],
+        "deepest_body": depth[1],
+        "foot_contact_fraction": quality.foot_contacts(c, m),
         "max_replay_feature_error": quality.replay_feature_error(c, m),
     }
 
@@ -45,7 +48,8 @@ def inspect(
     as_json: bool = typer.Option(False, "--json", help="One JSON object per file, one per line, in argument order."),
     character: str = typer.Option("humanoid", "--character", help=CHARACTER_HELP),
 ):
-    """Frames, fps, duration, loop mode, joint-limit violations, lowest foot and Φ replay parity."""
+    """Frames, fps, duration, loop mode, joint-limit violations, lowest foot, floor penetration, each foot's share of
+    frames on the ground, and Φ replay parity."""
     from amprl.motion.sources import expand_specs
 
     failed = 0
@@ -63,7 +67,8 @@ def inspect(
             rows.append((spec, rep))
     if rows:
         t = Table(title="motion clips")
-        for col in ("file", "frames", "fps", "duration (s)", "loop", "worst limit violation", "min foot (m)", "replay Φ error"):
+        for col in ("file", "frames", "fps", "duration (s)", "loop", "worst limit violation", "min foot (m)",
+                    "deepest in floor", "feet on ground", "replay Φ error"):
             t.add_column(col)
         for spec, r in rows:
             v = r["joint_limit_violations_deg"]
@@ -71,6 +76,8 @@ def inspect(
             t.add_row(
                 Path(spec).name if Path(spec).exists() else spec, str(r["frames"]), f"{r['fps']:.2f}", f"{r['duration_s']:.3f}",
                 r["loop"], f"{worst[0]} {worst[1]:.1f}°" if worst else "none", f"{r['min_foot_height_m']:+.4f}",
+                f"{r['max_floor_penetration_m'] * 100:.1f} cm ({r['deepest_body']})",
+                " ".join(f"{k} {v:.0%}" for k, v in r["foot_contact_fraction"].items()),
                 f"{r['max_replay_feature_error']:.2e}",
             )
         Console().print(t)

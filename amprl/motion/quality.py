@@ -25,6 +25,24 @@ def min_foot_height(character: Character, motion: Motion) -> float:
     return float(character.lowest_point(motion.qpos).min())
 
 
+CONTACT_HEIGHT = 0.02  # m: a foot whose lowest point is below this is on the ground (the clips' feet hover 0-1 cm)
+
+
+def foot_contacts(character: Character, motion: Motion, contact_height: float = CONTACT_HEIGHT) -> dict[str, float]:
+    """Per foot body: the share of the clip's frames in which it is on the ground (lowest point below
+    ``contact_height``): a gait's duty factor, and a foot that never lands (0) or never lifts (1) shows."""
+    low = character.geom_lowest_z(motion.qpos, character.foot_body_ids)  # [T, F]
+    return {character.body_names[b - 1]: round(float(f), 4)
+            for b, f in zip(character.foot_body_ids, (low < contact_height).mean(axis=0))}
+
+
+def floor_penetration(character: Character, motion: Motion) -> tuple[float, str]:
+    """The deepest any geom of the character goes into the floor over the clip (m, 0 if none) and its body."""
+    low = character.geom_lowest_z(motion.qpos, np.arange(1, character.model.nbody))  # [T, B]
+    b = int(np.argmin(low.min(axis=0)))
+    return round(max(0.0, -float(low[:, b].min())), 6), character.body_names[b]
+
+
 def foot_sliding(character: Character, motion: Motion, *, contact_height: float = 0.01, cycles: int = 3) -> np.ndarray:
     """Horizontal travel (m) of each foot during each of its ground contacts ``[num_contacts]``.
 

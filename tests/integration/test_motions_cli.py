@@ -16,7 +16,8 @@ import pytest
 
 from tests.conftest import DEEPMIMIC_CLIPS, POSELIB_CLIPS, REPO
 
-INSPECT_KEYS = {"frames", "fps", "duration_s", "loop", "joint_limit_violations_deg", "min_foot_height_m", "max_replay_feature_error"}
+INSPECT_KEYS = {"frames", "fps", "duration_s", "loop", "joint_limit_violations_deg", "min_foot_height_m",
+                "max_floor_penetration_m", "deepest_body", "foot_contact_fraction", "max_replay_feature_error"}
 
 
 def amprl(*args, env=None, check=True, cwd=REPO):
@@ -38,6 +39,9 @@ def test_inspect_json_reports_replay_parity_for_every_deepmimic_clip():
     walk = reports[[p.name for p in DEEPMIMIC_CLIPS].index("humanoid3d_walk.txt")]
     assert walk["frames"] == 39 and walk["loop"] == "wrap" and walk["joint_limit_violations_deg"] == {}
     assert walk["min_foot_height_m"] == pytest.approx(-0.005, abs=0.001)  # fixtures README: -0.5 cm
+    assert walk["max_floor_penetration_m"] == pytest.approx(0.005, abs=0.001) and walk["deepest_body"].endswith("foot")
+    # a walk: each foot on the ground about two thirds of the cycle (double support), never always or never
+    assert all(0.55 < f < 0.8 for f in walk["foot_contact_fraction"].values())
 
 
 def test_inspect_table_folders_and_names(fixtures):

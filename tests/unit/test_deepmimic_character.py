@@ -129,7 +129,8 @@ def dog_files(tmp_path_factory):
 
 def test_the_converted_dog_is_a_character_whose_clips_load_replay_and_validate(dog_files):
     """Its toes and fingers are the key bodies and the feet (DeepMimic's EnableFallContact 0); every clip loads
-    through the mapping's frame layout, replays Φ exactly, and stays inside the joint ranges (spin's tail aside)."""
+    through the mapping's frame layout, replays Φ exactly, stays inside the joint ranges (spin's tail aside), goes
+    into the floor only with its paws, and each gait's paws land and lift (duty factors in their gaits' order)."""
     from amprl.character import load_character as load
     from amprl.motion import quality
     from amprl.motion.io import load_motion
@@ -138,6 +139,7 @@ def test_the_converted_dog_is_a_character_whose_clips_load_replay_and_validate(d
     names = [c.body_names[i - 1] for i in c.foot_body_ids]
     assert names == ["left_finger", "right_finger", "left_toe", "right_toe"] and c.num_dof == 58
     assert (c.dof_high > c.dof_low).all()  # unlimited hinges take their actuators' ±180°, not MuJoCo's [0, 0]
+    duty = {}
     for clip in DOG_CLIPS:
         m = load_motion(DOG / "motions" / f"dog3d_{clip}.txt", c)
         assert m.qpos.shape[1] == c.nq and m.loop == "wrap" and m.fps == pytest.approx(60, abs=0.01)
@@ -145,6 +147,11 @@ def test_the_converted_dog_is_a_character_whose_clips_load_replay_and_validate(d
         violations = quality.joint_limit_violations_deg(c, m)
         assert not violations or (clip == "spin" and set(violations) == {"tail0_x"})
         assert -0.04 < quality.min_foot_height(c, m) < 0  # the clips' paws go 1-3 cm into the floor
+        depth, body = quality.floor_penetration(c, m)
+        assert depth == pytest.approx(-quality.min_foot_height(c, m), abs=1e-6) and body in names  # the deepest: a paw
+        duty[clip] = np.mean(list(quality.foot_contacts(c, m).values()))
+        assert all(0 < f < 1 for f in quality.foot_contacts(c, m).values())  # every paw lands and lifts
+    assert duty["canter"] < duty["trot"] < duty["pace"]  # a canter has a flight phase; a pace the longest stance
 
 
 def test_motions_inspect_takes_the_converted_character_and_names_a_bad_one(dog_files, tmp_path):
