@@ -6,7 +6,8 @@ import pytest
 
 from tests.conftest import REPO
 
-PAGES = [REPO / "README.md", REPO / "TESTING.md", *sorted((REPO / "docs").glob("*.md"))]
+PAGES = [REPO / "README.md", REPO / "TESTING.md", REPO / "BENCHMARKS.md", *sorted((REPO / "docs").glob("*.md")),
+         *sorted((REPO / "docs" / "experiments").glob("*.md"))]
 
 
 @pytest.mark.parametrize("page", PAGES, ids=lambda p: p.name)
