@@ -1,7 +1,8 @@
 """The numpy rotations (`amprl.rotations`, the host env) and their torch twins (`amprl.env.device_features`, the
 Warp device loop) agree on random inputs, hard cases included: Euler angles at ±90°, antipodal and identical
-slerp ends, a body pointing straight up (no heading). Each twin is also held to a property of its own, so that
-two equal mistakes do not pass."""
+slerp ends, a body pointing straight up (no heading); and so do what is built on them, Φ, the policy's
+observation and the heading reward, on random states through the simulator. Each twin is also held to a
+property of its own, so that two equal mistakes do not pass."""
 
 import math
 
@@ -110,3 +111,81 @@ def test_slerp_between_identical_and_antipodal_ends_is_that_rotation():
             dev = tw.slerp(t(a), t(b), t(np.full(2, w))).numpy()
             np.testing.assert_allclose(rot.to_matrix(got), rot.to_matrix(a), atol=1e-9)
             np.testing.assert_allclose(rot.to_matrix(dev), rot.to_matrix(a), atol=1e-9)
+
+
+# ---------------------------------------------------------------- Φ, observations and rewards on random states
+_ENV = {}
+
+
+def _env():
+    if not _ENV:
+        from amprl.builder import build_env
+        from amprl.config import Config
+
+        env = build_env(Config.load(overrides=["env.num_envs=1"]), seed=0)
+        _ENV["env"], _ENV["f"] = env, tw.DeviceFeatures(env, torch.device("cpu"))
+    return _ENV["env"], _ENV["f"]
+
+
+@st.composite
+def states(draw, n=4):
+    """Random humanoid states: any root orientation, joint angles anywhere in ±π (some at an Euler pole), velocities."""
+    env, _ = _env()
+    c = env.character
+    q = draw(quats(n))
+    dof = np.array([[draw(st.one_of(angle, near_pole)) for _ in range(c.num_dof)] for _ in range(n)])
+    qpos = np.concatenate([draw(vectors(n)) * 0.1 + [0, 0, 1], q, dof], axis=1)
+    qvel = np.array([[draw(st.floats(-8, 8, allow_nan=False)) for _ in range(c.nv)] for _ in range(n)])
+    return qpos, qvel
+
+
+def _simulated(qpos, qvel):
+    import mujoco
+
+    env, _ = _env()
+    d = mujoco.MjData(env.model)
+    out = []
+    for p, v in zip(qpos, qvel):
+        d.qpos[:], d.qvel[:] = p, v
+        mujoco.mj_forward(env.model, d)
+        out.append((d.xpos.copy(), d.xquat.copy(), d.cvel.copy()))
+    return [np.stack(x) for x in zip(*out)]
+
+
+@settings(max_examples=25, deadline=None)
+@given(s=states())
+def test_phi_and_the_policy_observation_agree_with_their_device_twins_on_random_states(s):
+    """On the simulator's own arrays (mj_forward of random states), to float32 precision (the device's)."""
+    from amprl.env.observations import policy_body_obs
+    from amprl.features import amp_features
+    from amprl.state import kinematic_state
+
+    env, f = _env()
+    qpos, qvel = s
+    xpos, xquat, cvel = _simulated(qpos, qvel)
+    c = env.character
+    phi = amp_features(c, kinematic_state(c, qpos, qvel, xpos[:, c.key_body_ids]))
+    f32 = lambda x: torch.as_tensor(x, dtype=torch.float32)  # noqa: E731  (the device loop runs in float32)
+    np.testing.assert_allclose(f.amp_features(f32(qpos), f32(qvel), f32(xpos)).numpy(), phi, atol=2e-4, rtol=1e-4)
+    body = xpos[:, 1:], xquat[:, 1:], cvel[:, 1:]
+    com = np.einsum("nbi,b->ni", body[0] + rot.rotate(body[1], env._body_ipos), env._body_mass) / env._body_mass.sum()
+    obs = policy_body_obs(*body, com)
+    np.testing.assert_allclose(f.body_obs(f32(xpos), f32(xquat), f32(cvel)).numpy(), obs, atol=2e-4, rtol=1e-4)
+    assert np.isfinite(phi).all() and abs(obs[:, 0] - qpos[:, 2]).max() < 1e-6  # (its first slot: the root height, float32)
+
+
+@settings(max_examples=60, deadline=None)
+@given(d=vectors(), v=st.lists(st.floats(0, 5), min_size=8, max_size=8), com=vectors())
+def test_the_heading_reward_agrees_with_its_device_twin_and_pays_nothing_unless_advancing(d, v, com):
+    from amprl.tasks.heading import heading_reward
+
+    d = d[:, :2]
+    d[np.linalg.norm(d, axis=1) < 1e-6] = [1.0, 0.0]
+    d /= np.linalg.norm(d, axis=1, keepdims=True)
+    v = np.array(v)
+    for rule in (False, True):
+        host = heading_reward(d, v, com, zero_unless_advancing=rule)
+        np.testing.assert_allclose(tw.heading_reward(t(d), t(v), t(com), rule).numpy(), host, **CLOSE)
+    along = np.einsum("ni,ni->n", d, com[:, :2])
+    assert (heading_reward(d, v, com, zero_unless_advancing=True)[along <= 0] == 0).all()
+    assert np.all((0 <= host) & (host <= 1))
