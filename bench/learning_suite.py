@@ -89,14 +89,15 @@ def evaluate(run: Path, episodes: int, core: int | None, log: Path, steps: int |
     return json.loads(cli(["eval", str(run), "--json", "--episodes", str(episodes), *limit], core, log))
 
 
-def fresh_run(run: Path, overrides: list[str]) -> Path:
-    """A run folder holding the freshly initialised policy of this config (saved before any iteration)."""
+def fresh_run(run: Path, overrides: list[str], config: str | None = None) -> Path:
+    """A run folder holding the freshly initialised policy of this config (``config``: a YAML file or a shipped
+    recipe under the overrides; saved before any iteration)."""
     from amprl.config import Config
     from amprl.run_folder import CHECKPOINT
     from amprl.train import new_run
 
     if not (run / CHECKPOINT).exists():
-        cfg = Config.load(overrides=["train.torch_threads=1", *overrides])
+        cfg = Config.load(config, ["train.torch_threads=1", *overrides])
         with new_run(cfg, run, overwrite=run.exists()) as trainer:
             trainer.save()
     return run
@@ -108,8 +109,8 @@ def runs_root() -> Path:
     return Path(os.environ.get("AMPRL_RUNS") or Path.home() / ".local" / "state" / "amprl" / "runs")
 
 
-def untrained(clip: str, runs: Path, sets: list[str], name: str | None = None) -> Path:
-    return fresh_run(runs / f"{name or clip}-untrained", [f'motion.clips=["{fixture(clip)}"]', *sets])
+def untrained(clip: str, runs: Path, sets: list[str], name: str | None = None, config: str | None = None) -> Path:
+    return fresh_run(runs / f"{name or clip}-untrained", [f'motion.clips=["{fixture(clip)}"]', *sets], config)
 
 
 def samples_of(run: Path) -> int:
@@ -180,10 +181,11 @@ def _suite_clip(clip: str, seed: int | None, a, core: int) -> dict:
     curve_file = out / f"{name}.curve.json"
     if a.report and not curve_file.exists():
         return None  # not started
-    base = untrained(clip, runs, [*a.set, *extra], name)
+    base = untrained(clip, runs, [*a.set, *extra], name, a.config)
     before = evaluate(base, a.episodes, core, log, a.eval_steps)
     targets = [int(round(a.samples * (k + 1) / a.points)) for k in range(a.points)]
-    curve = train_in_pieces(run, targets, ["--motion", str(fixture(clip)), *sets], a.episodes, core, log, curve_file,
+    recipe = ["--config", a.config] if a.config else []
+    curve = train_in_pieces(run, targets, [*recipe, "--motion", str(fixture(clip)), *sets], a.episodes, core, log, curve_file,
                             a.report, a.eval_steps)
     last = curve[-1]
     if a.refresh_last and samples_of(run) == last["samples"]:
@@ -310,6 +312,7 @@ def main() -> int:
     ap.add_argument("--out", default=str(REPO / "bench" / "results" / "suite"))
     ap.add_argument("--runs", default=str(runs_root()), help="run folders go in RUNS/<name of OUT>/ (default: "
                     "$AMPRL_RUNS or ~/.local/state/amprl/runs); OUT keeps the curves and tables")
+    ap.add_argument("--config", help="a YAML file or a shipped recipe (deepmimic) every run starts from, under --set")
     ap.add_argument("--set", action="append", default=[], help="config override for every run (KEY=VALUE)")
     ap.add_argument("--report", action="store_true", help="train nothing: the table and plot of what OUT holds "
                     "(clips short of the budget are marked; a suite may be running)")
@@ -330,7 +333,7 @@ def main() -> int:
     commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True, text=True).stdout.strip()
     if not commit and (REPO / "COMMIT").exists():  # a frozen copy (git archive) of the tree runs the long suites
         commit = (REPO / "COMMIT").read_text().strip()
-    doc = {"samples": a.samples, "sets": a.set, "commit": commit, "command": " ".join(sys.argv),
+    doc = {"samples": a.samples, "config": a.config, "sets": a.set, "commit": commit, "command": " ".join(sys.argv),
            "versions": package_versions(), "results": results}
     if a.seeds:
         doc["over_seeds"] = over_seeds(results)
@@ -339,7 +342,7 @@ def main() -> int:
     (out / f"suite{tag}.json").write_text(json.dumps(doc, indent=1))
     v = doc["versions"]
     stamp = (f"commit `{commit}`, torch {v['torch']}, mujoco {v['mujoco']}, python {v['python']}; "
-             f"`{doc['command']}`; settings {' '.join(a.set) or '(defaults)'}\n\n")
+             f"`{doc['command']}`; settings {' '.join([*(['--config ' + a.config] if a.config else []), *a.set]) or '(defaults)'}\n\n")
     md = stamp + table(results) + (f"\n\nMean over seeds:\n\n{seed_table(doc['over_seeds'])}" if a.seeds else "")
     (out / f"table{tag}.md").write_text(md + "\n")
     plot(results, out / f"pose_error{tag}.png")
