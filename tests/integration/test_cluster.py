@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import json
-import math
 import os
 import subprocess
 import sys
@@ -103,19 +102,16 @@ def test_one_actor_with_lag_zero_matches_the_embedded_trainer(tmp_path):
     assert [m["policy_version"] for m in b] == [[0, i] for i in range(4)]
     limits = [m["time_limit"] for m in a]
     assert [m["time_limit"] for m in b] == limits and limits[0] == 5 and limits == sorted(set(limits))
-    # the steered D step: round k's is e^(−0.5 k) × amp.learning_rate in the embedded trainer; the cluster's
-    # rows report the discriminator service's newest round (k or k − 1 at lag 0, none yet in the first row),
-    # on the same ladder
     # train.precision reaches every role: the learner, the discriminator and the actor run what the embedded
     # trainer ran (the first rows above match to 1e-5 only if the actor's rollout had the same precision)
     want = f"precision {resolve_precision('auto')}"
     for log in ("learner", "discriminator", "actor-0"):
         assert want in (clu / "logs" / f"{log}.log").read_text(), log
+    # D's step in both: the config's, in every embedded row and every cluster row that reports a D round
     base = yaml.safe_load((emb / "config.yaml").read_text())["amp"]["learning_rate"]
-    ladder = [base * math.exp(-0.5 * k) for k in range(5)]
-    assert [m["disc_learning_rate"] for m in a] == pytest.approx(ladder[1:])
-    steps = [round(-math.log(m.get("disc_learning_rate", base) / base) / 0.5, 6) for m in b]  # (none: no round yet)
-    assert steps == sorted(steps) and set(steps) <= {0.0, 1.0, 2.0, 3.0, 4.0} and steps[-1] >= 3, steps
+    assert [m["disc_learning_rate"] for m in a] == [base] * 4
+    assert [m["disc_learning_rate"] for m in b if "disc_learning_rate" in m] == [base] * sum("disc_learning_rate" in m for m in b)
+    assert sum("disc_learning_rate" in m for m in b) >= 3  # (none in the first row: no D round had been published)
 
 
 def test_killed_actors_replay_learner_and_discriminator_recover_without_double_consumption(tmp_path):
