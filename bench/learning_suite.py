@@ -1,5 +1,5 @@
-"""Six-clip learning benchmark: the default config trained on each fixture clip for a fixed sample
-budget, evaluated along the way and next to the untrained policy on the same clip.
+"""Learning benchmark: a config trained on each fixture clip for a fixed sample budget, over seeds, evaluated
+along the way and next to the untrained policy on the same clip.
 
     python bench/learning_suite.py [--samples 1462272] [--clips walk jog run spinkick backflip roll]
                                    [--seeds 0 1 2] [--jobs 2] [--points 4] [--out bench/results/suite]
@@ -12,14 +12,18 @@ budget, evaluated along the way and next to the untrained policy on the same cli
   (the result does not depend on wall-clock speed: the budget is in samples);
 * a stopped suite continues where it was (pieces already trained are not redone);
 * ``--seeds``: each clip once per seed (``OUT/<clip>-seed<S>``), and the mean ± spread over seeds at
-  each point (the issue-19 benchmark: ``--samples 10000000 --points 10 --seeds 0 1 2 --clips walk
-  spinkick backflip --episodes 32``);
+  each point (a difference is called only when it exceeds that spread);
+* the protocol: 32 deterministic episodes of up to 20 s (600 control steps) from fixed evaluation seeds, as the
+  paper's Table 3; the commit and package versions stamp every table;
+* ``--config deepmimic`` (or a YAML): every run starts from that config, ``--set`` on top; the dog's clips
+  (trot pace canter spin) train the converted dog3d;
+* run folders live in ``$AMPRL_RUNS`` (default ``~/.local/state/amprl/runs``), outside the work tree;
 * writes ``OUT/suite.json``, ``OUT/table.md`` and ``OUT/pose_error.png`` and prints the table;
   ``--report`` makes them from what OUT holds (``*.partial.*`` while clips are short of the budget),
   ``--report --refresh-last`` first evaluates each clip's last point again with this ``amprl eval``.
 
-Columns: episode length, fall rate, DTW pose error against the clip as recorded, the same error over the first 2 s of every episode with the
-frames after a fall included (``pose_error_horizon_m``: policies that fall at different times compared
+Columns: episode length, fall rate, DTW pose error against the clip as recorded, the same error over the
+first 2 s of every episode with the frames after a fall included (``pose_error_horizon_m``: policies that fall at different times compared
 over one window), eval style reward, D accuracy on reference and
 on policy samples from its replay and on the unseen batch it scores (means of the last 10 training
 iterations), the clip's worst joint-limit violation.
@@ -85,7 +89,7 @@ def cli(args: list[str], core: int | None, log: Path) -> str:
 
 def evaluate(run: Path, episodes: int, core: int | None, log: Path, steps: int | None = None) -> dict:
     """``steps``: the episodes' time limit (default: the run's)."""
-    limit = ["--steps", str(steps)] if steps else []
+    limit = ["--steps", str(steps)] if steps else []  # (0 / None: the run's own limit)
     return json.loads(cli(["eval", str(run), "--json", "--episodes", str(episodes), *limit], core, log))
 
 
@@ -306,9 +310,9 @@ def main() -> int:
     ap.add_argument("--seeds", type=int, nargs="+", help="train.seed of each run (runs OUT/<clip>-seed<S>; the table "
                     "adds the mean and spread over seeds at each point); default: the config's seed, in OUT/<clip>")
     ap.add_argument("--points", type=int, default=4, help="evaluations along the way (the curve)")
-    ap.add_argument("--episodes", type=int, default=16, help="amprl eval episodes per evaluation")
-    ap.add_argument("--eval-steps", type=int, help="evaluation episodes' time limit in control steps (default: the "
-                    "run's; the paper's protocol is 20 s = 600)")
+    ap.add_argument("--episodes", type=int, default=32, help="amprl eval episodes per evaluation [the paper's 32]")
+    ap.add_argument("--eval-steps", type=int, default=600, help="evaluation episodes' time limit in control steps "
+                    "[the paper's protocol: 20 s = 600]; 0: the run's own time limit")
     ap.add_argument("--out", default=str(REPO / "bench" / "results" / "suite"))
     ap.add_argument("--runs", default=str(runs_root()), help="run folders go in RUNS/<name of OUT>/ (default: "
                     "$AMPRL_RUNS or ~/.local/state/amprl/runs); OUT keeps the curves and tables")
