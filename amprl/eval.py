@@ -13,6 +13,10 @@
   (the policy still acting, the episode's other numbers no longer counting) and its pose on the
   ground is compared like any other. Policies that fall at different times are then scored over the
   same stretch, which ``pose_error_m`` (over each episode's own length) does not do.
+* ``pose_error_heading_free_m``: ``pose_error_m`` with each frame's positions (simulated and reference) taken in
+  its own root's heading frame, so that a character that turns away from the clip's direction over an episode
+  is not charged for it (Eq. 10 as the paper writes it, world axes, is; the paper states no rotation alignment).
+  What part of ``pose_error_m`` is heading drift is the difference of the two.
 * ``nearest_pose_m``: a style measure that needs no reference timing and no discriminator (tasks,
   where the character does not follow one clip): each simulated frame until the episode ended
   against the nearest recorded frame of any clip of the dataset, with Eq. 10's cost on body positions
@@ -92,13 +96,14 @@ def dtw_mean_cost(cost: np.ndarray) -> float:
     return float(acc[n, m] / steps[n, m])
 
 
-def reference_body_positions(env, motion_id: int, t0: float, num_frames: int) -> np.ndarray:
-    """World body positions ``[num_frames, B, 3]`` of a clip from ``t0`` at the control step."""
+def reference_body_positions(env, motion_id: int, t0: float, num_frames: int, with_root_quat: bool = False):
+    """World body positions ``[num_frames, B, 3]`` of a clip from ``t0`` at the control step (and, with
+    ``with_root_quat``, its root orientations ``[num_frames, 4]``)."""
     c = env.character
     times = t0 + np.arange(num_frames) * env.dt
     qpos, _ = env.motion_lib.motions[motion_id].qpos_qvel_at(times)
     xpos, _ = c.forward_kinematics(qpos[:, :3], qpos[:, 3:7], qpos[:, 7:])
-    return xpos[:, 1:]
+    return (xpos[:, 1:], qpos[:, 3:7]) if with_root_quat else xpos[:, 1:]
 
 
 def still_task_return(env, seed: int, rounds: int = 8) -> float:
@@ -132,7 +137,7 @@ def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = No
     if policy_override is not None:
         act = lambda o: (policy_override(o), None)  # noqa: E731
     horizon = min(horizon, env.cfg.episode_steps)
-    lengths, falls, task_returns, styles, pose_errors, horizon_errors = [], [], [], [], [], []
+    lengths, falls, task_returns, styles, pose_errors, horizon_errors, heading_errors = [], [], [], [], [], [], []
     dataset, nearest = dataset_poses(env), []
     done_total = 0
     batch = 0
@@ -140,7 +145,7 @@ def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = No
         obs, _ = env.reset(seed=seed + batch)
         batch += 1
         active = np.ones(n, dtype=bool)
-        traj = [env.xpos.copy()]
+        traj, quats = [env.xpos.copy()], [env.qpos[:, 3:7].copy()]
         style_sum = np.zeros(n)
         start = (env.reset_motion_id.copy(), env.reset_time.copy())
         ended_at = np.full(n, env.cfg.episode_steps)
@@ -155,6 +160,7 @@ def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = No
             style_sum += np.where(active, rs, 0.0)
             ret += np.where(active, r, 0.0)
             traj.append(env.xpos.copy())
+            quats.append(env.qpos[:, 3:7].copy())
             near.append(heading_relative(env.xpos, env.qpos[:, 3:7])[active & counted])  # until its episode ends
             newly = active & (term | trunc)
             ended_at[newly] = t + 1
@@ -162,7 +168,7 @@ def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = No
             active &= ~newly
             if not active.any() and t + 1 >= horizon:
                 break
-        traj = np.stack(traj, axis=1)  # [N, T+1, B, 3]
+        traj, quats = np.stack(traj, axis=1), np.stack(quats, axis=1)  # [N, T+1, B, 3], [N, T+1, 4]
         nearest.append(nearest_pose_distance(np.concatenate(near), dataset))
         for i in range(n):
             if done_total >= episodes:
@@ -175,9 +181,12 @@ def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = No
             mid = int(start[0][i])
             if mid >= 0:
                 T = max(L, horizon) + 1  # one cost matrix; the episode's and the window's are its corners
-                ref_rel = root_relative(reference_body_positions(env, mid, float(start[1][i]), T))
-                cost = pose_error_matrix(root_relative(traj[i, :T]), ref_rel)
+                ref_x, ref_q = reference_body_positions(env, mid, float(start[1][i]), T, with_root_quat=True)
+                cost = pose_error_matrix(root_relative(traj[i, :T]), root_relative(ref_x))
                 pose_errors.append(dtw_mean_cost(cost[: L + 1, : L + 1]))
+                turned = pose_error_matrix(heading_relative(traj[i, : L + 1], quats[i, : L + 1]),
+                                           heading_relative(ref_x[: L + 1], ref_q[: L + 1]))
+                heading_errors.append(dtw_mean_cost(turned))
                 horizon_errors.append(dtw_mean_cost(cost[: horizon + 1, : horizon + 1]))
             done_total += 1
     return {
@@ -187,6 +196,7 @@ def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = No
         "style_reward": float(np.mean(styles)),
         "pose_error_m": float(np.mean(pose_errors)) if pose_errors else float("nan"),
         "pose_error_horizon_m": float(np.mean(horizon_errors)) if horizon_errors else float("nan"),
+        "pose_error_heading_free_m": float(np.mean(heading_errors)) if heading_errors else float("nan"),
         "horizon_steps": horizon,
         "episode_steps": env.cfg.episode_steps,
         "nearest_pose_m": float(np.mean(np.concatenate(nearest))),

@@ -14,7 +14,7 @@ from amprl.errors import AmprlError
 def eval_cmd(
     run: Path = typer.Argument(..., help="Run folder (holds config.yaml and checkpoint.pt)."),
     as_json: bool = typer.Option(False, "--json", help="Print one JSON object (episode_length, fall_rate, task_return, style_reward, pose_error_m, "
-                                 "pose_error_horizon_m, horizon_steps, episode_steps, nearest_pose_m, "
+                                 "pose_error_horizon_m, pose_error_heading_free_m, horizon_steps, episode_steps, nearest_pose_m, "
                                  "still_task_return)."),
     episodes: int = typer.Option(16, help="Number of evaluation episodes."),
     steps: int = typer.Option(None, help="Episode time limit in control steps (default: the run's; the paper uses 20 s = 600)."),

@@ -17,6 +17,7 @@ from tests.conftest import REPO
 SMALL = ["--set", "env.num_envs=8", "--set", "train.steps_per_iteration=32", "--set", "ppo.hidden=[64,64]",
          "--set", "amp.hidden=[64,64]", "--set", "amp.replay_size=5000", "--set", "train.checkpoint_every=2"]
 EVAL_KEYS = {"episode_length", "fall_rate", "task_return", "style_reward", "pose_error_m", "pose_error_horizon_m",
+             "pose_error_heading_free_m",
              "horizon_steps", "episode_steps", "nearest_pose_m", "still_task_return"}
 
 

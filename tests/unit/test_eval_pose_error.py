@@ -54,6 +54,25 @@ def test_pose_error_is_root_relative_and_in_metres(walk_env):
     assert dtw_mean_cost(pose_error_matrix(bent, ref)) == pytest.approx(0.1 * 14 / 15, rel=1e-6)
 
 
+def test_the_heading_free_error_forgives_a_character_turned_away_from_the_clip_and_nothing_else(walk_env):
+    """Eq. 10 in world axes charges a copy of the clip turned 40° about the vertical; taken in each frame's own
+    heading frame it is 0, while a bent pose costs the same in both."""
+    from amprl import rotations as rot
+    from amprl.eval import heading_relative
+
+    x, q = reference_body_positions(walk_env, 0, 0.0, 30, with_root_quat=True)
+    turn = rot.about_z(np.full(30, np.radians(40.0)))
+    turned_x = rot.rotate(np.repeat(turn[:, None], x.shape[1], axis=1), x)
+    turned_q = rot.mul(turn, q)
+    world = dtw_mean_cost(pose_error_matrix(root_relative(turned_x), root_relative(x)))
+    free = dtw_mean_cost(pose_error_matrix(heading_relative(turned_x, turned_q), heading_relative(x, q)))
+    assert world > 0.1 and free == pytest.approx(0.0, abs=1e-9)
+    bent = turned_x.copy()
+    bent[:, 1:] += np.array([0.0, 0.0, 0.1])  # every non-root body 10 cm higher
+    assert dtw_mean_cost(pose_error_matrix(heading_relative(bent, turned_q), heading_relative(x, q))) == pytest.approx(
+        0.1 * 14 / 15, rel=1e-6)
+
+
 def test_fixed_horizon_pose_error_counts_the_frames_after_a_fall(tmp_path):
     """pose_error_horizon_m scores every episode over the same first H steps: equal to pose_error_m
     when every episode lasts exactly H; larger when the character has fallen before H and lies there."""
