@@ -204,7 +204,8 @@ def _suite_clip(clip: str, seed: int | None, a, core: int) -> dict:
             "joint_limit_violation_deg": float(max(violation.values()) if violation else 0.0)}
 
 
-SEED_KEYS = ("pose_error_m", "pose_error_horizon_m", "fall_rate", "episode_length", "unseen_policy_accuracy")
+SEED_KEYS = ("pose_error_m", "pose_error_horizon_m", "pose_error_heading_free_m", "fall_rate", "episode_length",
+             "unseen_policy_accuracy")
 
 
 def over_seeds(results: list[dict]) -> list[dict]:
