@@ -63,14 +63,16 @@ def fixture(clip: str) -> Path:
 
 
 def character_of(clip: str, runs: Path) -> str:
-    """``humanoid``, or for a dog clip the converted dog (written once beside the run folders, outside the tree)."""
+    """``humanoid``, or for a dog clip the converted dog (written beside the run folders, outside the tree, once, or
+    again when its mapping predates a field this converter writes: the same MJCF, a mapping with more in it)."""
     if clip not in DOG_CLIPS:
         return "humanoid"
     from amprl.character.deepmimic_file import load_character_file
     from amprl.character.deepmimic_mjcf import write_character
 
     out = runs.parent / "characters" / "dog3d.xml"
-    if not out.exists():
+    side = out.with_name("dog3d.mapping.json")
+    if not out.exists() or "diff_weight" not in side.read_text():  # (a mapping from before the tracking weights)
         src = fixtures_root() / "deepmimic_dog3d"
         write_character(load_character_file(src / "characters" / "dog3d.txt", src / "controllers" / "dog3d_rot_ctrl.txt"),
                         out)
