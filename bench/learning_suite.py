@@ -232,13 +232,13 @@ def over_seeds(results: list[dict]) -> list[dict]:
 
 
 def seed_table(summary: list[dict]) -> str:
-    lines = ["| clip | seeds | samples | pose error (m), mean ± std | untrained | falls | episode length | D unseen-batch acc. |",
-             "|---|---|---|---|---|---|---|---|"]
+    lines = ["| clip | seeds | samples | pose error (m), mean ± std | heading-free (m) | untrained | falls | episode length "
+             "| D unseen-batch acc. |", "|---|---|---|---|---|---|---|---|---|"]
     for c in summary:
         for p in c["points"]:
             f = lambda k, d=3: (f"{p[k]['mean']:.{d}f} ± {p[k]['std']:.{d}f}" if k in p else "—")  # noqa: E731
             lines.append(f"| {c['clip']} | {len(c['seeds'])} | {p['target'] / 1e6:g}M | {f('pose_error_m')} | "
-                         f"{c['untrained']['pose_error_m']:.3f} | {f('fall_rate', 2)} | {f('episode_length', 0)} | "
+                         f"{f('pose_error_heading_free_m')} | {c['untrained']['pose_error_m']:.3f} | {f('fall_rate', 2)} | {f('episode_length', 0)} | "
                          f"{f('unseen_policy_accuracy', 2)} |")
     return "\n".join(lines)
 
