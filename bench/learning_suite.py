@@ -72,7 +72,7 @@ def character_of(clip: str, runs: Path) -> str:
 
     out = runs.parent / "characters" / "dog3d.xml"
     side = out.with_name("dog3d.mapping.json")
-    if not out.exists() or "diff_weight" not in side.read_text():  # (a mapping from before the tracking weights)
+    if not side.exists() or "diff_weight" not in json.loads(side.read_text())["root"]:  # (before the tracking weights)
         src = fixtures_root() / "deepmimic_dog3d"
         write_character(load_character_file(src / "characters" / "dog3d.txt", src / "controllers" / "dog3d_rot_ctrl.txt"),
                         out)

@@ -89,10 +89,11 @@ def _angle(ra: np.ndarray, rb: np.ndarray) -> np.ndarray:
 
 
 def _heading_relative(s: TrackState) -> np.ndarray:
+    """End effectors relative to the root horizontally and to the ground vertically, in the heading frame."""
     rel = s.key_pos - s.root_pos[:, None, :]
     rel[..., 2] = s.key_pos[..., 2]  # height above the ground (a flat floor at z = 0)
-    inv_h = rot.about_z(-rot.heading_angle(s.root_quat))
-    return rot.rotate(np.repeat(inv_h[:, None, :], rel.shape[1], axis=1), rel)
+    c, h = rot.heading_cos_sin(s.root_quat)  # (the heading frame the observations and eval use)
+    return rot.unyaw(c[:, None], h[:, None], rel)
 
 
 def imitation_terms(sim: TrackState, ref: TrackState, weights: "JointWeights") -> dict[str, np.ndarray]:
