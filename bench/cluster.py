@@ -165,7 +165,7 @@ def ingest(a) -> dict:
     One row per variant, measured one after the other in this run."""
     import torch
 
-    from actor.service import pack
+    from actor.sender import pack
     from amprl.algo.rollout import collect_rollout
     from amprl.builder import build_env, build_models, model_dims
     from amprl.config import Config
