@@ -3,8 +3,9 @@
 ``Config`` is the whole run; it loads from YAML (``Config.from_yaml``), takes dotted overrides
 (``env.num_envs=32``) and is saved resolved into each run folder. Unknown keys are errors.
 Sources of defaults: [paper] = AMP paper Table 4 / §6–8, [code] = the authors' released DeepMimic
-AMP files, [cpu] = sized for a 2-core CPU box (the GPU anchors use 4096 envs). (Longer than our ~400-line
-modules on purpose: one table of every option; how older saved configs read is :mod:`amprl.config_compat`.)
+AMP files, [cpu] = sized for a 2-core CPU box (the GPU anchors use 4096 envs). Reading YAML and ``--set`` is
+:mod:`amprl.config_load`; what a resume may change, :mod:`amprl.config_resume`; how older saved configs read,
+:mod:`amprl.config_compat`.
 """
 
 from __future__ import annotations
@@ -15,10 +16,10 @@ from pathlib import Path
 from typing import Literal
 
 import yaml
-from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, ValidationError, model_validator
+from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, model_validator
 
 from amprl.config_compat import RETIRED, RUN_CONFIG_BEFORE, refuse_retired, strip_retired  # noqa: F401
-from amprl.errors import ConfigError
+from amprl.config_load import load_model
 
 CONFIG_VERSION = 2  # the layout of saved configs (Config.config_version): 2 since the retired options went
 
@@ -355,108 +356,3 @@ class Config(_Strict):
 
     def to_yaml(self) -> str:
         return yaml.safe_dump(self.model_dump(mode="json"), sort_keys=False)
-
-
-# What ``amprl train --resume RUN --set key=value`` may change. These take effect from the next
-# iteration (learning rates are written into the restored optimisers); every other key shapes the
-# networks, the env's state, the observation layout, the clips or the RNG streams saved in the
-# checkpoint, and a change to it is refused (start a new run instead).
-RESUME_MAY_CHANGE = frozenset({
-    "ppo.log_std", "ppo.gamma", "ppo.lam", "ppo.clip", "ppo.epochs", "ppo.minibatch_size", "ppo.policy_lr",
-    "ppo.value_lr", "ppo.value_loss_weight", "ppo.bound_loss_weight", "ppo.max_grad_norm", "ppo.normalize_advantages",
-    "ppo.off_policy_weight_clip",
-    "amp.learning_rate", "amp.updates_per_iteration", "amp.batch_size", "amp.grad_penalty", "amp.logit_reg",
-    "amp.weight_decay", "amp.replay_keep_prob", "amp.current_batch_fraction", "amp.style_reward_scale", "amp.task_reward_weight",
-    "amp.overpower_accuracy", "amp.unseen_accuracy_band", "amp.strength_patience", "amp.style_termination_reward",
-    "amp.style_termination_steps",
-    "train.steps_per_iteration", "train.max_samples", "train.checkpoint_every", "train.torch_threads",
-    "train.overlap", "train.precision",  # (checkpoints are fp32 whatever the precision: a run resumes under another)
-    "env.episode_steps", "env.episode_steps_start", "env.episode_anneal_samples", "env.episode_anneal_power",
-    "amp.steps_per_batch",
-    # where the env runs: checkpoints hold the C backend's per-env state whichever backend or loop wrote
-    # them (tests/unit/test_warp_backend.py, test_warp_device_loop.py), so a GPU run resumes on a CPU and back
-    "env.backend", "env.warp_device", "env.warp_loop",
-    *(f"cluster.{k}" for k in ClusterConfig.model_fields),  # where the services run is not part of the state
-})
-
-
-def flatten(data: dict, prefix: str = "") -> dict:
-    out = {}
-    for k, v in data.items():
-        if isinstance(v, dict):
-            out.update(flatten(v, f"{prefix}{k}."))
-        else:
-            out[f"{prefix}{k}"] = v
-    return out
-
-
-def resume_changes(saved: Config, new: Config) -> dict[str, tuple]:
-    """``{key: (saved value, new value)}`` of every key that differs; raises on one that may not change."""
-    a, b = flatten(saved.model_dump(mode="json")), flatten(new.model_dump(mode="json"))
-    changes = {k: (a[k], b[k]) for k in a if a[k] != b[k]}
-    for k, (old, new_v) in changes.items():
-        if k not in RESUME_MAY_CHANGE:
-            raise ConfigError(f"{k} cannot change on resume (the run was trained with {old!r}, asked for {new_v!r}); "
-                              "start a new run with --out instead")
-    if "ppo.log_std" in changes and new.ppo.learn_std:
-        raise ConfigError("ppo.log_std cannot change on resume when ppo.learn_std is true (it is a trained parameter)")
-    return changes
-
-
-def apply_overrides(data: dict, overrides: list[str]) -> dict:
-    """``["env.num_envs=32", "task.name=heading"]`` applied to a nested dict (values parsed as YAML)."""
-    for item in overrides:
-        if "=" not in item:
-            raise ConfigError(f"override '{item}' must look like section.key=value")
-        key, value = item.split("=", 1)
-        parts = key.strip().split(".")
-        cur = data
-        for p in parts[:-1]:
-            cur = cur.setdefault(p, {})
-            if not isinstance(cur, dict):
-                raise ConfigError(f"override '{item}': '{p}' is not a section")
-        try:
-            cur[parts[-1]] = yaml.safe_load(value)
-        except yaml.YAMLError as e:
-            problem = str(e).splitlines()[0]
-            raise ConfigError(f"override '{item}': the value is not valid YAML ({problem})") from None
-    return data
-
-
-def resolve_config_path(path: str | Path) -> Path:
-    """A YAML file, or the name of a shipped recipe (``deepmimic``: :mod:`amprl.recipes`)."""
-    from amprl.recipes import recipe_names, recipe_path
-
-    p = Path(path)
-    if not p.exists() and recipe_path(str(path)) is not None:
-        return recipe_path(str(path))
-    if not p.exists():
-        raise ConfigError(f"{p}: no such config file, and not a shipped recipe ({', '.join(recipe_names())})")
-    return p
-
-
-def load_model(cls, path: str | Path | None = None, overrides: list[str] | None = None, saved: bool = False):
-    """``cls`` from a YAML file (or a recipe) and ``--set`` overrides; ``saved``: the file is a run folder's own
-    config.yaml, whose retired keys are dropped (a user's file or --set naming one is refused)."""
-    data: dict = {}
-    if path is not None:
-        p = resolve_config_path(path)
-        try:
-            data = yaml.safe_load(p.read_text()) or {}
-        except (OSError, yaml.YAMLError) as e:
-            raise ConfigError(f"{p}: cannot read config: {e}") from None
-        if not isinstance(data, dict):
-            raise ConfigError(f"{p}: a config file must be a mapping of sections")
-        if not saved:
-            refuse_retired(data, str(p))
-    retired = strip_retired(data) if saved else {}
-    refuse_retired(apply_overrides({}, overrides or []), "--set")
-    data = apply_overrides(data, overrides or [])
-    try:
-        model = cls.model_validate(data)
-        if retired:
-            model._retired = retired
-        return model
-    except ValidationError as e:
-        lines = [": ".join(filter(None, (".".join(map(str, err["loc"])), err["msg"]))) for err in e.errors()]
-        raise ConfigError("invalid config: " + "; ".join(lines)) from None

@@ -17,7 +17,8 @@ from pathlib import Path
 
 from pydantic import BaseModel
 
-from amprl.config import RESUME_MAY_CHANGE, TASK_DISCOUNT, Config
+from amprl.config import TASK_DISCOUNT, Config
+from amprl.config_resume import RESUME_MAY_CHANGE
 
 DOCS = Path(__file__).resolve().parents[1] / "docs"
 

@@ -7,7 +7,7 @@ start, the same history events; the folder's files are :mod:`amprl.run_folder`'s
   leaves no folder behind; a folder this call created is removed again if the start fails after that.
 * **resume** (:func:`resume_run`): the checkpoint must be the same driver's and its saved config valid for this
   amprl, and what differs from the requested config must be allowed to change
-  (:data:`amprl.config.RESUME_MAY_CHANGE`); the request is checked before the lock is taken (a mistake is
+  (:data:`amprl.config_resume.RESUME_MAY_CHANGE`); the request is checked before the lock is taken (a mistake is
   reported even while another process trains in the folder) and again under it.
 
 Both hold the folder's lock (:class:`amprl.run_folder.RunLock`) for as long as the ``with`` body runs.
@@ -22,7 +22,8 @@ from pathlib import Path
 from typing import Any
 
 from amprl.checkpoint import load_checkpoint
-from amprl.config import Config, resume_changes
+from amprl.config import Config
+from amprl.config_resume import resume_changes
 from amprl.errors import AmprlError
 from amprl.run_folder import (CHECKPOINT, CONFIG, RunLock, append_history, check_new_run_folder, clear_run_files,
                               is_run_folder, reconcile_metrics, write_text_atomic)

@@ -269,7 +269,7 @@ def resumed_run(run_dir: Path, overrides: list[str] | None = None, device: str =
     """Continue the run in ``run_dir`` from its checkpoint: yields ``(trainer, changes)``.
 
     The config is the folder's ``config.yaml`` plus ``overrides``; keys that differ from the config
-    the checkpoint was trained with must be in :data:`amprl.config.RESUME_MAY_CHANGE` (else a
+    the checkpoint was trained with must be in :data:`amprl.config_resume.RESUME_MAY_CHANGE` (else a
     one-line error, nothing written); :func:`amprl.run_open.resume_run` has the rest."""
     run_dir = Path(run_dir)
     if not is_run_folder(run_dir):
