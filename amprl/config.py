@@ -57,7 +57,7 @@ class EnvConfig(_Strict):
         "auto", description="end an episode when a non-foot body touches the ground; auto: an episode started from a "
         "contact-rich clip (one whose own non-foot bodies go 1 cm into the floor, e.g. roll) is exempt until that "
         "clip, played on from the episode's start, ends [measured: exempting the whole episode let the obstacles "
-        "policy earn its return lying down, BENCHMARKS.md 'Obstacles on Run + Roll']")
+        "policy earn its return lying down, docs/experiments/paper-tasks.md]")
     termination_grace_steps: int = Field(5, ge=0, description="control steps after reset without early termination")
     fall_contact_bodies: list[str] | None = Field(None, description="bodies whose ground contact ends an episode (None: all but the feet)")
     num_amp_obs_steps: int = Field(2, ge=2, description="states per discriminator sample: (s, s') = 2 [paper]")
@@ -161,25 +161,25 @@ class PPOConfig(_Strict):
 class AmpConfig(_Strict):
     loss: Literal["lsgan", "bce"] = Field("lsgan", description="lsgan = the paper's Eq. 8; bce = most anchors")
     hidden: list[int] = Field(default_factory=lambda: [1024, 512], description="discriminator MLP [paper]")
-    learning_rate: float = Field(2.5e-6, gt=0, description="D step size [paper 1e-5; measured, BENCHMARKS.md 'The "
-                                 "new discriminator defaults': with the fresh negatives below, 1e-5 made D separate "
+    learning_rate: float = Field(2.5e-6, gt=0, description="D step size [paper 1e-5; measured, docs/experiments/"
+                                 "discriminator-defaults.md: with the fresh negatives below, 1e-5 made D separate "
                                  "the policy completely (unseen-batch accuracy 0.98-0.99, walk 0.212 m at 3M); 2.5e-6 "
                                  "kept it at 0.6-0.9 and walk reached 0.064 m at 3M]")
     momentum: float = Field(0.9, ge=0, lt=1, description="momentum of D's SGD [paper 0.9]")
     updates_per_iteration: int = Field(4, ge=0, description="D minibatch steps per iteration [code: 2 per batch; "
-                                       "measured: 1 was worse on walk, BENCHMARKS.md 'Discriminator health']")
+                                       "measured: 1 was worse on walk, docs/experiments/discriminator-health.md]")
     batch_size: int = Field(256, ge=1, description="K reference + K policy samples per D step [paper]")
     steps_per_batch: float | None = Field(None, gt=0, description="when set, updates_per_iteration is derived (a value given "
                                           "for it is replaced) as the authors derive it: ceil(steps_per_batch x samples per iteration / "
                                           "batch_size) [code: DiscStepsPerBatch 2 → 32 steps per 4,096 samples]")
     grad_penalty: float = Field(10.0, ge=0, description="w_gp [paper; measured with adam: 50 helped walk, "
-                                "BENCHMARKS.md 'Discriminator health']")
+                                "docs/experiments/discriminator-health.md]")
     logit_reg: float = Field(0.05, ge=0, description="on the last layer's weights [code]")
     weight_decay: float = Field(1e-4, ge=0, description="on all D weights [code: 5e-4 with SGD]")
     replay_size: int = Field(100_000, ge=1, description="policy-feature replay for D [DeepMimic: 100k with keep "
                              "probability 1, mostly the last ~25 iterations; measured: the anchors' 200k at 0.01 still "
                              "held 61 % of the first 200k samples at 10M (computed) and D scored 93-99 % of the current "
-                             "policy as reference, BENCHMARKS.md 'A longer horizon']")
+                             "policy as reference, docs/experiments/longer-horizon.md]")
     replay_keep_prob: float = Field(1.0, gt=0, le=1, description="once full, chance a new sample replaces a random "
                                     "old one [DeepMimic: 1.0; the IsaacGym anchors: 0.01 with 200k, the old default]")
     replay_iterations: int | None = Field(None, ge=1, description="replay size in iterations (× steps_per_iteration "
@@ -187,10 +187,10 @@ class AmpConfig(_Strict):
     current_batch_fraction: float = Field(0.5, ge=0, le=1, description="share of each D round's policy samples "
                                           "drawn from the newest batch instead of the replay [IsaacGym AMP: 0.5; measured "
                                           "on walk with the old replay: D's accuracy on the batch it scores 0.86-0.89 "
-                                          "(0.0: 0.01-0.22); with the defaults here, BENCHMARKS.md 'The new discriminator "
-                                          "defaults']")
+                                          "(0.0: 0.01-0.22); with the defaults here, docs/experiments/"
+                                          "discriminator-defaults.md]")
     style_reward_scale: float = Field(1.0, gt=0, description="r_S multiplier [the paper has none; measured: 2 was worse "
-                                      "on walk, 0.134 m vs 0.085 m at 1.46M samples, BENCHMARKS.md 'Discriminator health']")
+                                      "on walk, 0.134 m vs 0.085 m at 1.46M samples, docs/experiments/discriminator-health.md]")
     task_reward_weight: float | None = Field(None, ge=0, le=1, description="w_G (default: the task's; 0.5 tasks, 0 style); w_S = 1 − w_G")
     style_termination_reward: float | None = Field(None, ge=0, description="end an episode (as a fall: no "
                                                    "bootstrap) when the style reward stays below this for "
@@ -250,7 +250,7 @@ class ClusterConfig(_Strict):
                                         "(steps_per_iteration × num_envs transitions each); inserts block when full")
     max_policy_lag: int = Field(0, ge=0, description="segments collected by a policy more than this many learner "
                                 "updates old are dropped and counted [Sample Factory]; 0: strictly on-policy, as "
-                                "`amprl train` [measured, BENCHMARKS.md: lag 1 learned worse per sample]; 1 lets one "
+                                "`amprl train` [measured, docs/experiments/cluster.md: lag 1 learned worse per sample]; 1 lets one "
                                 "actor collect while the learner updates")
     amp_rounds_behind: int = Field(4, ge=1, description="inserts block when the discriminator is this many D rounds "
                                    "behind the embedded sample-to-insert ratio (it can never run ahead of it)")
@@ -258,7 +258,7 @@ class ClusterConfig(_Strict):
     wire_format: Literal["compact", "full"] = Field("compact", description="how actors encode segments: compact "
                                                     "sends each state once (obs[t] = next_obs[t-1], AMP rows = the "
                                                     "previous row shifted by one frame, except after resets) "
-                                                    "[measured, BENCHMARKS.md: bytes per transition]; full sends every "
+                                                    "[measured, docs/experiments/cluster.md: bytes per transition]; full sends every "
                                                     "obs and AMP row (the replay takes both)")
     message_bytes: int = Field(2_000_000, ge=10_000, description="target size of one Insert message (segments are packed up to it)")
     max_message_bytes: int = Field(64 * 2**20, ge=2**20, description="gRPC max send/receive message size on every channel")
@@ -280,7 +280,7 @@ class ClusterConfig(_Strict):
                                            "to 5 min)")
     checkpoint_every_rounds: int = Field(50, ge=1, description="discriminator: D rounds between its checkpoints")
     learner_threads: int = Field(2, ge=1, description="torch threads of the learner (actors use 1) [measured, "
-                                 "BENCHMARKS.md: with lag 0 actors wait during the update, and 2 threads took 2 "
+                                 "docs/experiments/cluster.md: with lag 0 actors wait during the update, and 2 threads took 2 "
                                  "actors from 0.90x to 1.33x embedded on 2 cores]")
     discriminator_threads: int = Field(1, ge=1, description="torch threads of the discriminator")
 

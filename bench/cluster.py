@@ -1,4 +1,4 @@
-"""Benchmarks of the distributed service, each side by side in one run (results go to BENCHMARKS.md).
+"""Benchmarks of the distributed service, each side by side in one run (results: docs/experiments/cluster.md).
 
     python bench/cluster.py throughput [--samples N] [--actors 1 2 4]
         samples/s of `amprl train` vs `amprl cluster up` with 1, 2, 4 actors, same config, same box

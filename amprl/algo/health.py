@@ -23,7 +23,7 @@ class OverpowerMonitor:
     """Warns when the discriminator's accuracy stays above ``threshold`` (style reward collapsing),
     with what helped in our measurements."""
 
-    # BENCHMARKS.md, "Discriminator health": the six-clip suite and the walk ablations at 1.46M samples
+    # docs/experiments/discriminator-health.md: the six-clip suite and the walk ablations at 1.46M samples
     HINT = ("raise amp.grad_penalty (50 helped with the retired Adam D) or lower amp.learning_rate (neither measured "
             "with sgd); fewer amp.updates_per_iteration did not help with adam, amp.style_reward_scale=2 did not help "
             "with sgd (walk: 0.134 m vs 0.085 m)")
@@ -38,7 +38,7 @@ class OverpowerMonitor:
         if self.streak == self.patience:
             log.warning("discriminator accuracy has been above %.2f for %d updates: it separates the policy from "
                         "the reference completely, so the style reward is shaped by its margin alone. What helped "
-                        "in our benchmarks (BENCHMARKS.md, 'Discriminator health'): %s.",
+                        "in our benchmarks (docs/experiments/discriminator-health.md): %s.",
                         self.threshold, self.patience, self.hint)
             return True
         return False
@@ -49,7 +49,7 @@ class StrengthMonitor:
     """Watches D's accuracy on the batch it scores (unseen by it). :meth:`update` returns the state:
     +1 D too strong (above the band for ``patience`` batches), −1 too weak (below it), 0 inside."""
 
-    HINTS = {  # BENCHMARKS.md, "Fresher discriminator negatives" and "A longer horizon" (walk, spinkick)
+    HINTS = {  # docs/experiments/fresh-negatives.md and longer-horizon.md (walk, spinkick)
         +1: "D separates the current policy from the clips on almost every transition it has not trained on, so "
             "the style reward is near 0 on most of the batch and carries little gradient. Weaken it: lower "
             "amp.learning_rate (with fresh negatives, 2.5e-6 instead of 1e-5 kept walk and spinkick at 0.6-0.9; "

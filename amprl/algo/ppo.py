@@ -6,7 +6,7 @@ ratio is clipped around the **proximal** policy — the learner's policy at the 
 not around the behaviour policy that collected the data, and each sample's surrogate is weighted
 by π_prox/π_behaviour (truncated at ``ppo.off_policy_weight_clip``, as V-trace's ρ̄). With data
 one update old the behaviour policy is two rounds behind the updated one; with the fixed small
-action σ its ratio left the clip range for ~3/4 of the samples and learning slowed (BENCHMARKS.md).
+action σ its ratio left the clip range for ~3/4 of the samples and learning slowed (docs/experiments/cluster.md).
 On-policy data (lag 0, the embedded trainer) is the standard objective, bit for bit.
 """
 

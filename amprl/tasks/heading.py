@@ -4,7 +4,7 @@ Goal (3): d* in the heading frame (x, y) and v* (m/s). v* ~ U[speed_min, speed_m
 d* a uniformly random direction; both re-sampled after a random number of control steps.
 Reward: ``exp(-0.25 (v* − d*·ẋ_com)²)`` with ẋ_com the character's centre-of-mass velocity, and 0 while
 the character does not advance along d* (the authors' code; Eq. 11 as written gives a character at rest
-exp(−0.25 v*²), 0.78 at v* = 1 m/s, and a Zombie policy learned to stand: BENCHMARKS.md 'Heading on Zombie').
+exp(−0.25 v*²), 0.78 at v* = 1 m/s, and a Zombie policy learned to stand: docs/experiments/paper-tasks.md).
 """
 
 from __future__ import annotations
