@@ -30,6 +30,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 from pathlib import Path
 
 import numpy as np
@@ -124,6 +126,60 @@ def still_task_return(env, seed: int, rounds: int = 8) -> float:
 
 
 @torch.no_grad()
+@dataclasses.dataclass
+class _Batch:
+    """One batch of evaluation episodes played to their ends: per env its trajectory, how it ended, its sums."""
+
+    traj: np.ndarray  # [N, T+1, B, 3] body positions
+    quats: np.ndarray  # [N, T+1, 4] root orientations
+    start: tuple[np.ndarray, np.ndarray]  # (clip id, clip time) of each env's reset
+    ended_at: np.ndarray
+    fell: np.ndarray
+    task_return: np.ndarray
+    style_sum: np.ndarray
+    nearest: np.ndarray  # each counted env's nearest-dataset-pose distance per step, until its episode ended
+
+
+def _play(env, act, disc, cfg, obs, counted: np.ndarray, horizon: int, dataset) -> _Batch:
+    """Every env's episode from ``obs`` until all ended (and at least ``horizon`` steps were played)."""
+    n = env.num_envs
+    active = np.ones(n, dtype=bool)
+    traj, quats = [env.xpos.copy()], [env.qpos[:, 3:7].copy()]
+    style_sum, ret = np.zeros(n), np.zeros(n)
+    start = (env.reset_motion_id.copy(), env.reset_time.copy())
+    ended_at = np.full(n, env.cfg.episode_steps)
+    fell = np.zeros(n, dtype=bool)
+    near = [heading_relative(env.xpos, env.qpos[:, 3:7])[counted]]
+    for t, step in enumerate(run_policy(env, act, obs, env.cfg.episode_steps)):
+        rs = style_reward(disc, torch.from_numpy(step.info["amp_obs"]), cfg.amp).numpy()
+        style_sum += np.where(active, rs, 0.0)
+        ret += np.where(active, step.reward, 0.0)
+        traj.append(env.xpos.copy())
+        quats.append(env.qpos[:, 3:7].copy())
+        near.append(heading_relative(env.xpos, env.qpos[:, 3:7])[active & counted])  # until its episode ends
+        newly = active & (step.terminated | step.truncated)
+        ended_at[newly] = t + 1
+        fell[newly] = step.terminated[newly]
+        active &= ~newly
+        if not active.any() and t + 1 >= horizon:
+            break
+    return _Batch(np.stack(traj, axis=1), np.stack(quats, axis=1), start, ended_at, fell, ret, style_sum,
+                  nearest_pose_distance(np.concatenate(near), dataset))
+
+
+def _pose_errors(env, b: _Batch, i: int, horizon: int) -> tuple[float, float, float] | None:
+    """Env ``i``'s (whole-episode, first-``horizon``-steps, heading-free) DTW pose errors; None off a clip."""
+    L, mid = int(b.ended_at[i]), int(b.start[0][i])
+    if mid < 0:
+        return None
+    T = max(L, horizon) + 1  # one cost matrix; the episode's and the window's are its corners
+    ref_x, ref_q = reference_body_positions(env, mid, float(b.start[1][i]), T, with_root_quat=True)
+    cost = pose_error_matrix(root_relative(b.traj[i, :T]), root_relative(ref_x))
+    turned = pose_error_matrix(heading_relative(b.traj[i, : L + 1], b.quats[i, : L + 1]),
+                               heading_relative(ref_x[: L + 1], ref_q[: L + 1]))
+    return dtw_mean_cost(cost[: L + 1, : L + 1]), dtw_mean_cost(cost[: horizon + 1, : horizon + 1]), dtw_mean_cost(turned)
+
+
 def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = None, seed: int = 1234,
              policy_override=None, horizon: int = 60) -> dict:
     """Run ``episodes`` deterministic episodes (RSI starts) of the run's policy; see module docstring.
@@ -137,66 +193,34 @@ def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = No
     if policy_override is not None:
         act = lambda o: (policy_override(o), None)  # noqa: E731
     horizon = min(horizon, env.cfg.episode_steps)
-    lengths, falls, task_returns, styles, pose_errors, horizon_errors, heading_errors = [], [], [], [], [], [], []
+    lengths, falls, task_returns, styles, errors = [], [], [], [], []
     dataset, nearest = dataset_poses(env), []
-    done_total = 0
-    batch = 0
+    done_total, batch = 0, 0
     while done_total < episodes:
         obs, _ = env.reset(seed=seed + batch)
         batch += 1
-        active = np.ones(n, dtype=bool)
-        traj, quats = [env.xpos.copy()], [env.qpos[:, 3:7].copy()]
-        style_sum = np.zeros(n)
-        start = (env.reset_motion_id.copy(), env.reset_time.copy())
-        ended_at = np.full(n, env.cfg.episode_steps)
-        term_flag = np.zeros(n, dtype=bool)
-        ret = np.zeros(n)
         counted = np.zeros(n, dtype=bool)
         counted[: episodes - done_total] = True  # (the envs of this batch whose episodes are reported)
-        near = [heading_relative(env.xpos, env.qpos[:, 3:7])[counted]]
-        for t, step in enumerate(run_policy(env, act, obs, env.cfg.episode_steps)):
-            r, term, trunc, info = step.reward, step.terminated, step.truncated, step.info
-            rs = style_reward(disc, torch.from_numpy(info["amp_obs"]), cfg.amp).numpy()
-            style_sum += np.where(active, rs, 0.0)
-            ret += np.where(active, r, 0.0)
-            traj.append(env.xpos.copy())
-            quats.append(env.qpos[:, 3:7].copy())
-            near.append(heading_relative(env.xpos, env.qpos[:, 3:7])[active & counted])  # until its episode ends
-            newly = active & (term | trunc)
-            ended_at[newly] = t + 1
-            term_flag[newly] = term[newly]
-            active &= ~newly
-            if not active.any() and t + 1 >= horizon:
-                break
-        traj, quats = np.stack(traj, axis=1), np.stack(quats, axis=1)  # [N, T+1, B, 3], [N, T+1, 4]
-        nearest.append(nearest_pose_distance(np.concatenate(near), dataset))
-        for i in range(n):
-            if done_total >= episodes:
-                break
-            L = int(ended_at[i])
+        b = _play(env, act, disc, cfg, obs, counted, horizon, dataset)
+        nearest.append(b.nearest)
+        for i in range(min(n, episodes - done_total)):
+            L = int(b.ended_at[i])
             lengths.append(L)
-            falls.append(bool(term_flag[i]))
-            task_returns.append(ret[i] / env.cfg.episode_steps)
-            styles.append(style_sum[i] / L)
-            mid = int(start[0][i])
-            if mid >= 0:
-                T = max(L, horizon) + 1  # one cost matrix; the episode's and the window's are its corners
-                ref_x, ref_q = reference_body_positions(env, mid, float(start[1][i]), T, with_root_quat=True)
-                cost = pose_error_matrix(root_relative(traj[i, :T]), root_relative(ref_x))
-                pose_errors.append(dtw_mean_cost(cost[: L + 1, : L + 1]))
-                turned = pose_error_matrix(heading_relative(traj[i, : L + 1], quats[i, : L + 1]),
-                                           heading_relative(ref_x[: L + 1], ref_q[: L + 1]))
-                heading_errors.append(dtw_mean_cost(turned))
-                horizon_errors.append(dtw_mean_cost(cost[: horizon + 1, : horizon + 1]))
+            falls.append(bool(b.fell[i]))
+            task_returns.append(b.task_return[i] / env.cfg.episode_steps)
+            styles.append(b.style_sum[i] / L)
+            errors.append(_pose_errors(env, b, i, horizon))
             done_total += 1
+    errors = np.array([e for e in errors if e is not None]).reshape(-1, 3)
+    mean = lambda k: float(np.mean(errors[:, k])) if len(errors) else float("nan")  # noqa: E731
     return {
         "episode_length": float(np.mean(lengths)),
         "fall_rate": float(np.mean(falls)),
         "task_return": float(np.mean(task_returns)),
         "style_reward": float(np.mean(styles)),
-        "pose_error_m": float(np.mean(pose_errors)) if pose_errors else float("nan"),
-        "pose_error_horizon_m": float(np.mean(horizon_errors)) if horizon_errors else float("nan"),
-        "pose_error_heading_free_m": float(np.mean(heading_errors)) if heading_errors else float("nan"),
+        "pose_error_m": mean(0),
+        "pose_error_horizon_m": mean(1),
+        "pose_error_heading_free_m": mean(2),
         "horizon_steps": horizon,
         "episode_steps": env.cfg.episode_steps,
         "nearest_pose_m": float(np.mean(np.concatenate(nearest))),
