@@ -26,6 +26,7 @@ import numpy as np
 from amprl import rotations as rot
 from amprl.character import Character, load_character
 from amprl.config import EnvConfig, TaskConfig
+from amprl.env.falls import fall_rules
 from amprl.env.observations import body_linear_velocity, body_obs_dim, policy_body_obs
 from amprl.errors import AmprlError, ConfigError
 from amprl.features import amp_feature_dim, amp_features
@@ -34,8 +35,6 @@ from amprl.state import KinematicState, kinematic_state, state_from_qpos_qvel
 from amprl.tasks import make_task
 
 RESET_MAX_PENETRATION = 0.01  # m: a reference pose deeper in the floor than this is lifted out
-CONTACT_RICH_DEPTH = 0.01  # m: a clip whose non-foot bodies go this deep into the floor …
-CONTACT_RICH_FRACTION = 0.02  # … in at least this fraction of its frames is contact-rich (e.g. roll)
 
 
 class CharacterEnv:
@@ -77,21 +76,9 @@ class CharacterEnv:
         self.action_half = 0.5 * (c.dof_high - c.dof_low)
         self._ctrl_order = c.actuator_dof  # ctrl[a] = target[actuator_dof[a]]
 
-        # Early termination: character geoms of the fall bodies touching a ground geom.
-        fall_names = cfg.fall_contact_bodies
-        if fall_names is None:
-            fall_ids = [b for b in range(1, c.model.nbody) if b not in set(c.contact_body_ids.tolist())]
-        else:
-            fall_ids = c._body_ids(fall_names).tolist()
-        fall_geom = np.isin(m.geom_bodyid, fall_ids)
-        ground_geom = np.zeros(m.ngeom, dtype=bool)
-        ground_geom[self.task.ground_geoms(m)] = True
-        # fall_pair[g1, g2]: a contact between these two geoms is a fall (either order)
-        self.fall_pair = (fall_geom[:, None] & ground_geom[None, :]) | (ground_geom[:, None] & fall_geom[None, :])
-        # Contact-rich clips (their own non-foot bodies go into the floor): no early termination under "auto".
-        self.clip_contact_rich = np.array([
-            bool((c.geom_lowest_z(mo.qpos, fall_ids).min(axis=1) < -CONTACT_RICH_DEPTH).mean() >= CONTACT_RICH_FRACTION)
-            for mo in motion_lib.motions])
+        # fall_pair[g1, g2]: a contact between these two geoms ends the episode (amprl.env.falls)
+        self.fall_pair, self.clip_contact_rich = fall_rules(c, m, self.task.ground_geoms(m), cfg.fall_contact_bodies,
+                                                            motion_lib)
         self._body_mass = m.body_mass[1 : c.model.nbody].copy()
         self._body_ipos = m.body_ipos[1 : c.model.nbody].copy()
         self._pool: tuple | None = None
@@ -99,7 +86,15 @@ class CharacterEnv:
         self.pool_size = max(1024, 4 * self.num_envs)  # reference states drawn per refill of the reset pool
         self._neutral = c.neutral_qpos()
 
-        # State buffers, refreshed from MjData after every step / reset.
+        self._allocate_state()
+        self.task.bind(self)
+        self.obs_dim = body_obs_dim(self.num_bodies) + self.task.goal_dim
+        self._all_ids = np.arange(self.num_envs)
+        self.amp_obs_dim = cfg.num_amp_obs_steps * self.amp_dim
+
+    def _allocate_state(self) -> None:
+        """State buffers, refreshed from MjData after every step / reset."""
+        c, m, cfg = self.character, self.model, self.cfg
         n, nb = self.num_envs, self.num_bodies
         self.qpos = np.zeros((n, m.nq))
         self.qvel = np.zeros((n, m.nv))
@@ -115,10 +110,6 @@ class CharacterEnv:
         self.episode_task_return = np.zeros(n)
         self.amp_dim = amp_feature_dim(c)
         self.amp_hist = np.zeros((n, cfg.num_amp_obs_steps, self.amp_dim), dtype=np.float32)
-        self.task.bind(self)
-        self.obs_dim = body_obs_dim(nb) + self.task.goal_dim
-        self._all_ids = np.arange(self.num_envs)
-        self.amp_obs_dim = cfg.num_amp_obs_steps * self.amp_dim
 
     # ------------------------------------------------------------------------------- state I/O
     def _read(self, ids) -> None:
