@@ -39,6 +39,27 @@ class JointGroup:
         return len(self.dofs) == 3
 
 
+def _joint_groups(m, dof_names, dof_body, dof_axis, path) -> list[JointGroup]:
+    """The model's hinges grouped per body: three (x, y, z in order) make a spherical joint, one a revolute."""
+    groups: list[JointGroup] = []
+    for b in range(1, m.nbody):
+        dofs = tuple(int(i) for i in np.flatnonzero(dof_body == b))
+        if not dofs:
+            continue
+        names = [dof_names[i] for i in dofs]
+        if len(dofs) == 3:
+            axes = dof_axis[list(dofs)]
+            if not np.allclose(axes, np.eye(3)):
+                raise CharacterError(f"{path}: body '{m.body(b).name}' hinges must be x, y, z in order")
+            name = names[0][:-2]
+        elif len(dofs) == 1:
+            name = names[0]
+        else:
+            raise CharacterError(f"{path}: body '{m.body(b).name}' has {len(dofs)} hinges (need 1 or 3)")
+        groups.append(JointGroup(name=name, body=m.body(b).name, dofs=dofs))
+    return groups
+
+
 @dataclass(frozen=True)
 class CharacterSpec:
     """What differs between characters; everything else is read off the MJCF."""
@@ -104,40 +125,12 @@ class Character:
         self.dof_high = np.array([r[1] for r in ranges], dtype=np.float64)
         self.body_names = tuple(m.body(b).name for b in range(1, m.nbody))  # without world
 
-        groups: list[JointGroup] = []
-        for b in range(1, m.nbody):
-            dofs = tuple(int(i) for i in np.flatnonzero(self.dof_body == b))
-            if not dofs:
-                continue
-            names = [self.dof_names[i] for i in dofs]
-            if len(dofs) == 3:
-                axes = self.dof_axis[list(dofs)]
-                if not np.allclose(axes, np.eye(3)):
-                    raise CharacterError(f"{path}: body '{m.body(b).name}' hinges must be x, y, z in order")
-                name = names[0][:-2]
-            elif len(dofs) == 1:
-                name = names[0]
-            else:
-                raise CharacterError(f"{path}: body '{m.body(b).name}' has {len(dofs)} hinges (need 1 or 3)")
-            groups.append(JointGroup(name=name, body=m.body(b).name, dofs=dofs))
+        groups = _joint_groups(m, self.dof_names, self.dof_body, self.dof_axis, path)
         self.joints = tuple(groups)
         self.spherical_dofs = np.array([g.dofs for g in groups if g.spherical], dtype=np.int64)  # [S, 3]
         self.hinge_dofs = np.array([g.dofs[0] for g in groups if not g.spherical], dtype=np.int64)  # [H]
 
-        # Actuators: map each to its DoF (do not assume the actuator order).
-        act_dof = np.full(m.nu, -1)
-        for a in range(m.nu):
-            j = m.actuator_trnid[a, 0]
-            act_dof[a] = j - 1
-        if sorted(act_dof.tolist()) != list(range(self.num_dof)):
-            raise CharacterError(f"{path}: need exactly one actuator per hinge DoF")
-        self.actuator_dof = act_dof
-        self.kp = np.zeros(self.num_dof)
-        self.kd = np.zeros(self.num_dof)
-        self.torque_limit = np.zeros(self.num_dof)
-        self.kp[act_dof] = m.actuator_gainprm[:, 0]
-        self.kd[act_dof] = -m.actuator_biasprm[:, 2]
-        self.torque_limit[act_dof] = m.actuator_forcerange[:, 1]
+        self._read_actuators(path)
 
         self.key_body_ids = self._body_ids(spec.key_bodies)
         self.contact_body_ids = self._body_ids(spec.contact_bodies)
@@ -155,6 +148,23 @@ class Character:
         self._geom_mat = rot.to_matrix(m.geom_quat[geoms].copy())
         self._geom_size = m.geom_size[geoms].copy()
         self._geom_type = m.geom_type[geoms].copy()
+
+    def _read_actuators(self, path: Path) -> None:
+        """Each actuator's DoF (the actuator order is not assumed), and the PD gains and torque limits per DoF."""
+        m = self.model
+        act_dof = np.full(m.nu, -1)
+        for a in range(m.nu):
+            j = m.actuator_trnid[a, 0]
+            act_dof[a] = j - 1
+        if sorted(act_dof.tolist()) != list(range(self.num_dof)):
+            raise CharacterError(f"{path}: need exactly one actuator per hinge DoF")
+        self.actuator_dof = act_dof
+        self.kp = np.zeros(self.num_dof)
+        self.kd = np.zeros(self.num_dof)
+        self.torque_limit = np.zeros(self.num_dof)
+        self.kp[act_dof] = m.actuator_gainprm[:, 0]
+        self.kd[act_dof] = -m.actuator_biasprm[:, 2]
+        self.torque_limit[act_dof] = m.actuator_forcerange[:, 1]
 
     def _body_ids(self, names) -> np.ndarray:
         ids = []
