@@ -125,7 +125,6 @@ def still_task_return(env, seed: int, rounds: int = 8) -> float:
     return float(np.mean(returns))
 
 
-@torch.no_grad()
 @dataclasses.dataclass
 class _Batch:
     """One batch of evaluation episodes played to their ends: per env its trajectory, how it ended, its sums."""
@@ -180,6 +179,7 @@ def _pose_errors(env, b: _Batch, i: int, horizon: int) -> tuple[float, float, fl
     return dtw_mean_cost(cost[: L + 1, : L + 1]), dtw_mean_cost(cost[: horizon + 1, : horizon + 1]), dtw_mean_cost(turned)
 
 
+@torch.no_grad()
 def evaluate(run_dir: str | Path, episodes: int = 16, max_steps: int | None = None, seed: int = 1234,
              policy_override=None, horizon: int = 60) -> dict:
     """Run ``episodes`` deterministic episodes (RSI starts) of the run's policy; see module docstring.

@@ -75,6 +75,29 @@ class DiscriminatorLearner:
         self.agent.restore_config_settings()
 
 
+def _next_batch(replay, n: int, dim: int, cfg: Config, stop: threading.Event, wait: WaitLog,
+                address: str) -> tuple[torch.Tensor, int] | None:
+    """The next ``n`` policy AMP observations from the replay (and how far ahead of the embedded ratio it is),
+    waiting through a replay that is away; None when asked to stop. A malformed batch is an error."""
+    while not stop.is_set():
+        try:
+            resp = call(replay.SampleAMP, pb.SampleAMPRequest(num_samples=n), cfg.cluster.sample_timeout_seconds, stop)
+        except grpc.RpcError as e:
+            if e.code() in (grpc.StatusCode.DEADLINE_EXCEEDED, grpc.StatusCode.UNAVAILABLE):
+                wait.waiting(f"{e.code().name}: {e.details()}")
+                continue
+            raise AmprlError(f"replay at {address}: {e.code().name}: {e.details()}") from None
+        if resp is None:
+            return None
+        wait.done()
+        try:
+            pol = torch.from_numpy(tensor_from_proto(resp.amp_obs, "amp_obs", "float32", (n, dim)).copy())
+        except WireError as e:
+            raise AmprlError(f"replay sent a malformed AMP batch: {e}") from None
+        return pol, int(resp.ahead_transitions)
+    return None
+
+
 def serve(store: Store, replay_address: str, device: str = "cpu", port: int | None = None,
           cfg: Config | None = None, metrics_port: int | None = None, host: str | None = None) -> None:
     """Run D rounds until SIGTERM / SIGINT (the run's config comes from Redis, put there by the learner)."""
@@ -111,23 +134,12 @@ def serve(store: Store, replay_address: str, device: str = "cpu", port: int | No
     with store.outage_ends(stop):
         try:
             while not stop.is_set():
-                try:
-                    resp = call(replay.SampleAMP, pb.SampleAMPRequest(num_samples=n), cfg.cluster.sample_timeout_seconds,
-                                stop)
-                except grpc.RpcError as e:
-                    if e.code() in (grpc.StatusCode.DEADLINE_EXCEEDED, grpc.StatusCode.UNAVAILABLE):
-                        wait.waiting(f"{e.code().name}: {e.details()}")
-                        continue
-                    raise AmprlError(f"replay at {replay_address}: {e.code().name}: {e.details()}") from None
-                if resp is None:  # asked to stop while waiting
+                got = _next_batch(replay, n, d.dims.amp_obs_dim, cfg, stop, wait, replay_address)
+                if got is None:  # asked to stop while waiting
                     break
-                wait.done()
-                try:
-                    pol = torch.from_numpy(tensor_from_proto(resp.amp_obs, "amp_obs", "float32", (n, d.dims.amp_obs_dim)).copy())
-                except WireError as e:
-                    raise AmprlError(f"replay sent a malformed AMP batch: {e}") from None
+                pol, ahead = got
                 m = d.round(pol)
-                m["disc_sample_ahead_transitions"] = int(resp.ahead_transitions)  # 0 = the embedded D's data
+                m["disc_sample_ahead_transitions"] = ahead  # 0 = the embedded D's data
                 head = store.publish("disc", d.version, d.disc.state_dict(), meta=m)
                 tm.observe_row(m)
                 tm.inc("amprl_disc_rounds_total")

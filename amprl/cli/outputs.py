@@ -36,3 +36,25 @@ def check_device(device: str) -> None:
         raise AmprlError(f"--device must be cpu or cuda, got '{device}'")
     if device.startswith("cuda") and not torch.cuda.is_available():
         raise AmprlError("--device cuda: no CUDA device is available to this torch build")
+
+
+def run_flag_overrides(overrides: list[str] | None, motion: list[str] | None = None, task: str | None = None,
+                       seed: int | None = None, max_samples: int | None = None) -> list[str]:
+    """The run flags both drivers take (``amprl train`` and ``amprl cluster up``: --motion, --task, --seed,
+    --max-samples), as the config overrides they stand for, after the ``--set`` ones; a bad value is one line."""
+    import json
+
+    sets = list(overrides or [])
+    if motion:
+        sets.append("motion.clips=" + json.dumps(list(motion)))
+    if task:
+        sets.append(f"task.name={task}")
+    if seed is not None:
+        if seed < 0:
+            raise AmprlError(f"--seed must be >= 0, got {seed}")
+        sets.append(f"train.seed={seed}")
+    if max_samples is not None:
+        if max_samples <= 0:
+            raise AmprlError(f"--max-samples must be positive, got {max_samples}")
+        sets.append(f"train.max_samples={max_samples}")
+    return sets

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import typer
 
-from amprl.cli.outputs import check_device
+from amprl.cli.outputs import check_device, run_flag_overrides
 from amprl.errors import AmprlError
 from amprl.recipes import recipe_names
 
@@ -171,7 +171,7 @@ def learner_cmd(
 
     _setup_logging()
     check_device(device)
-    sets = list(overrides or []) + ([f"train.max_samples={max_samples}"] if max_samples else [])
+    sets = run_flag_overrides(overrides, max_samples=max_samples)
     if resume_existing:
         if out is None or resume is not None:
             raise AmprlError("--resume-existing goes with --out (not --resume)")
@@ -247,6 +247,7 @@ def cluster_up(
     task: str = typer.Option(None, "--task", "-t", help="style, heading, location, dribble, strike, obstacles, or track (motion tracking, the paper's baseline) (default: style)."),
     actors: int = typer.Option(None, "--actors", help="Actor processes (default: cluster.actors = 2)."),
     max_samples: int = typer.Option(None, "--max-samples", help="Stop all roles cleanly after this many env steps."),
+    seed: int = typer.Option(None, "--seed", help="Random seed of the run, >= 0 (default: train.seed = 0; actors derive theirs from it)."),
     out: Path = typer.Option(None, "--out", "-o", help="Run folder (default: runs/cluster-<time>)."),
     resume: bool = typer.Option(False, "--resume", help="Continue the run in --out from its checkpoints."),
     overwrite: bool = typer.Option(False, "--overwrite", help="Replace a run already in --out."),
@@ -265,18 +266,10 @@ def cluster_up(
     from cluster.launcher import Cluster
 
     check_device(device)
-    sets = list(overrides or [])
-    if resume and (motion or task or config):
+    if resume and (motion or task or config or seed is not None):
         raise AmprlError("--resume continues a run with its saved clips, task and config; only --set, --max-samples "
                          "and --actors go with it")
-    if motion:  # the same flags as `amprl train`, turned into the same overrides
-        sets.append("motion.clips=" + json.dumps(list(motion)))
-    if task:
-        sets.append(f"task.name={task}")
-    if max_samples is not None:
-        if max_samples <= 0:
-            raise AmprlError(f"--max-samples must be positive, got {max_samples}")
-        sets.append(f"train.max_samples={max_samples}")
+    sets = run_flag_overrides(overrides, motion, task, seed, max_samples)  # the same flags as `amprl train`
     if actors is not None:
         if actors < 1:
             raise AmprlError(f"--actors must be >= 1, got {actors}")

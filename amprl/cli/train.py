@@ -33,27 +33,15 @@ def train(
     """Train a character with AMP in one process (no servers): rollouts → style reward → PPO + D."""
     from amprl.cli.progress import TrainProgress
     from amprl.config import Config
-    from amprl.run_folder import CHECKPOINT, CONFIG, HISTORY, METRICS, TB, MetricsLogger
+    from amprl.run_folder import MetricsLogger
     from amprl.run_loop import run_training
     from amprl.train import new_run, resumed_run
 
-    from amprl.cli.outputs import check_device
+    from amprl.cli.outputs import check_device, run_flag_overrides
 
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
     check_device(device)
-    sets = list(overrides or [])
-    if motion:
-        sets.append("motion.clips=" + repr(list(motion)).replace("'", '"'))
-    if task:
-        sets.append(f"task.name={task}")
-    if seed is not None:
-        if seed < 0:
-            raise AmprlError(f"--seed must be >= 0, got {seed}")
-        sets.append(f"train.seed={seed}")
-    if max_samples is not None:
-        if max_samples <= 0:
-            raise AmprlError(f"--max-samples must be positive, got {max_samples}")
-        sets.append(f"train.max_samples={max_samples}")
+    sets = run_flag_overrides(overrides, motion, task, seed, max_samples)
     if resume is not None:
         if motion or task or config or out or overwrite or seed is not None:
             raise AmprlError("--resume continues a run with its saved config; only --set and --max-samples may go with it")
@@ -88,6 +76,13 @@ def train(
         finally:
             progress.close()
             logger.close()
+    _say_where(run_dir, reason, trainer)
+
+
+def _say_where(run_dir: Path, reason: str, trainer) -> None:
+    """The last lines of a run: how it ended and where its outputs went."""
+    from amprl.run_folder import CHECKPOINT, CONFIG, HISTORY, METRICS, TB
+
     print(f"{'done' if reason == 'max_samples' else f'stopped ({reason})'}: {trainer.samples:,} samples, "
           f"{trainer.iteration} iterations", flush=True)
     print(f"  checkpoint   {run_dir / CHECKPOINT}\n  config       {run_dir / CONFIG}\n"

@@ -27,6 +27,10 @@ CASES = [
     ("seed-negative", "train --out {tmp}/n5 --seed -3", "--seed"),
     ("seed-not-a-number", "train --out {tmp}/n6 --seed abc", "--seed"),
     ("max-samples-zero", "train --out {tmp}/n7 --max-samples 0", "--max-samples"),
+    # the cluster takes the same run flags and refuses them the same way, before it starts anything
+    ("cluster-seed-negative", "cluster up --out {tmp}/c1 --seed -3", "--seed"),
+    ("cluster-max-samples-zero", "cluster up --out {tmp}/c2 --max-samples 0", "--max-samples"),
+    ("cluster-resume-with-seed", "cluster up --resume --out {run} --seed 3", "--resume"),
     ("task-range-min-above-max", "train --out {tmp}/n8 --task heading --set task.speed_min=5 --set task.speed_max=1",
      "speed_min"),
     ("unknown-task", "train --out {tmp}/n9 --task juggle", "task.name"),

@@ -29,7 +29,7 @@ def options(command: list[str]) -> dict[str, tuple[str, ...]]:
 
 def test_cluster_up_takes_the_clip_task_config_and_set_flags_of_train():
     train, up = options(["train"]), options(["cluster", "up"])
-    for name in ("motion", "task", "config", "overrides", "max_samples", "out", "overwrite"):
+    for name in ("motion", "task", "config", "overrides", "max_samples", "seed", "out", "overwrite"):
         assert name in up and up[name] == train[name], (name, up.get(name), train.get(name))
 
 
