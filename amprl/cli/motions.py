@@ -86,6 +86,55 @@ def inspect(
 
 
 @app.command()
+def playback(
+    files: list[str] = typer.Argument(..., help="Motion files, folders, or names (builtin:walk, deepmimic:walk)."),
+    as_json: bool = typer.Option(False, "--json", help="One JSON object per file, one per line, in argument order."),
+    character: str = typer.Option("humanoid", "--character", help=CHARACTER_HELP),
+    lead_iterations: int = typer.Option(20, "--lead-iterations", min=0, help="Tries per control step at the "
+                                        "target that reaches the clip's pose (0: the pose itself as the PD target)."),
+    gain_scale: float = typer.Option(1.0, "--gain-scale", min=0.0, help="Multiply the PD gains (kp, kd) by this."),
+):
+    """Can the body perform the clip? Its root driven along the clip, its joints by the PD actuators: the pose
+    error left (m), and per joint the angle error, torque saturation and the clip's excess over the range."""
+    from amprl.character import load_character
+    from amprl.motion.playback import pd_playback
+    from amprl.motion.sources import expand_specs, load_spec
+
+    if gain_scale <= 0:
+        raise AmprlError(f"--gain-scale must be positive, got {gain_scale}")
+    c = load_character(character)
+    failed, rows = 0, []
+    for spec in expand_specs(files):
+        try:
+            m = load_spec(spec, c)
+        except AmprlError as e:
+            failed += 1
+            print(f"error: {e}", file=sys.stderr, flush=True)
+            continue
+        following = pd_playback(c, m, gain_scale=gain_scale)
+        rep = pd_playback(c, m, gain_scale=gain_scale, lead_iterations=lead_iterations)
+        rep["pose_error_following_pose_m"] = following["pose_error_m"]
+        if as_json:
+            print(json.dumps({"file": spec, **rep}), flush=True)
+        else:
+            rows.append((spec, rep))
+    if rows:
+        t = Table(title=f"PD playback, root on the clip ({lead_iterations} tries per step at the reaching target)")
+        for col in ("file", "error, pose as target (m)", "error, reaching target (m)",
+                    "worst joints (RMS error, share torque-saturated, clip beyond range)"):
+            t.add_column(col)
+        for spec, r in rows:
+            worst = sorted(r["joints"].items(), key=lambda kv: -kv[1]["rms_error_deg"])[:3]
+            t.add_row(Path(spec).name if Path(spec).exists() else spec, f"{r['pose_error_following_pose_m']:.4f}",
+                      f"{r['pose_error_m']:.4f}", "; ".join(
+                          f"{k} {v['rms_error_deg']:.1f}° {v['torque_saturation']:.0%} {v['target_clipped_deg']:.0f}°"
+                          for k, v in worst))
+        Console().print(t)
+    if failed:
+        raise typer.Exit(2)
+
+
+@app.command()
 def convert(
     src: str = typer.Argument(..., help="Input clip: any supported format (.txt/.json DeepMimic, .npy poselib, .npz) or a name."),
     dst: Path = typer.Argument(..., help="Output .npz path (amprl motion format v1)."),
