@@ -32,7 +32,7 @@ def tutorial_block() -> str:
 
 def test_the_tutorials_commands_run_as_written_on_a_fixture_clip(tmp_path):
     block = tutorial_block()
-    assert block.count("amprl ") == 6  # the six commands the page promises
+    assert block.count("amprl ") == 7  # the seven commands the page promises
     clip = FIXTURES / "deepmimic" / "motions" / "humanoid3d_walk.txt"
     out = tmp_path / "mine"
     env = {**os.environ, "CLIP": str(clip), "OUT": str(out), "SAMPLES": "4096",
@@ -44,3 +44,4 @@ def test_the_tutorials_commands_run_as_written_on_a_fixture_clip(tmp_path):
         assert (tmp_path / f).stat().st_size > 0, f
     evaluated = next(json.loads(x) for x in r.stdout.splitlines() if x.startswith('{"episode_length"'))
     assert evaluated["episode_length"] > 0 and evaluated["pose_error_m"] > 0
+    assert "reaching target" in r.stdout  # the playback table
