@@ -10,7 +10,8 @@ along the way and next to the untrained policy on the same clip.
   the untrained policy (a run saved before its first iteration) evaluated the same way;
 * runs go in parallel, ``--jobs`` at a time, each pinned to one core with one torch thread
   (the result does not depend on wall-clock speed: the budget is in samples);
-* a stopped suite continues where it was (pieces already trained are not redone);
+* a stopped suite continues where it was (pieces already trained are not redone; a clip whose curve holds
+  every point is not retrained, even when its run folder is gone);
 * ``--seeds``: each clip once per seed (``OUT/<clip>-seed<S>``), and the mean ± spread over seeds at
   each point (a difference is called only when it exceeds that spread);
 * the protocol: 32 deterministic episodes of up to 20 s (600 control steps) from fixed evaluation seeds, as the
@@ -131,6 +132,8 @@ def train_in_pieces(run: Path, targets: list[int], first: list[str], episodes: i
     the rest with ``--resume``), evaluating after each; the curve (one point per target) is kept in
     ``curve_file`` after every point, and points already there are not redone. ``report``: train nothing."""
     curve = json.loads(curve_file.read_text()) if curve_file.exists() else []
+    if set(targets) <= {p["target"] for p in curve}:  # complete: not retrained, even if its run folder is gone
+        report = True
     for target in targets if not report else []:
         if samples_of(run) >= target and any(p["target"] == target for p in curve):
             continue

@@ -1,0 +1,161 @@
+"""The long learning runs, queued per core, resumable, and recoverable on a fresh machine.
+
+    python bench/long_runs.py status            # each queued suite: its curve points committed vs its targets
+    python bench/long_runs.py start [--core N]  # run each core's queue in the background (one process per core)
+    python bench/long_runs.py stop              # SIGTERM the queue runners (the suites stop cleanly, resumable)
+
+The queue is ``bench/long_runs.yaml`` (committed): per core, a list of ``bench/learning_suite.py`` invocations,
+each with its ``--out`` under ``bench/results``. A runner works down its core's list in order: a suite whose
+curves already hold every point is skipped; any other one is (re)started, and the suite itself resumes from its
+run folders under ``$AMPRL_RUNS`` (pieces already trained are not redone). When the run folders are gone (a
+fresh machine), a suite retrains from the start and rewrites its curve points as they come.
+
+The code the runs use is frozen once per commit (``git archive`` into ``$AMPRL_STATE/code/<commit>``, stamped
+with a COMMIT file the suite's tables cite), so editing the work tree does not change a run under way. Logs go
+to ``$AMPRL_RUNS/long-runs-core<N>.log``. ``$AMPRL_STATE`` defaults to ``~/.local/state/amprl``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import yaml
+
+REPO = Path(__file__).resolve().parents[1]
+QUEUE = REPO / "bench" / "long_runs.yaml"
+
+
+def state_root() -> Path:
+    return Path(os.environ.get("AMPRL_STATE", Path.home() / ".local" / "state" / "amprl"))
+
+
+def runs_root() -> Path:
+    return Path(os.environ.get("AMPRL_RUNS", state_root() / "runs"))
+
+
+def load_queue(path: Path = QUEUE) -> dict[int, list[dict]]:
+    """``{core: [entry, ...]}``; an entry is ``{"name", "args"}`` with ``--out`` among its args."""
+    data = yaml.safe_load(path.read_text()) or {}
+    out: dict[int, list[dict]] = {}
+    for core, entries in (data.get("cores") or {}).items():
+        for e in entries:
+            if "--out" not in e["args"]:
+                raise SystemExit(f"{path}: queue entry {e.get('name')!r} has no --out")
+        out[int(core)] = entries
+    return out
+
+
+def _arg(args: list[str], flag: str, default=None):
+    return args[args.index(flag) + 1] if flag in args else default
+
+
+def _args_after(args: list[str], flag: str) -> list[str]:
+    if flag not in args:
+        return []
+    rest = args[args.index(flag) + 1:]
+    return rest[: next((i for i, a in enumerate(rest) if a.startswith("--")), len(rest))]
+
+
+def progress(entry: dict) -> tuple[int, int]:
+    """(curve points present, points wanted) of one queued suite, from its committed curves."""
+    args = entry["args"]
+    out = REPO / _arg(args, "--out")
+    clips, seeds = _args_after(args, "--clips"), _args_after(args, "--seeds") or [None]
+    samples, points = int(_arg(args, "--samples")), int(_arg(args, "--points", 4))
+    targets = {round(samples * (i + 1) / points) for i in range(points)}
+    have = 0
+    for clip in clips:
+        for seed in seeds:
+            f = out / (f"{clip}-seed{seed}.curve.json" if seed is not None else f"{clip}.curve.json")
+            if f.exists():
+                have += len({p["target"] for p in json.loads(f.read_text())} & targets)
+    return have, len(clips) * len(seeds) * len(targets)
+
+
+def freeze() -> Path:
+    """This commit's tree, archived once into the state folder (the runs never see later edits)."""
+    commit = subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=REPO, capture_output=True, text=True,
+                            check=True).stdout.strip()
+    code = state_root() / "code" / commit
+    if not (code / "COMMIT").exists():
+        code.mkdir(parents=True, exist_ok=True)
+        archive = subprocess.run(["git", "archive", "HEAD"], cwd=REPO, capture_output=True, check=True).stdout
+        subprocess.run(["tar", "-x", "-C", str(code)], input=archive, check=True)
+        (code / "COMMIT").write_text(commit + "\n")
+    return code
+
+
+def run_core(core: int, entries: list[dict], code: Path) -> int:
+    """Work down one core's queue in order (the runner process)."""
+    stopping = []
+    signal.signal(signal.SIGTERM, lambda *_: stopping.append(True))
+    for e in entries:
+        have, want = progress(e)
+        if have >= want:
+            print(f"[{time.strftime('%F %T')}] {e['name']}: complete ({have}/{want} points)", flush=True)
+            continue
+        if stopping:
+            break
+        args = [a if not a.startswith("bench/results") else str(REPO / a) for a in e["args"]]
+        cmd = [sys.executable, "bench/learning_suite.py", *args, "--jobs", "1", "--cores", str(core)]
+        print(f"[{time.strftime('%F %T')}] {e['name']}: {have}/{want} points; {' '.join(cmd)}", flush=True)
+        proc = subprocess.Popen(cmd, cwd=code, env={**os.environ, "PYTHONPATH": str(code)})
+        while proc.poll() is None:
+            if stopping:
+                proc.send_signal(signal.SIGTERM)
+                proc.wait()
+                break
+            time.sleep(2)
+        if stopping:
+            break
+    print(f"[{time.strftime('%F %T')}] core {core}: {'stopped' if stopping else 'queue done'}", flush=True)
+    return 0
+
+
+def main() -> int:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("command", choices=["status", "start", "stop", "_run"])
+    ap.add_argument("--core", type=int, help="start only this core's queue")
+    ap.add_argument("--code", help="(internal) the frozen code folder")
+    ap.add_argument("--queue", default=str(QUEUE))
+    a = ap.parse_args()
+    queue = load_queue(Path(a.queue))
+    pids = runs_root() / "long_runs.pids.json"
+    if a.command == "status":
+        for core, entries in sorted(queue.items()):
+            for e in entries:
+                have, want = progress(e)
+                print(f"core {core}  {e['name']:<32} {have}/{want} points  {_arg(e['args'], '--out')}")
+        return 0
+    if a.command == "_run":
+        return run_core(a.core, queue[a.core], Path(a.code))
+    if a.command == "stop":
+        for pid in json.loads(pids.read_text()).values() if pids.exists() else []:
+            try:
+                os.kill(pid, signal.SIGTERM)
+                print(f"stopping queue runner {pid}")
+            except ProcessLookupError:
+                pass
+        return 0
+    code = freeze()
+    runs_root().mkdir(parents=True, exist_ok=True)
+    started = json.loads(pids.read_text()) if pids.exists() else {}
+    for core in [a.core] if a.core is not None else sorted(queue):
+        log = open(runs_root() / f"long-runs-core{core}.log", "a")
+        p = subprocess.Popen([sys.executable, __file__, "_run", "--core", str(core), "--code", str(code),
+                              "--queue", a.queue], stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+        started[str(core)] = p.pid
+        print(f"core {core}: queue runner {p.pid}, code {code}, log {log.name}")
+    pids.write_text(json.dumps(started))
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

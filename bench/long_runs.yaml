@@ -1,0 +1,30 @@
+# The long learning runs, per core, in order (bench/long_runs.py: status | start | stop). Each entry is one
+# bench/learning_suite.py invocation (--jobs 1 --cores N are added); its curves go to --out, committed as they
+# come. Order = the learning issue's measurement order, then the dog's.
+cores:
+  0:
+    - name: walk 3M, the authors' recipe, 3 seeds
+      args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "0", "1", "2", --config, deepmimic,
+             --out, bench/results/recipe-3M-deepmimic]
+    - name: spinkick 3M, the authors' recipe, 3 seeds
+      args: [--samples, "3000000", --points, "3", --clips, spinkick, --seeds, "0", "1", "2", --config, deepmimic,
+             --out, bench/results/recipe-3M-deepmimic]
+    - name: tracking backflip 5M (the ceiling)
+      args: [--samples, "5000000", --points, "5", --clips, backflip, --seeds, "0", --set, task.name=track,
+             --out, bench/results/track-5M]
+  1:
+    - name: walk 3M, the defaults, 3 seeds
+      args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "0", "1", "2",
+             --out, bench/results/recipe-3M-defaults]
+    - name: spinkick 3M, the defaults, 3 seeds
+      args: [--samples, "3000000", --points, "3", --clips, spinkick, --seeds, "0", "1", "2",
+             --out, bench/results/recipe-3M-defaults]
+    - name: walk 3M, BCE beside LSGAN, seed 0
+      args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "0", --set, amp.loss=bce,
+             --out, bench/results/bce-3M]
+    - name: dog trot and pace 5M, 3 seeds
+      args: [--samples, "5000000", --points, "5", --clips, trot, pace, --seeds, "0", "1", "2",
+             --out, bench/results/dog-5M]
+    - name: dog trot tracking ceiling 5M
+      args: [--samples, "5000000", --points, "5", --clips, trot, --seeds, "0", --set, task.name=track,
+             --out, bench/results/dog-track-5M]

@@ -1,0 +1,56 @@
+"""bench/long_runs.py (the long runs' queue) and the suite's resume rule it relies on: what counts as done is
+what the committed curves hold, so a fresh machine redoes only what is missing."""
+
+from __future__ import annotations
+
+import json
+import sys
+
+import pytest
+
+from tests.conftest import REPO
+
+sys.path.insert(0, str(REPO / "bench"))
+import learning_suite  # noqa: E402
+import long_runs as bench_queue  # noqa: E402
+
+
+def _curve(path, targets):
+    path.write_text(json.dumps([{"target": t, "samples": t + 7, "pose_error_m": 0.1} for t in targets]))
+
+
+def test_progress_counts_the_curve_points_each_queued_suite_holds(tmp_path):
+    entry = {"name": "x", "args": ["--samples", "3000000", "--points", "3", "--clips", "walk", "spinkick",
+                                   "--seeds", "0", "1", "--out", str(tmp_path)]}
+    assert bench_queue.progress(entry) == (0, 12)
+    _curve(tmp_path / "walk-seed0.curve.json", [1_000_000, 2_000_000, 3_000_000])
+    _curve(tmp_path / "spinkick-seed1.curve.json", [1_000_000, 2_500_000])  # (another budget's point: not counted)
+    assert bench_queue.progress(entry) == (4, 12)
+
+
+def test_a_queue_entry_without_an_out_folder_is_refused(tmp_path):
+    q = tmp_path / "q.yaml"
+    q.write_text("cores:\n  0:\n    - name: lost\n      args: [--samples, '10', --clips, walk]\n")
+    with pytest.raises(SystemExit, match="lost"):
+        bench_queue.load_queue(q)
+
+
+def test_the_committed_queue_loads_and_names_an_out_folder_per_entry():
+    queue = bench_queue.load_queue()
+    assert set(queue) == {0, 1} and all(e["name"] for es in queue.values() for e in es)
+
+
+def test_a_complete_curve_is_not_retrained_when_its_run_folder_is_gone(tmp_path, monkeypatch):
+    calls = []
+    monkeypatch.setattr(learning_suite, "cli", lambda *a, **k: calls.append(a))
+    monkeypatch.setattr(learning_suite, "evaluate", lambda *a, **k: calls.append(a) or {})
+    curve = tmp_path / "walk-seed0.curve.json"
+    _curve(curve, [1_000_000, 2_000_000])
+    got = learning_suite.train_in_pieces(tmp_path / "gone", [1_000_000, 2_000_000], [], 32, None, tmp_path / "log",
+                                         curve)
+    assert calls == [] and [p["target"] for p in got] == [1_000_000, 2_000_000]
+    # one point missing and no run folder: the run starts again from nothing (the first piece's arguments)
+    learning_suite.train_in_pieces(tmp_path / "gone", [1_000_000, 2_000_000, 3_000_000], ["--motion", "w"], 32,
+                                   None, tmp_path / "log", curve)
+    trains = [c[0] for c in calls if isinstance(c[0], list) and c[0][0] == "train"]
+    assert len(trains) == 3 and trains[0][:3] == ["train", "--motion", "w"] and "--overwrite" in trains[0]
