@@ -51,7 +51,9 @@ class EnvConfig(_Strict):
     episode_anneal_power: float = Field(1.0, gt=0, description="shape of that growth: the limit is start + (end - "
                                         "start) x (samples / episode_anneal_samples)^power; 1 = linear [code: "
                                         "DeepMimic's cAnnealer pow, power 4 in its AMP args: 0.69 s at 10M of 32M]")
-    default_pose_prob: float = Field(0.0, ge=0, le=1, description="reset to the standing pose instead of RSI")
+    default_pose_prob: float = Field(0.0, ge=0, le=1, description="share of resets to the standing pose instead of "
+                                     "a random reference state (RSI) [paper: RSI; measured on heading at 3M, seed 0: "
+                                     "1.0 gave return 0.181 vs RSI's 0.312, docs/experiments/paper-tasks.md]")
     reset_max_dof_vel: float = Field(20.0, gt=0, description="rad/s; reference hinge rates are clamped to this at reset")
     early_termination: bool | Literal["auto"] = Field(
         "auto", description="end an episode when a non-foot body touches the ground; auto: an episode started from a "
