@@ -54,3 +54,23 @@ def test_a_complete_curve_is_not_retrained_when_its_run_folder_is_gone(tmp_path,
                                    None, tmp_path / "log", curve)
     trains = [c[0] for c in calls if isinstance(c[0], list) and c[0][0] == "train"]
     assert len(trains) == 3 and trains[0][:3] == ["train", "--motion", "w"] and "--overwrite" in trains[0]
+
+
+def _suite(folder, values_by_seed, target=3_000_000):
+    folder.mkdir()
+    for seed, v in values_by_seed.items():
+        (folder / f"walk-seed{seed}.curve.json").write_text(json.dumps([{"target": target, "pose_error_m": v}]))
+    return folder
+
+
+def test_compare_calls_a_difference_only_beyond_the_larger_seed_range(tmp_path):
+    import compare
+
+    a = _suite(tmp_path / "a", {0: 0.060, 1: 0.065, 2: 0.070})
+    far = _suite(tmp_path / "far", {0: 0.100, 1: 0.110, 2: 0.105})
+    near = _suite(tmp_path / "near", {0: 0.050, 1: 0.090, 2: 0.070})  # range 0.04 > the 0.005 gap
+    one = _suite(tmp_path / "one", {0: 0.2})
+    row = lambda x, y: compare.compare(x, y, ("x", "y"), ["pose_error_m"]).splitlines()[-1]  # noqa: E731
+    assert "called (0.04 > 0.01)" in row(a, far) and "-0.040" in row(a, far)
+    assert "inside the spread" in row(a, near)
+    assert row(a, one).endswith("| 1 seed |")
