@@ -36,7 +36,7 @@ def eval_cmd(
         print(json.dumps(res))
     else:
         for k, v in res.items():
-            print(f"{k:16s} {v:.4f}")
+            print(f"{k:26s} {v:.4f}")
 
 
 def render_cmd(
