@@ -1,4 +1,4 @@
-"""The GPU benchmark (issue 20): one prepared script, under 5 minutes on one GPU.
+"""The GPU benchmark: one prepared script, under 5 minutes on one GPU.
 
     python bench/gpu.py                                  # on a GPU machine: 4,096 and 8,192 worlds on cuda
     python bench/gpu.py --device cpu --worlds 8 --steps 4 --iterations 2 --c-envs 4 \

@@ -5,7 +5,7 @@
                                [--samples N] [--jobs 2] [--cores 0 1] [--episodes 32]
                                [--out bench/results/tasks] [--set KEY=VALUE ...] [--eval-steps N] [--report]
 
-* a run is a task on a dataset (:data:`RUNS`: the issue-21 list, budgets and seeds); ``style-*`` runs
+* a run is a task on a dataset (:data:`RUNS`: the paper's tasks, budgets and seeds); ``style-*`` runs
   train the style reward alone on a task's clips, the baseline of its style measure;
 * per run and seed: `amprl train --task T --motion …` in ``OUT/<run>-seed<S>`` in 1M-sample pieces
   (each resumes the last), `amprl eval` (``--episodes`` episodes, fixed seeds) after each piece, and the
@@ -21,7 +21,7 @@ Columns: normalised task return (Σ r_G / time limit, in [0, 1]; mean ± std ove
 trained, falls, episode length, the style measure ``nearest_pose_m`` (each simulated pose against the
 nearest frame of the dataset, heading frame; :mod:`amprl.eval`) and its ratio to the style-only run
 on the same clips at the same samples, the eval style reward (the run's own D), D's unseen-batch
-accuracy, the paper's return and the issue's goal.
+accuracy, the paper's return and our goal.
 """
 
 from __future__ import annotations
@@ -61,7 +61,7 @@ class Spec:
     samples: int
     seeds: tuple[int, ...] = (0,)
     paper: float | None = None  # normalised return, Table 1 (3 seeds, 100M+ samples)
-    goal: float | None = None  # issue 21
+    goal: float | None = None  # the return we aim for at the budget
     sets: tuple[str, ...] = field(default_factory=tuple)
 
 

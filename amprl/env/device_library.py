@@ -1,5 +1,5 @@
 """The motion library on a torch device: clip sampling, interpolated states, forward kinematics, Φ and the
-env's reset states, for ``env.warp_loop=device`` (issue 20: the motion library sampling reference states
+env's reset states, for ``env.warp_loop=device`` (the motion library sampling reference states
 on the device).
 
 The host :class:`~amprl.motion.library.MotionLibrary` and :class:`~amprl.character.Character` hold the

@@ -19,7 +19,7 @@ of it on the device as torch tensors over the simulator's own arrays (``wp.to_to
   ended episodes' statistics come back, and the checks the host path makes per step are made: NaN
   actions (``env.action_nan``), contact-buffer overflow.
 
-Supports the style and heading tasks (issue 20); the other tasks' objects (ball, targets, platforms)
+Supports the style and heading tasks; the other tasks' objects (ball, targets, platforms)
 run with ``env.warp_loop=host``. The numbers are the host path's, float32: the device loop's test holds
 every step's observation, Φ, reward and termination to the host functions on the same state.
 Checkpoints go through the host env (:meth:`push` / :meth:`pull`), so a run resumes exactly, on either loop.

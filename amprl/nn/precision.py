@@ -3,7 +3,7 @@
 Under bf16 each MLP's hidden layers run under ``torch.autocast(..., dtype=torch.bfloat16)`` (their matmuls
 in bf16, fp32 accumulation) and its **output layer stays fp32**, fed the hidden features cast back to fp32:
 the policy mean, V(s) and D(φ) are fp32 numbers. (With the output layer in bf16 too, V near 50 is
-rounded to 0.25 and (measured by the issue's throwaway patch) the value loss at iteration 16 went from 0.251 to 0.589; the action mean, rounded
+rounded to 0.25 and (measured with a throwaway patch) the value loss at iteration 16 went from 0.251 to 0.589; the action mean, rounded
 at 0.004 against σ = 0.055, moves each log-probability by ~0.1.) Weights, optimiser state,
 normalisers, returns, advantages and losses stay fp32, and so do checkpoints: a run may resume under
 another precision.
