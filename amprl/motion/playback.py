@@ -22,20 +22,22 @@ from amprl.motion.motion import Motion
 
 
 def pd_playback(character: Character, motion: Motion, control_hz: float = 30.0, seconds: float | None = None,
-                gain_scale: float = 1.0, lead_iterations: int = 0) -> dict:
+                gain_scale: float = 1.0, lead_iterations: int = 0, start: float = 0.0, record: bool = False) -> dict:
     """Play ``motion`` (for its length, or ``seconds`` of a looping clip) on ``character`` as above; returns
 
     * ``pose_error_m``: Eq. 10's mean body-position error against the clip, root-relative, on the same clock (no
       time warping: the root is the clip's), mean over control steps, and ``pose_error_max_m`` its worst step;
-    * ``joint_rms_error_deg``: per joint (a spherical joint's three hinges together), the RMS angle error;
-    * ``torque_saturation``: per joint, the share of physics steps with an actuator at its torque limit;
-    * ``target_clipped_deg``: per joint, the largest amount the clip's angle lies outside the actuator's range.
+    * ``joints``: per joint (a spherical joint's three hinges together) its ``rms_error_deg``, its
+      ``torque_saturation`` (the share of physics steps with an actuator at its torque limit) and its
+      ``target_clipped_deg`` (the largest amount the clip's angle lies outside the actuator's range);
+    * with ``record``: ``qpos``/``qvel`` ``[T+1, nq/nv]``, the simulated state at ``start`` and after each control
+      step, and ``times`` the clip times they are at.
 
     ``gain_scale`` multiplies the PD gains (kp and kd), to see how the answer depends on them.
     ``lead_iterations`` > 0: each control step's target is not the clip's pose but the one that reaches it —
     the step is simulated again from its start with the target moved by what the last try missed, this many
     times (within the actuator's range) — the best a policy's action could do at that step, which a PD
-    controller following the pose itself (0) lags by about kd/kp seconds."""
+    controller following the pose itself (0) lags by about kd/kp seconds. ``start``: the clip time to begin at."""
     if seconds is not None and seconds <= 0:
         raise ValueError(f"seconds must be positive, got {seconds}")
     m = character.model if gain_scale == 1.0 else _scaled_gains(character.model, gain_scale)
@@ -44,21 +46,24 @@ def pd_playback(character: Character, motion: Motion, control_hz: float = 30.0, 
     steps = max(1, int(np.floor((seconds or motion.length) / (sub * m.opt.timestep) + 1e-9)))
     act_dof = character.actuator_dof
     lo, hi, limit = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1], m.actuator_forcerange[:, 1]
-    ref_q, _ = motion.qpos_qvel_at(np.arange(steps * sub + 1) * m.opt.timestep)  # every physics step's instant
+    ref_q, _ = motion.qpos_qvel_at(start + np.arange(steps * sub + 1) * m.opt.timestep)  # every physics step's instant
     ref_x, _ = character.forward_kinematics(ref_q[::sub, :3], ref_q[::sub, 3:7], ref_q[::sub, 7:])
     want = ref_x[1:, 1:] - ref_x[1:, 1:2]  # [T, B, 3], root-relative, at the end of each control step
-    _, ref_v = motion.qpos_qvel_at(np.arange(steps * sub) * m.opt.timestep)
+    _, ref_v = motion.qpos_qvel_at(start + np.arange(steps * sub) * m.opt.timestep)
     d.qpos[:], d.qvel[:] = ref_q[0], ref_v[0]
     mujoco.mj_forward(m, d)
+    dt = sub * m.opt.timestep
+    _, ctrl_v = motion.qpos_qvel_at(start + np.arange(steps + 1) * dt)  # the root's velocity at each control step
+    states = [(d.qpos.copy(), d.qvel.copy())]
     body_err, ang_err = [], []
     saturated, clipped = np.zeros(m.nu), np.zeros(m.nu)
     for k in range(steps):
         want_q = ref_q[(k + 1) * sub, 7:][act_dof]
         clipped = np.maximum(clipped, np.maximum(lo - want_q, 0) + np.maximum(want_q - hi, 0))
-        target, start, d_end = np.clip(want_q, lo, hi), _snapshot(m, d), want_q
+        target, snap, d_end = np.clip(want_q, lo, hi), _snapshot(m, d), want_q
         for it in range(lead_iterations + 1):
             if it:  # (this step again from its start, the target moved by what it missed)
-                _restore(m, d, start)
+                _restore(m, d, snap)
                 target = np.clip(target + (want_q - d_end), lo, hi)
             d.ctrl[:] = target
             sat = np.zeros(m.nu)
@@ -68,8 +73,10 @@ def pd_playback(character: Character, motion: Motion, control_hz: float = 30.0, 
                 sat += np.abs(d.actuator_force) >= 0.999 * limit
             d_end = d.qpos[7:][act_dof]
         saturated += sat
-        d.qpos[:7] = ref_q[(k + 1) * sub, :7]
+        d.qpos[:7], d.qvel[:6] = ref_q[(k + 1) * sub, :7], ctrl_v[k + 1, :6]
         mujoco.mj_kinematics(m, d)
+        if record:
+            states.append((d.qpos.copy(), d.qvel.copy()))
         got = d.xpos[1:] - d.xpos[1]
         body_err.append(float(np.linalg.norm(got - want[k], axis=-1).mean()))
         ang_err.append((d.qpos[7:] - ref_q[(k + 1) * sub, 7:] + np.pi) % (2 * np.pi) - np.pi)  # (wrapped)
@@ -83,7 +90,7 @@ def pd_playback(character: Character, motion: Motion, control_hz: float = 30.0, 
             "torque_saturation": round(float(saturated[acts].max() / (steps * sub)), 4),
             "target_clipped_deg": round(float(np.degrees(clipped[acts].max())), 3),
         }
-    return {
+    out = {
         "pose_error_m": float(np.mean(body_err)),
         "pose_error_max_m": float(np.max(body_err)),
         "control_steps": steps,
@@ -91,6 +98,10 @@ def pd_playback(character: Character, motion: Motion, control_hz: float = 30.0, 
         "lead_iterations": lead_iterations,
         "joints": joints,
     }
+    if record:
+        out.update(qpos=np.array([q for q, _ in states]), qvel=np.array([v for _, v in states]),
+                   times=start + np.arange(steps + 1) * dt)
+    return out
 
 
 def _scaled_gains(model: mujoco.MjModel, scale: float) -> mujoco.MjModel:

@@ -57,3 +57,15 @@ def test_the_command_reports_json_per_clip_and_refuses_a_missing_one(tmp_path):
     bad = subprocess.run([sys.executable, "-m", "amprl.cli.main", "motions", "playback", str(tmp_path / "nope.txt")],
                          cwd=REPO, capture_output=True, text=True, timeout=300)
     assert bad.returncode == 2 and "nope.txt" in bad.stderr and "Traceback" not in bad.stderr, bad.stderr
+
+
+def test_the_separability_benchmark_names_every_feature_of_phi_once(humanoid):
+    sys.path.insert(0, str(REPO / "bench"))
+    import d_separability
+
+    from amprl.features import amp_feature_dim
+
+    groups = d_separability.feature_groups(humanoid)
+    covered = [i for s in groups.values() for i in range(s.start, s.stop)]
+    assert covered == list(range(amp_feature_dim(humanoid)))
+    assert groups["joint velocities"].stop - groups["joint velocities"].start == humanoid.num_dof
