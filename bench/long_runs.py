@@ -92,29 +92,32 @@ def freeze() -> Path:
     return code
 
 
-def run_core(core: int, entries: list[dict], code: Path) -> int:
-    """Work down one core's queue in order (the runner process)."""
-    stopping = []
+def run_core(core: int, queue_file: Path, code: Path) -> int:
+    """Work down one core's queue (the runner process): each time, the first suite whose curves are short of
+    their points, the queue file read again (so it may be edited while it runs). SIGTERM reaches the suite and
+    its trainer (one process group): the trainer finishes its iteration and checkpoints."""
+    stopping, tried = [], set()
     signal.signal(signal.SIGTERM, lambda *_: stopping.append(True))
-    for e in entries:
-        have, want = progress(e)
-        if have >= want:
-            print(f"[{time.strftime('%F %T')}] {e['name']}: complete ({have}/{want} points)", flush=True)
-            continue
-        if stopping:
+    while not stopping:
+        pending = [e for e in load_queue(queue_file).get(core, []) if e["name"] not in tried
+                   and (lambda hw: hw[0] < hw[1])(progress(e))]
+        if not pending:
             break
-        args = [a if not a.startswith("bench/results") else str(REPO / a) for a in e["args"]]
+        e = pending[0]
+        tried.add(e["name"])  # (a suite that stops short, e.g. on an error, is not started again by this runner)
+        have, want = progress(e)
+        args = [x if not x.startswith("bench/results") else str(REPO / x) for x in e["args"]]
         cmd = [sys.executable, "bench/learning_suite.py", *args, "--jobs", "1", "--cores", str(core)]
         print(f"[{time.strftime('%F %T')}] {e['name']}: {have}/{want} points; {' '.join(cmd)}", flush=True)
-        proc = subprocess.Popen(cmd, cwd=code, env={**os.environ, "PYTHONPATH": str(code)})
+        proc = subprocess.Popen(cmd, cwd=code, env={**os.environ, "PYTHONPATH": str(code)}, start_new_session=True)
         while proc.poll() is None:
             if stopping:
-                proc.send_signal(signal.SIGTERM)
+                os.killpg(proc.pid, signal.SIGTERM)
                 proc.wait()
                 break
             time.sleep(2)
-        if stopping:
-            break
+        print(f"[{time.strftime('%F %T')}] {e['name']}: exit {proc.returncode}, {progress(e)[0]}/{want} points",
+              flush=True)
     print(f"[{time.strftime('%F %T')}] core {core}: {'stopped' if stopping else 'queue done'}", flush=True)
     return 0
 
@@ -135,7 +138,7 @@ def main() -> int:
                 print(f"core {core}  {e['name']:<32} {have}/{want} points  {_arg(e['args'], '--out')}")
         return 0
     if a.command == "_run":
-        return run_core(a.core, queue[a.core], Path(a.code))
+        return run_core(a.core, Path(a.queue), Path(a.code))
     if a.command == "stop":
         for pid in json.loads(pids.read_text()).values() if pids.exists() else []:
             try:
