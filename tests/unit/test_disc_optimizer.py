@@ -54,4 +54,4 @@ def test_overpower_warning_fires_once_after_patience_and_names_what_helped(caplo
     with caplog.at_level("WARNING", logger="amprl"):
         assert [m.update(1.0, 1.0) for _ in range(5)] == [False, False, True, False, False]
         assert not m.update(1.0, 0.9)  # a round at 0.95 resets the streak
-    assert len(caplog.records) == 1 and advice in caplog.text and "BENCHMARKS.md" in caplog.text
+    assert len(caplog.records) == 1 and advice in caplog.text and "docs/experiments/discriminator-health.md" in caplog.text
