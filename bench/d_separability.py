@@ -83,13 +83,15 @@ def collect(c, motion, seconds: float, starts: int, lead: int, shift: float, vel
     return out
 
 
-def held_out_accuracy(ref_tr, pol_tr, ref_te, pol_te, steps: int, seed: int) -> float:
-    """Train D (the run's shape and loss) on the training pairs; its balanced accuracy on the held-out ones."""
-    from amprl.algo.amp import disc_loss
+def held_out_accuracy(ref_tr, pol_tr, ref_te, pol_te, steps: int, seed: int, loss: str = "lsgan",
+                      rewards: dict | None = None) -> float:
+    """Train D (the run's shape and loss) on the training pairs; its balanced accuracy on the held-out ones.
+    ``rewards``: filled with the style reward D gives the held-out policy pairs (its share at 0, mean, sd)."""
+    from amprl.algo.amp import disc_loss, style_reward_of_output
     from amprl.nn.models import Discriminator
 
     torch.manual_seed(seed)
-    cfg = AmpConfig()
+    cfg = AmpConfig(loss=loss)
     disc = Discriminator(ref_tr.shape[1], tuple(cfg.hidden))
     disc.amp_norm.update(torch.from_numpy(np.concatenate([ref_tr, pol_tr])))
     opt = torch.optim.Adam(disc.net.parameters(), lr=1e-4)
@@ -103,6 +105,10 @@ def held_out_accuracy(ref_tr, pol_tr, ref_te, pol_te, steps: int, seed: int) -> 
         opt.step()
     with torch.no_grad():
         d_ref, d_pol = disc(torch.from_numpy(ref_te)), disc(torch.from_numpy(pol_te))
+    if rewards is not None:
+        r = style_reward_of_output(d_pol, cfg).numpy()
+        rewards.update(zero_share=float((r <= 1e-6).mean()), mean=float(r.mean()), sd=float(r.std()),
+                       reference_mean=float(style_reward_of_output(d_ref, cfg).numpy().mean()))
     return float(0.5 * ((d_ref > 0).float().mean() + (d_pol < 0).float().mean()))
 
 
@@ -115,6 +121,8 @@ def main() -> int:
     ap.add_argument("--lead-iterations", type=int, default=20)
     ap.add_argument("--velocities", choices=["state", "difference"], default="state",
                     help="Φ's joint velocities: the states' own, or both sides' finite differences over a control step")
+    ap.add_argument("--loss", choices=["lsgan", "bce"], default="lsgan", help="D's loss (and its style reward)")
+    ap.add_argument("--no-groups", action="store_true", help="skip the per-group measurements")
     ap.add_argument("--out", type=Path)
     a = ap.parse_args()
     torch.set_num_threads(1)
@@ -129,17 +137,21 @@ def main() -> int:
                                                           cat(te, 2))
     gap = np.abs(sim_tr - ref_tr).mean(axis=0)
     groups = feature_groups(c)
-    result = {"clip": a.clip, "velocities": a.velocities, "pairs_train": len(sim_tr), "pairs_test": len(sim_te), "steps": a.steps,
+    result = {"clip": a.clip, "velocities": a.velocities, "loss": a.loss, "pairs_train": len(sim_tr), "pairs_test": len(sim_te), "steps": a.steps,
               "mean_abs_difference": {g: float(gap[s].mean()) for g, s in groups.items()}}
-    result["control_reference_vs_itself_shifted"] = held_out_accuracy(ref_tr, later_tr, ref_te, later_te, a.steps, 0)
-    result["reference_vs_playback"] = held_out_accuracy(ref_tr, sim_tr, ref_te, sim_te, a.steps, 0)
+    result["control_reference_vs_itself_shifted"] = held_out_accuracy(ref_tr, later_tr, ref_te, later_te, a.steps, 0,
+                                                                      a.loss)
+    result["playback_style_reward"] = {}
+    result["reference_vs_playback"] = held_out_accuracy(ref_tr, sim_tr, ref_te, sim_te, a.steps, 0, a.loss,
+                                                        result["playback_style_reward"])
     print(json.dumps({k: v for k, v in result.items() if k != "mean_abs_difference"}), flush=True)
     result["without_group"] = {}
+    groups = {} if a.no_groups else groups
     dim = sim_tr.shape[1] // 2
     for g, s in groups.items():
         cols = np.r_[np.arange(s.start, s.stop), dim + np.arange(s.start, s.stop)]
         strip = lambda sim, ref: np.where(np.isin(np.arange(sim.shape[1]), cols), ref, sim)  # noqa: E731
-        acc = held_out_accuracy(ref_tr, strip(sim_tr, ref_tr), ref_te, strip(sim_te, ref_te), a.steps, 0)
+        acc = held_out_accuracy(ref_tr, strip(sim_tr, ref_tr), ref_te, strip(sim_te, ref_te), a.steps, 0, a.loss)
         result["without_group"][g] = acc
         print(f"  without {g}: {acc:.3f}", flush=True)
     text = json.dumps(result, indent=1)
