@@ -30,6 +30,7 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 QUEUE = REPO / "bench" / "long_runs.yaml"
+sys.path.insert(0, str(REPO))
 
 
 def state_root() -> Path:
@@ -77,6 +78,20 @@ def progress(entry: dict) -> tuple[int, int]:
             if f.exists():
                 have += len({p["target"] for p in json.loads(f.read_text())} & targets)
     return have, len(clips) * len(seeds) * len(targets)
+
+
+def trained(entry: dict) -> list[tuple[str, int]]:
+    """(run, samples in its checkpoint) of each of a suite's run folders that exists on this machine."""
+    from amprl.checkpoint import load_checkpoint
+
+    folder = runs_root() / Path(_arg(entry["args"], "--out")).name
+    out = []
+    for clip in _args_after(entry["args"], "--clips"):
+        for seed in _args_after(entry["args"], "--seeds") or [None]:
+            ckpt = folder / (clip if seed is None else f"{clip}-seed{seed}") / "checkpoint.pt"
+            if ckpt.exists():
+                out.append((ckpt.parent.name, int(load_checkpoint(ckpt)["counters"]["samples"])))
+    return out
 
 
 def freeze() -> Path:
@@ -135,7 +150,8 @@ def main() -> int:
         for core, entries in sorted(queue.items()):
             for e in entries:
                 have, want = progress(e)
-                print(f"core {core}  {e['name']:<32} {have}/{want} points  {_arg(e['args'], '--out')}")
+                print(f"core {core}  {e['name']:<32} {have}/{want} points  {_arg(e['args'], '--out')}"
+                      + "".join(f"\n          {run}: {n:,} samples trained" for run, n in trained(e)))
         return 0
     if a.command == "_run":
         return run_core(a.core, Path(a.queue), Path(a.code))
