@@ -177,7 +177,7 @@ def _suite_clip(clip: str, seed: int | None, a, core: int) -> dict:
     from amprl.cli.motions import inspect_report
 
     out = Path(a.out)
-    name = clip if seed is None else f"{clip}-seed{seed}"  # (no --seeds: the config's seed, the old layout)
+    name = run_name(clip, seed)
     runs = Path(a.runs) / out.resolve().name if a.runs else out  # (--runs '': the old layout, runs inside OUT)
     runs.mkdir(parents=True, exist_ok=True)
     log = runs / f"{name}.log"
@@ -192,7 +192,7 @@ def _suite_clip(clip: str, seed: int | None, a, core: int) -> dict:
         return None  # not started
     base = untrained(clip, runs, [*a.set, *extra], name, a.config)
     before = evaluate(base, a.episodes, core, log, a.eval_steps)
-    targets = [int(round(a.samples * (k + 1) / a.points)) for k in range(a.points)]
+    targets = point_targets(a.samples, a.points)
     recipe = ["--config", a.config] if a.config else []
     curve = train_in_pieces(run, targets, [*recipe, "--motion", str(fixture(clip)), *sets], a.episodes, core, log, curve_file,
                             a.report, a.eval_steps)
@@ -305,7 +305,17 @@ def package_versions() -> dict:
     return {"torch": torch.__version__, "mujoco": mujoco.__version__, "python": platform.python_version()}
 
 
-def main() -> int:
+def point_targets(samples: int, points: int) -> list[int]:
+    """The sample counts a suite evaluates at: ``points`` evenly spaced up to the budget."""
+    return [int(round(samples * (k + 1) / points)) for k in range(points)]
+
+
+def run_name(clip: str, seed: int | None) -> str:
+    """A run's name: its folder under RUNS and its curve ``OUT/<name>.curve.json`` (no --seeds: the old layout)."""
+    return clip if seed is None else f"{clip}-seed{seed}"
+
+
+def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--samples", type=int, default=1_462_272, help="sample budget per clip")
     ap.add_argument("--clips", nargs="+", default=CLIPS, choices=CLIPS + DOG_CLIPS, help="humanoid clips, or the "
@@ -328,6 +338,11 @@ def main() -> int:
                     "(clips short of the budget are marked; a suite may be running)")
     ap.add_argument("--refresh-last", action="store_true", help="evaluate each clip's last point again with this "
                     "amprl eval (metrics added since it was evaluated) and keep the result")
+    return ap
+
+
+def main() -> int:
+    ap = build_parser()
     a = ap.parse_args()
     out = Path(a.out)
     out.mkdir(parents=True, exist_ok=True)

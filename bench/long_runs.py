@@ -30,15 +30,12 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 QUEUE = REPO / "bench" / "long_runs.yaml"
-sys.path.insert(0, str(REPO))
+sys.path.insert(0, str(REPO / "bench"))
+import learning_suite  # noqa: E402
 
 
 def state_root() -> Path:
     return Path(os.environ.get("AMPRL_STATE", Path.home() / ".local" / "state" / "amprl"))
-
-
-def runs_root() -> Path:
-    return Path(os.environ.get("AMPRL_RUNS", state_root() / "runs"))
 
 
 def load_queue(path: Path = QUEUE) -> dict[int, list[dict]]:
@@ -53,45 +50,38 @@ def load_queue(path: Path = QUEUE) -> dict[int, list[dict]]:
     return out
 
 
-def _arg(args: list[str], flag: str, default=None):
-    return args[args.index(flag) + 1] if flag in args else default
+def suite_args(entry: dict) -> argparse.Namespace:
+    """A queued suite's arguments, read by the suite's own parser (bench/learning_suite.py)."""
+    return learning_suite.build_parser().parse_args(entry["args"])
 
 
-def _args_after(args: list[str], flag: str) -> list[str]:
-    if flag not in args:
-        return []
-    rest = args[args.index(flag) + 1:]
-    return rest[: next((i for i, a in enumerate(rest) if a.startswith("--")), len(rest))]
+def run_names(a: argparse.Namespace) -> list[str]:
+    return [learning_suite.run_name(clip, seed) for clip in a.clips for seed in a.seeds or [None]]
 
 
 def progress(entry: dict) -> tuple[int, int]:
     """(curve points present, points wanted) of one queued suite, from its committed curves."""
-    args = entry["args"]
-    out = REPO / _arg(args, "--out")
-    clips, seeds = _args_after(args, "--clips"), _args_after(args, "--seeds") or [None]
-    samples, points = int(_arg(args, "--samples")), int(_arg(args, "--points", 4))
-    targets = {round(samples * (i + 1) / points) for i in range(points)}
+    a = suite_args(entry)
+    targets = set(learning_suite.point_targets(a.samples, a.points))
     have = 0
-    for clip in clips:
-        for seed in seeds:
-            f = out / (f"{clip}-seed{seed}.curve.json" if seed is not None else f"{clip}.curve.json")
-            if f.exists():
-                have += len({p["target"] for p in json.loads(f.read_text())} & targets)
-    return have, len(clips) * len(seeds) * len(targets)
+    for name in run_names(a):
+        f = REPO / a.out / f"{name}.curve.json"
+        if f.exists():
+            have += len({p["target"] for p in json.loads(f.read_text())} & targets)
+    return have, len(run_names(a)) * len(targets)
+
+
+def complete(entry: dict) -> bool:
+    have, want = progress(entry)
+    return have >= want
 
 
 def trained(entry: dict) -> list[tuple[str, int]]:
     """(run, samples in its checkpoint) of each of a suite's run folders that exists on this machine."""
-    from amprl.checkpoint import load_checkpoint
-
-    folder = runs_root() / Path(_arg(entry["args"], "--out")).name
-    out = []
-    for clip in _args_after(entry["args"], "--clips"):
-        for seed in _args_after(entry["args"], "--seeds") or [None]:
-            ckpt = folder / (clip if seed is None else f"{clip}-seed{seed}") / "checkpoint.pt"
-            if ckpt.exists():
-                out.append((ckpt.parent.name, int(load_checkpoint(ckpt)["counters"]["samples"])))
-    return out
+    a = suite_args(entry)
+    folder = Path(a.runs) / Path(a.out).name
+    return [(name, learning_suite.samples_of(folder / name)) for name in run_names(a)
+            if (folder / name / "checkpoint.pt").exists()]
 
 
 def freeze() -> Path:
@@ -114,8 +104,7 @@ def run_core(core: int, queue_file: Path, code: Path) -> int:
     stopping, tried = [], set()
     signal.signal(signal.SIGTERM, lambda *_: stopping.append(True))
     while not stopping:
-        pending = [e for e in load_queue(queue_file).get(core, []) if e["name"] not in tried
-                   and (lambda hw: hw[0] < hw[1])(progress(e))]
+        pending = [e for e in load_queue(queue_file).get(core, []) if e["name"] not in tried and not complete(e)]
         if not pending:
             break
         e = pending[0]
@@ -145,12 +134,12 @@ def main() -> int:
     ap.add_argument("--queue", default=str(QUEUE))
     a = ap.parse_args()
     queue = load_queue(Path(a.queue))
-    pids = runs_root() / "long_runs.pids.json"
+    pids = learning_suite.runs_root() / "long_runs.pids.json"
     if a.command == "status":
         for core, entries in sorted(queue.items()):
             for e in entries:
                 have, want = progress(e)
-                print(f"core {core}  {e['name']:<32} {have}/{want} points  {_arg(e['args'], '--out')}"
+                print(f"core {core}  {e['name']:<32} {have}/{want} points  {suite_args(e).out}"
                       + "".join(f"\n          {run}: {n:,} samples trained" for run, n in trained(e)))
         return 0
     if a.command == "_run":
@@ -164,10 +153,10 @@ def main() -> int:
                 pass
         return 0
     code = freeze()
-    runs_root().mkdir(parents=True, exist_ok=True)
+    learning_suite.runs_root().mkdir(parents=True, exist_ok=True)
     started = json.loads(pids.read_text()) if pids.exists() else {}
     for core in [a.core] if a.core is not None else sorted(queue):
-        log = open(runs_root() / f"long-runs-core{core}.log", "a")
+        log = open(learning_suite.runs_root() / f"long-runs-core{core}.log", "a")
         p = subprocess.Popen([sys.executable, __file__, "_run", "--core", str(core), "--code", str(code),
                               "--queue", a.queue], stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
         started[str(core)] = p.pid
