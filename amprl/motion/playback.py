@@ -46,14 +46,12 @@ def pd_playback(character: Character, motion: Motion, control_hz: float = 30.0, 
     steps = max(1, int(np.floor((seconds or motion.length) / (sub * m.opt.timestep) + 1e-9)))
     act_dof = character.actuator_dof
     lo, hi, limit = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1], m.actuator_forcerange[:, 1]
-    ref_q, _ = motion.qpos_qvel_at(start + np.arange(steps * sub + 1) * m.opt.timestep)  # every physics step's instant
+    times = start + np.arange(steps * sub + 1) * m.opt.timestep  # every physics step's instant
+    ref_q, ref_v = motion.qpos_qvel_at(times)
     ref_x, _ = character.forward_kinematics(ref_q[::sub, :3], ref_q[::sub, 3:7], ref_q[::sub, 7:])
     want = ref_x[1:, 1:] - ref_x[1:, 1:2]  # [T, B, 3], root-relative, at the end of each control step
-    _, ref_v = motion.qpos_qvel_at(start + np.arange(steps * sub) * m.opt.timestep)
     d.qpos[:], d.qvel[:] = ref_q[0], ref_v[0]
     mujoco.mj_forward(m, d)
-    dt = sub * m.opt.timestep
-    _, ctrl_v = motion.qpos_qvel_at(start + np.arange(steps + 1) * dt)  # the root's velocity at each control step
     states = [(d.qpos.copy(), d.qvel.copy())]
     body_err, ang_err = [], []
     saturated, clipped = np.zeros(m.nu), np.zeros(m.nu)
@@ -73,7 +71,7 @@ def pd_playback(character: Character, motion: Motion, control_hz: float = 30.0, 
                 sat += np.abs(d.actuator_force) >= 0.999 * limit
             d_end = d.qpos[7:][act_dof]
         saturated += sat
-        d.qpos[:7], d.qvel[:6] = ref_q[(k + 1) * sub, :7], ctrl_v[k + 1, :6]
+        d.qpos[:7], d.qvel[:6] = ref_q[(k + 1) * sub, :7], ref_v[(k + 1) * sub, :6]
         mujoco.mj_kinematics(m, d)
         if record:
             states.append((d.qpos.copy(), d.qvel.copy()))
@@ -100,7 +98,7 @@ def pd_playback(character: Character, motion: Motion, control_hz: float = 30.0, 
     }
     if record:
         out.update(qpos=np.array([q for q, _ in states]), qvel=np.array([v for _, v in states]),
-                   times=start + np.arange(steps + 1) * dt)
+                   times=times[::sub])
     return out
 
 
