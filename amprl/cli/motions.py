@@ -42,21 +42,15 @@ def inspect_report(spec: str, character: str = "humanoid") -> dict:
     }
 
 
-@app.command()
-def inspect(
-    files: list[str] = typer.Argument(..., help="Motion files, folders, or names (builtin:walk, deepmimic:walk)."),
-    as_json: bool = typer.Option(False, "--json", help="One JSON object per file, one per line, in argument order."),
-    character: str = typer.Option("humanoid", "--character", help=CHARACTER_HELP),
-):
-    """Frames, fps, duration, loop mode, joint-limit violations, lowest foot, floor penetration, each foot's share of
-    frames on the ground, and Φ replay parity."""
+def _per_clip(files: list[str], report, as_json: bool) -> tuple[list[tuple[str, dict]], int]:
+    """``report(spec)`` for every clip the arguments name: printed as one JSON line each with ``--json``, else
+    kept for the table; a clip that fails is one ``error:`` line (the others still reported). (rows, failures)."""
     from amprl.motion.sources import expand_specs
 
-    failed = 0
-    rows = []
+    rows, failed = [], 0
     for spec in expand_specs(files):
         try:
-            rep = inspect_report(spec, character)
+            rep = report(spec)
         except AmprlError as e:
             failed += 1
             print(f"error: {e}", file=sys.stderr, flush=True)
@@ -65,6 +59,18 @@ def inspect(
             print(json.dumps(rep), flush=True)
         else:
             rows.append((spec, rep))
+    return rows, failed
+
+
+@app.command()
+def inspect(
+    files: list[str] = typer.Argument(..., help="Motion files, folders, or names (builtin:walk, deepmimic:walk)."),
+    as_json: bool = typer.Option(False, "--json", help="One JSON object per file, one per line, in argument order."),
+    character: str = typer.Option("humanoid", "--character", help=CHARACTER_HELP),
+):
+    """Frames, fps, duration, loop mode, joint-limit violations, lowest foot, floor penetration, each foot's share of
+    frames on the ground, and Φ replay parity."""
+    rows, failed = _per_clip(files, lambda spec: inspect_report(spec, character), as_json)
     if rows:
         t = Table(title="motion clips")
         for col in ("file", "frames", "fps", "duration (s)", "loop", "worst limit violation", "min foot (m)",
@@ -98,26 +104,19 @@ def playback(
     error left (m), and per joint the angle error, torque saturation and the clip's excess over the range."""
     from amprl.character import load_character
     from amprl.motion.playback import pd_playback
-    from amprl.motion.sources import expand_specs, load_spec
+    from amprl.motion.sources import load_spec
 
     if gain_scale <= 0:
         raise AmprlError(f"--gain-scale must be positive, got {gain_scale}")
     c = load_character(character)
-    failed, rows = 0, []
-    for spec in expand_specs(files):
-        try:
-            m = load_spec(spec, c)
-        except AmprlError as e:
-            failed += 1
-            print(f"error: {e}", file=sys.stderr, flush=True)
-            continue
+
+    def report(spec: str) -> dict:
+        m = load_spec(spec, c)
         following = pd_playback(c, m, gain_scale=gain_scale)
         rep = pd_playback(c, m, gain_scale=gain_scale, lead_iterations=lead_iterations)
-        rep["pose_error_following_pose_m"] = following["pose_error_m"]
-        if as_json:
-            print(json.dumps({"file": spec, **rep}), flush=True)
-        else:
-            rows.append((spec, rep))
+        return {"file": spec, **rep, "pose_error_following_pose_m": following["pose_error_m"]}
+
+    rows, failed = _per_clip(files, report, as_json)
     if rows:
         t = Table(title=f"PD playback, root on the clip ({lead_iterations} tries per step at the reaching target)")
         for col in ("file", "error, pose as target (m)", "error, reaching target (m)",
