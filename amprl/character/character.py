@@ -70,8 +70,9 @@ class CharacterSpec:
     contact_bodies: tuple[str, ...]  # bodies allowed to touch the ground
     foot_bodies: tuple[str, ...]  # bodies whose geoms define "the feet" (lowest point, sliding)
     # a converted DeepMimic character (amprl characters convert): its motion frames' layout, (joint, first
-    # column, "quat" | "angle", body) per joint, and the frame width; empty: humanoid3d's (amprl.motion.deepmimic)
-    deepmimic_columns: tuple[tuple[str, int, str, str], ...] = ()
+    # column, "quat" | "angle", body, the angle's sign) per joint, and the frame width; empty: humanoid3d's
+    # (amprl.motion.deepmimic)
+    deepmimic_columns: tuple[tuple[str, int, str, str, int], ...] = ()
     deepmimic_frame_width: int = 0
     # the motion-tracking task's per-joint weights (DeepMimic's DiffWeight), by joint group name, "root" included,
     # and fixed joints (weight 0) too: their count is DeepMimic's joint count, which scales the pose term
@@ -251,30 +252,35 @@ class Character:
 
 
 def spec_from_mapping(xml: str | Path) -> CharacterSpec:
-    """The spec of an MJCF written by ``amprl characters convert``, from the mapping file beside it: key bodies
-    are its end effectors, feet the bodies whose ground contact DeepMimic does not count as a fall."""
-    import json
+    """The spec of an MJCF with a mapping file beside it (``amprl characters convert`` writes both; a user's own
+    MJCF takes one written by hand: :mod:`amprl.character.mapping`), checked against the model: key bodies are
+    its end effectors, feet the bodies not listed as fall-contact bodies."""
+    from amprl.character.mapping import check_against_model, read_mapping
 
     xml = Path(xml).resolve()
-    side = xml.with_name(xml.stem + ".mapping.json")
+    m = read_mapping(xml)
     try:
-        m = json.loads(side.read_text())
-    except OSError:
-        raise CharacterError(f"{xml}: no mapping file {side.name} beside it (write both with amprl characters "
-                             "convert)") from None
-    except json.JSONDecodeError as e:
-        raise CharacterError(f"{side}: not valid JSON ({e.msg})") from None
-    if m.get("format") != "amprl-deepmimic-mapping":
-        raise CharacterError(f"{side}: not an amprl character mapping (format {m.get('format')!r})")
-    bodies = [m["root"]["body"], *(j["name"] for j in m["joints"])]
-    feet = tuple(b for b in bodies if b not in set(m["fall_contact_bodies"]))
-    columns = tuple((j["name"], j["columns"][0], "quat" if j["type"] == "spherical" else "angle", j["name"])
-                    for j in m["joints"] if j["columns"])
-    weights = (("root", float(m["root"]["diff_weight"])), *((j["name"], float(j["diff_weight"])) for j in m["joints"])) \
-        if "diff_weight" in m["root"] else ()  # (mappings written before 2026-12-21 lack them)
-    return CharacterSpec(name=xml.stem, xml=str(xml), key_bodies=tuple(m["end_effectors"]), contact_bodies=feet,
-                         foot_bodies=feet, deepmimic_columns=columns, deepmimic_frame_width=int(m["frame_size"]),
+        model = mujoco.MjModel.from_xml_path(str(xml))
+    except ValueError as e:
+        raise CharacterError(f"{xml}: MuJoCo cannot load it: {str(e).splitlines()[0]}") from None
+    check_against_model(m, model, xml)
+    bodies = [m.root.body, *(j.model_body for j in m.joints)]
+    feet = tuple(b for b in bodies if b not in set(m.fall_contact_bodies))
+    columns = tuple((j.name, j.columns[0], "quat" if j.type == "spherical" else "angle", j.model_body,
+                     1 if j.type == "spherical" else j.sign) for j in m.joints if j.columns)
+    weighted = m.root.diff_weight is not None and all(j.diff_weight is not None for j in m.joints)
+    weights = (("root", m.root.diff_weight), *((_group_name(model, j.model_body, j.name), j.diff_weight)
+                                                for j in m.joints)) if weighted else ()
+    return CharacterSpec(name=xml.stem, xml=str(xml), key_bodies=tuple(m.end_effectors), contact_bodies=feet,
+                         foot_bodies=feet, deepmimic_columns=columns, deepmimic_frame_width=m.frame_size,
                          joint_weights=weights)
+
+
+def _group_name(model, body: str, default: str) -> str:
+    """The name :class:`Character` gives the joint group of ``body`` (its hinges' name, less ``_x`` for three)."""
+    b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
+    names = [model.joint(j).name for j in range(1, model.njnt) if model.jnt_bodyid[j] == b]
+    return names[0][:-2] if len(names) == 3 else names[0] if names else default
 
 
 @functools.lru_cache(maxsize=None)

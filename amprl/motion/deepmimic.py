@@ -19,20 +19,21 @@ from amprl.motion.raw import LOOP_MODES, RawClip, check_finite, normalize_quats,
 
 FRAME_WIDTH = 44
 
-# (DeepMimic joint, first column, kind, our child body). Column 0 is the frame duration.
+# (DeepMimic joint, first column, kind, our child body, sign). Column 0 is the frame duration; an angle θ turns
+# the body by sign·θ about our +y (DeepMimic's local +z is our −y: sign −1).
 COLUMNS = (
-    ("chest", 8, "quat", "torso"),
-    ("neck", 12, "quat", "head"),
-    ("right_hip", 16, "quat", "right_thigh"),
-    ("right_knee", 20, "angle", "right_shin"),
-    ("right_ankle", 21, "quat", "right_foot"),
-    ("right_shoulder", 25, "quat", "right_upper_arm"),
-    ("right_elbow", 29, "angle", "right_lower_arm"),
-    ("left_hip", 30, "quat", "left_thigh"),
-    ("left_knee", 34, "angle", "left_shin"),
-    ("left_ankle", 35, "quat", "left_foot"),
-    ("left_shoulder", 39, "quat", "left_upper_arm"),
-    ("left_elbow", 43, "angle", "left_lower_arm"),
+    ("chest", 8, "quat", "torso", 1),
+    ("neck", 12, "quat", "head", 1),
+    ("right_hip", 16, "quat", "right_thigh", 1),
+    ("right_knee", 20, "angle", "right_shin", -1),
+    ("right_ankle", 21, "quat", "right_foot", 1),
+    ("right_shoulder", 25, "quat", "right_upper_arm", 1),
+    ("right_elbow", 29, "angle", "right_lower_arm", -1),
+    ("left_hip", 30, "quat", "left_thigh", 1),
+    ("left_knee", 34, "angle", "left_shin", -1),
+    ("left_ankle", 35, "quat", "left_foot", 1),
+    ("left_shoulder", 39, "quat", "left_upper_arm", 1),
+    ("left_elbow", 43, "angle", "left_lower_arm", -1),
 )
 
 
@@ -47,7 +48,7 @@ def convert_pos(p: np.ndarray) -> np.ndarray:
 
 def load_deepmimic(path: str | Path, columns=COLUMNS, width: int = FRAME_WIDTH, skeleton: str = "humanoid3d") -> RawClip:
     """A DeepMimic motion file as a :class:`RawClip`. ``columns`` (joint, first column, ``quat`` | ``angle``, the
-    model's body) and ``width`` describe the frame layout: humanoid3d's by default, a converted character's from
+    model's body, the angle's sign) and ``width`` describe the frame layout: humanoid3d's by default, a converted character's from
     its mapping file (:func:`amprl.character.character.spec_from_mapping`)."""
     path = Path(path)
     text = path.read_text(encoding="utf-8", errors="replace")
@@ -76,18 +77,18 @@ def load_deepmimic(path: str | Path, columns=COLUMNS, width: int = FRAME_WIDTH, 
     data = np.asarray(frames, dtype=np.float64)
     for name, cols in (("duration", slice(0, 1)), ("root position", slice(1, 4)), ("root rotation", slice(4, 8))):
         check_finite(path, name, data[:, cols])
-    for joint, c, kind, _ in columns:
+    for joint, c, kind, *_ in columns:
         check_finite(path, joint, data[:, c : c + (4 if kind == "quat" else 1)])
 
     times = times_from_durations(path, data[:, 0])
     root_pos = convert_pos(data[:, 1:4])
     root_quat = convert_quat(normalize_quats(path, "root rotation", data[:, 4:8]))
     local: dict[str, np.ndarray] = {}
-    for joint, c, kind, body in columns:
+    for joint, c, kind, body, sign in columns:
         if kind == "quat":
             local[body] = convert_quat(normalize_quats(path, joint, data[:, c : c + 4]))
         else:
-            theta = -data[:, c]  # about our +y
+            theta = sign * data[:, c]  # about our +y
             local[body] = np.stack([np.cos(theta / 2), 0 * theta, np.sin(theta / 2), 0 * theta], axis=-1)
     meta = {"source_format": "deepmimic", "frames": len(frames), "fps": (len(frames) - 1) / times[-1]}
     if not math.isfinite(meta["fps"]):
