@@ -45,7 +45,7 @@ def pd_playback(character: Character, motion: Motion, control_hz: float = 30.0, 
     sub = round(1.0 / (control_hz * m.opt.timestep))
     steps = max(1, int(np.floor((seconds or motion.length) / (sub * m.opt.timestep) + 1e-9)))
     act_dof = character.actuator_dof
-    lo, hi, limit = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1], m.actuator_forcerange[:, 1]
+    lo, hi = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1]
     times = start + np.arange(steps * sub + 1) * m.opt.timestep  # every physics step's instant
     ref_q, ref_v = motion.qpos_qvel_at(times)
     ref_x, _ = character.forward_kinematics(ref_q[::sub, :3], ref_q[::sub, 3:7], ref_q[::sub, 7:])
@@ -58,19 +58,7 @@ def pd_playback(character: Character, motion: Motion, control_hz: float = 30.0, 
     for k in range(steps):
         want_q = ref_q[(k + 1) * sub, 7:][act_dof]
         clipped = np.maximum(clipped, np.maximum(lo - want_q, 0) + np.maximum(want_q - hi, 0))
-        target, snap, d_end = np.clip(want_q, lo, hi), _snapshot(m, d), want_q
-        for it in range(lead_iterations + 1):
-            if it:  # (this step again from its start, the target moved by what it missed)
-                _restore(m, d, snap)
-                target = np.clip(target + (want_q - d_end), lo, hi)
-            d.ctrl[:] = target
-            sat = np.zeros(m.nu)
-            for i in range(k * sub, (k + 1) * sub):
-                d.qpos[:7], d.qvel[:6] = ref_q[i, :7], ref_v[i, :6]  # the root rides the clip
-                mujoco.mj_step(m, d)
-                sat += np.abs(d.actuator_force) >= 0.999 * limit
-            d_end = d.qpos[7:][act_dof]
-        saturated += sat
+        saturated += _reach(m, d, want_q, ref_q, ref_v, range(k * sub, (k + 1) * sub), lead_iterations, act_dof)
         d.qpos[:7], d.qvel[:6] = ref_q[(k + 1) * sub, :7], ref_v[(k + 1) * sub, :6]
         mujoco.mj_kinematics(m, d)
         if record:
@@ -78,16 +66,7 @@ def pd_playback(character: Character, motion: Motion, control_hz: float = 30.0, 
         got = d.xpos[1:] - d.xpos[1]
         body_err.append(float(np.linalg.norm(got - want[k], axis=-1).mean()))
         ang_err.append((d.qpos[7:] - ref_q[(k + 1) * sub, 7:] + np.pi) % (2 * np.pi) - np.pi)  # (wrapped)
-    ang = np.degrees(np.array(ang_err))  # [T, DoF]
-    by_act = {int(dof): a for a, dof in enumerate(act_dof)}
-    joints = {}
-    for g in character.joints:
-        acts = [by_act[i] for i in g.dofs]
-        joints[g.name] = {
-            "rms_error_deg": round(float(np.sqrt((ang[:, list(g.dofs)] ** 2).sum(axis=1).mean())), 3),
-            "torque_saturation": round(float(saturated[acts].max() / (steps * sub)), 4),
-            "target_clipped_deg": round(float(np.degrees(clipped[acts].max())), 3),
-        }
+    joints = _joint_report(character, np.degrees(np.array(ang_err)), saturated / (steps * sub), clipped)
     out = {
         "pose_error_m": float(np.mean(body_err)),
         "pose_error_max_m": float(np.max(body_err)),
@@ -120,3 +99,38 @@ def _snapshot(m: mujoco.MjModel, d: mujoco.MjData) -> np.ndarray:
 def _restore(m: mujoco.MjModel, d: mujoco.MjData, state: np.ndarray) -> None:
     mujoco.mj_setState(m, d, state, mujoco.mjtState.mjSTATE_INTEGRATION)
     mujoco.mj_forward(m, d)
+
+
+def _reach(m, d, want_q, ref_q, ref_v, physics_steps, lead_iterations: int, act_dof) -> np.ndarray:
+    """One control step, the root riding the clip: the PD target ``want_q`` (clipped into the actuators' range),
+    then ``lead_iterations`` times the step again from its start with the target moved by what it missed. Returns
+    per actuator the number of physics steps at its torque limit (of the last try)."""
+    lo, hi, limit = m.actuator_ctrlrange[:, 0], m.actuator_ctrlrange[:, 1], m.actuator_forcerange[:, 1]
+    target, snap, d_end = np.clip(want_q, lo, hi), _snapshot(m, d), want_q
+    for it in range(lead_iterations + 1):
+        if it:  # (this step again from its start, the target moved by what it missed)
+            _restore(m, d, snap)
+            target = np.clip(target + (want_q - d_end), lo, hi)
+        d.ctrl[:] = target
+        sat = np.zeros(m.nu)
+        for i in physics_steps:
+            d.qpos[:7], d.qvel[:6] = ref_q[i, :7], ref_v[i, :6]
+            mujoco.mj_step(m, d)
+            sat += np.abs(d.actuator_force) >= 0.999 * limit
+        d_end = d.qpos[7:][act_dof]
+    return sat
+
+
+def _joint_report(character: Character, ang_deg: np.ndarray, saturated: np.ndarray, clipped: np.ndarray) -> dict:
+    """Per joint group: RMS angle error over the steps ``ang_deg [T, DoF]``, the largest share of physics steps
+    one of its actuators spent at its torque limit, and how far the clip's angle went outside the range."""
+    by_act = {int(dof): a for a, dof in enumerate(character.actuator_dof)}
+    joints = {}
+    for g in character.joints:
+        acts = [by_act[i] for i in g.dofs]
+        joints[g.name] = {
+            "rms_error_deg": round(float(np.sqrt((ang_deg[:, list(g.dofs)] ** 2).sum(axis=1).mean())), 3),
+            "torque_saturation": round(float(saturated[acts].max()), 4),
+            "target_clipped_deg": round(float(np.degrees(clipped[acts].max())), 3),
+        }
+    return joints
