@@ -145,7 +145,8 @@ def train_in_pieces(run: Path, targets: list[int], first: list[str], episodes: i
         ev = evaluate(run, episodes, core, log, eval_steps)
         samples = samples_of(run)
         ev["unseen_policy_accuracy"] = unseen_accuracy(training_rows(run, samples))
-        curve = [p for p in curve if p["target"] != target] + [{"target": target, "samples": samples, **ev}]
+        curve = sorted([p for p in curve if p["target"] != target] + [{"target": target, "samples": samples, **ev}],
+                       key=lambda p: p["target"])  # (in target order: a rerun's file differs only where it differs)
         curve_file.write_text(json.dumps(curve, indent=1))
     return sorted(curve, key=lambda p: p["samples"])
 
