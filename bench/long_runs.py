@@ -30,7 +30,7 @@ import yaml
 
 REPO = Path(__file__).resolve().parents[1]
 QUEUE = REPO / "bench" / "long_runs.yaml"
-sys.path.insert(0, str(REPO / "bench"))
+sys.path.append(str(REPO / "bench"))  # (after the packages: bench/cluster.py must not hide cluster/)
 import learning_suite  # noqa: E402
 
 

@@ -38,7 +38,7 @@ from pathlib import Path
 
 import numpy as np
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.append(str(Path(__file__).resolve().parent))  # (after the packages: bench/cluster.py must not hide cluster/)
 from learning_suite import REPO, evaluate, fresh_run, samples_of, train_in_pieces  # noqa: E402
 
 FIXTURES = Path(os.environ.get("AMPRL_FIXTURES", REPO.parent / "shared" / "fixtures"))

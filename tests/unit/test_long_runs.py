@@ -10,7 +10,7 @@ import pytest
 
 from tests.conftest import REPO
 
-sys.path.insert(0, str(REPO / "bench"))
+sys.path.append(str(REPO / "bench"))  # (after the packages: bench/cluster.py must not hide cluster/)
 import learning_suite  # noqa: E402
 import long_runs as bench_queue  # noqa: E402
 

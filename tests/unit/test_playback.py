@@ -60,7 +60,7 @@ def test_the_command_reports_json_per_clip_and_refuses_a_missing_one(tmp_path):
 
 
 def test_the_separability_benchmark_names_every_feature_of_phi_once(humanoid):
-    sys.path.insert(0, str(REPO / "bench"))
+    sys.path.append(str(REPO / "bench"))  # (after the packages: bench/cluster.py must not hide cluster/)
     import d_separability
 
     from amprl.features import amp_feature_dim

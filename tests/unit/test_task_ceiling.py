@@ -8,7 +8,7 @@ import pytest
 from amprl.config import TaskConfig
 from tests.conftest import REPO
 
-sys.path.insert(0, str(REPO / "bench"))
+sys.path.append(str(REPO / "bench"))  # (after the packages: bench/cluster.py must not hide cluster/)
 import task_ceiling as tc  # noqa: E402
 
 

@@ -6,7 +6,7 @@ import pytest
 
 from tests.conftest import REPO
 
-sys.path.insert(0, str(REPO / "bench"))
+sys.path.append(str(REPO / "bench"))  # (after the packages: bench/cluster.py must not hide cluster/)
 import task_suite as ts  # noqa: E402
 
 
