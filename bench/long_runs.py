@@ -97,6 +97,32 @@ def freeze() -> Path:
     return code
 
 
+def claim_file(entry: dict) -> Path:
+    """Where the runner working on ``entry`` says so (one file per queued suite, by its --out and name)."""
+    a = suite_args(entry)
+    slug = "".join(c if c.isalnum() else "-" for c in f"{Path(a.out).name}-{entry['name']}")[:120]
+    return learning_suite.runs_root() / "claims" / f"{slug}.json"
+
+
+def claimed_elsewhere(entry: dict, me: int) -> int | None:
+    """The pid of another live runner working on ``entry`` (a queue may list a suite under both cores, or be
+    edited so that one moves while the other core still runs it), else None."""
+    f = claim_file(entry)
+    try:
+        pid = int(json.loads(f.read_text())["pid"])
+    except (OSError, ValueError, KeyError):
+        return None
+    if pid == me:
+        return None
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return None  # (a runner that died, with the machine or a kill: its claim is stale)
+    except PermissionError:
+        pass
+    return pid
+
+
 def run_core(core: int, queue_file: Path, code: Path) -> int:
     """Work down one core's queue (the runner process): each time, the first suite whose curves are short of
     their points, the queue file read again (so it may be edited while it runs). SIGTERM reaches the suite and
@@ -104,11 +130,15 @@ def run_core(core: int, queue_file: Path, code: Path) -> int:
     stopping, tried = [], set()
     signal.signal(signal.SIGTERM, lambda *_: stopping.append(True))
     while not stopping:
-        pending = [e for e in load_queue(queue_file).get(core, []) if e["name"] not in tried and not complete(e)]
+        pending = [e for e in load_queue(queue_file).get(core, []) if e["name"] not in tried and not complete(e)
+                   and claimed_elsewhere(e, os.getpid()) is None]
         if not pending:
             break
         e = pending[0]
         tried.add(e["name"])  # (a suite that stops short, e.g. on an error, is not started again by this runner)
+        claim = claim_file(e)
+        claim.parent.mkdir(parents=True, exist_ok=True)
+        claim.write_text(json.dumps({"pid": os.getpid(), "core": core, "since": time.strftime("%F %T")}))
         have, want = progress(e)
         args = [x if not x.startswith("bench/results") else str(REPO / x) for x in e["args"]]
         cmd = [sys.executable, "bench/learning_suite.py", *args, "--jobs", "1", "--cores", str(core)]
@@ -120,6 +150,7 @@ def run_core(core: int, queue_file: Path, code: Path) -> int:
                 proc.wait()
                 break
             time.sleep(2)
+        claim.unlink(missing_ok=True)
         print(f"[{time.strftime('%F %T')}] {e['name']}: exit {proc.returncode}, {progress(e)[0]}/{want} points",
               flush=True)
     print(f"[{time.strftime('%F %T')}] core {core}: {'stopped' if stopping else 'queue done'}", flush=True)

@@ -1,6 +1,7 @@
 # The long learning runs, per core, in order (bench/long_runs.py: status | start | stop). Each entry is one
 # bench/learning_suite.py invocation (--jobs 1 --cores N are added); its curves go to --out, committed as they
-# come. Order = the learning issue's measurement order, then the dog's.
+# come. Core 0 takes the learning issue's measurements in its order, core 1 the dog's. A runner skips a suite
+# another live runner has claimed (RUNS/claims/), so an entry moved between cores is never run twice at once.
 cores:
   0:
     - name: walk 3M, the authors' recipe, 3 seeds
@@ -9,13 +10,6 @@ cores:
     - name: spinkick 3M, the authors' recipe, 3 seeds
       args: [--samples, "3000000", --points, "3", --clips, spinkick, --seeds, "0", "1", "2", --config, deepmimic,
              --out, bench/results/recipe-3M-deepmimic]
-    - name: tracking backflip 5M (the ceiling)
-      args: [--samples, "5000000", --points, "5", --clips, backflip, --seeds, "0", --set, task.name=track,
-             --out, bench/results/track-5M]
-  1:
-    - name: walk 3M, the defaults, 3 seeds
-      args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "0", "1", "2",
-             --out, bench/results/recipe-3M-defaults]
     - name: walk 3M, the authors' recipe without its time-limit curriculum (10 s from the start), 3 seeds
       args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "0", "1", "2", --config, deepmimic,
              --set, env.episode_steps_start=null, --set, env.episode_steps=300,
@@ -26,8 +20,15 @@ cores:
     - name: walk 3M, BCE beside LSGAN, seed 0
       args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "0", --set, amp.loss=bce,
              --out, bench/results/bce-3M]
+    - name: tracking backflip 5M (the ceiling)
+      args: [--samples, "5000000", --points, "5", --clips, backflip, --seeds, "0", --set, task.name=track,
+             --out, bench/results/track-5M]
+  1:
     - name: dog trot and pace 5M, 3 seeds
       args: [--samples, "5000000", --points, "5", --clips, trot, pace, --seeds, "0", "1", "2",
+             --out, bench/results/dog-5M]
+    - name: dog canter and spin 5M, seed 0
+      args: [--samples, "5000000", --points, "5", --clips, canter, spin, --seeds, "0",
              --out, bench/results/dog-5M]
     - name: dog trot tracking ceiling 5M
       args: [--samples, "5000000", --points, "5", --clips, trot, --seeds, "0", --set, task.name=track,

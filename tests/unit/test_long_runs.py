@@ -40,6 +40,26 @@ def test_the_committed_queue_loads_and_names_an_out_folder_per_entry():
     assert set(queue) == {0, 1} and all(e["name"] for es in queue.values() for e in es)
 
 
+def test_a_suite_another_live_runner_claims_is_skipped_and_a_dead_runners_claim_is_not(tmp_path, monkeypatch):
+    import os
+    import subprocess
+
+    monkeypatch.setenv("AMPRL_RUNS", str(tmp_path / "runs"))
+    entry = {"name": "walk, 3 seeds", "args": ["--samples", "10", "--clips", "walk", "--out", str(tmp_path / "o")]}
+    f = bench_queue.claim_file(entry)
+    assert bench_queue.claimed_elsewhere(entry, os.getpid()) is None  # no claim
+    f.parent.mkdir(parents=True)
+    other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
+    try:
+        f.write_text(json.dumps({"pid": other.pid}))
+        assert bench_queue.claimed_elsewhere(entry, os.getpid()) == other.pid
+        assert bench_queue.claimed_elsewhere(entry, other.pid) is None  # its own claim
+    finally:
+        other.kill()
+        other.wait()
+    assert bench_queue.claimed_elsewhere(entry, os.getpid()) is None  # the claimant is gone
+
+
 def test_a_complete_curve_is_not_retrained_when_its_run_folder_is_gone(tmp_path, monkeypatch):
     calls = []
     monkeypatch.setattr(learning_suite, "cli", lambda *a, **k: calls.append(a))
