@@ -46,18 +46,20 @@ def _joint_groups(m, dof_names, dof_body, dof_axis, path) -> list[JointGroup]:
         dofs = tuple(int(i) for i in np.flatnonzero(dof_body == b))
         if not dofs:
             continue
-        names = [dof_names[i] for i in dofs]
         if len(dofs) == 3:
             axes = dof_axis[list(dofs)]
             if not np.allclose(axes, np.eye(3)):
                 raise CharacterError(f"{path}: body '{m.body(b).name}' hinges must be x, y, z in order")
-            name = names[0][:-2]
-        elif len(dofs) == 1:
-            name = names[0]
-        else:
+        elif len(dofs) != 1:
             raise CharacterError(f"{path}: body '{m.body(b).name}' has {len(dofs)} hinges (need 1 or 3)")
-        groups.append(JointGroup(name=name, body=m.body(b).name, dofs=dofs))
+        groups.append(JointGroup(name=group_name([dof_names[i] for i in dofs]), body=m.body(b).name, dofs=dofs))
     return groups
+
+
+def group_name(hinges: list[str]) -> str:
+    """A joint group's name from its body's hinge names: a spherical joint's ``<name>_x/_y/_z`` → ``<name>``,
+    a single hinge its own name."""
+    return hinges[0][:-2] if len(hinges) == 3 else hinges[0]
 
 
 @dataclass(frozen=True)
@@ -277,10 +279,11 @@ def spec_from_mapping(xml: str | Path) -> CharacterSpec:
 
 
 def _group_name(model, body: str, default: str) -> str:
-    """The name :class:`Character` gives the joint group of ``body`` (its hinges' name, less ``_x`` for three)."""
+    """The name :class:`Character` gives the joint group of ``body`` (:func:`group_name`); ``default`` for a body
+    without hinges (a fixed joint)."""
     b = mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, body)
     names = [model.joint(j).name for j in range(1, model.njnt) if model.jnt_bodyid[j] == b]
-    return names[0][:-2] if len(names) == 3 else names[0] if names else default
+    return group_name(names) if names else default
 
 
 @functools.lru_cache(maxsize=None)
