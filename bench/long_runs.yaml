@@ -7,13 +7,13 @@ cores:
     - name: walk 3M, the authors' recipe, 3 seeds
       args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "0", "1", "2", --config, deepmimic,
              --out, bench/results/recipe-3M-deepmimic]
-    - name: spinkick 3M, the authors' recipe, 3 seeds
-      args: [--samples, "3000000", --points, "3", --clips, spinkick, --seeds, "0", "1", "2", --config, deepmimic,
-             --out, bench/results/recipe-3M-deepmimic]
     - name: walk 3M, the authors' recipe without its time-limit curriculum (10 s from the start), 3 seeds
       args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "0", "1", "2", --config, deepmimic,
              --set, env.episode_steps_start=null, --set, env.episode_steps=300,
              --out, bench/results/recipe-3M-deepmimic-no-curriculum]
+    - name: spinkick 3M, the authors' recipe, 3 seeds
+      args: [--samples, "3000000", --points, "3", --clips, spinkick, --seeds, "0", "1", "2", --config, deepmimic,
+             --out, bench/results/recipe-3M-deepmimic]
     - name: spinkick 3M, the defaults, 3 seeds
       args: [--samples, "3000000", --points, "3", --clips, spinkick, --seeds, "0", "1", "2",
              --out, bench/results/recipe-3M-defaults]
