@@ -1,14 +1,15 @@
 # The long learning runs, per core, in order (bench/long_runs.py: status | start | stop). Each entry is one
 # bench/learning_suite.py invocation (--jobs 1 --cores N are added); its curves go to --out, committed as they
-# come. Core 0 takes the learning issue's measurements in its order, core 1 the dog's. A runner skips a suite
-# another live runner has claimed (RUNS/claims/), so an entry moved between cores is never run twice at once.
+# come. Core 0 takes the learning issue's measurements in its order, core 1 the dog's (after a learning seed that
+# decides the default the dog trains with). A runner skips a suite another live runner has claimed (RUNS/claims/),
+# so an entry moved between cores is never run twice at once.
 cores:
   0:
     - name: walk 3M, the authors' recipe, 3 seeds
       args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "0", "1", "2", --config, deepmimic,
              --out, bench/results/recipe-3M-deepmimic]
-    - name: walk 3M, the authors' recipe without its time-limit curriculum (10 s from the start), 3 seeds
-      args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "0", "1", "2", --config, deepmimic,
+    - name: walk 3M, the authors' recipe without its time-limit curriculum (10 s from the start), seeds 0 and 1
+      args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "0", "1", --config, deepmimic,
              --set, env.episode_steps_start=null, --set, env.episode_steps=300,
              --out, bench/results/recipe-3M-deepmimic-no-curriculum]
     - name: spinkick 3M, the authors' recipe, 3 seeds
@@ -24,6 +25,10 @@ cores:
       args: [--samples, "5000000", --points, "5", --clips, backflip, --seeds, "0", --set, task.name=track,
              --out, bench/results/track-5M]
   1:
+    - name: walk 3M, the authors' recipe without its time-limit curriculum (10 s from the start), seed 2
+      args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "2", --config, deepmimic,
+             --set, env.episode_steps_start=null, --set, env.episode_steps=300,
+             --out, bench/results/recipe-3M-deepmimic-no-curriculum]
     - name: dog trot and pace 5M, 3 seeds
       args: [--samples, "5000000", --points, "5", --clips, trot, pace, --seeds, "0", "1", "2",
              --out, bench/results/dog-5M]
