@@ -25,6 +25,7 @@ from amprl.checkpoint import load_checkpoint
 from amprl.config import Config
 from amprl.config_resume import resume_changes
 from amprl.errors import AmprlError
+from amprl.provenance import host_facts
 from amprl.run_folder import (CHECKPOINT, CONFIG, RunLock, append_history, check_new_run_folder, clear_run_files,
                               is_run_folder, reconcile_metrics, write_text_atomic)
 
@@ -59,11 +60,12 @@ def _close(obj: Any) -> None:
 
 @contextmanager
 def start_run(cfg: Config, run_dir: str | Path, build: Callable[[], Any], overwrite: bool = False,
-              restart: bool = False, history: dict | None = None) -> Iterator[Any]:
+              restart: bool = False, history: dict | None = None, device: str = "cpu") -> Iterator[Any]:
     """A new run in ``run_dir``: yields ``build()`` while holding the folder's lock. ``restart``: the folder is
     this run's, started but never checkpointed (the cluster learner's restart): it is started again in place,
-    its earlier metrics rows superseded. ``history``: extra fields of the start event."""
-    run_dir, history = Path(run_dir), dict(history or {})
+    its earlier metrics rows superseded. ``history``: extra fields of the start event, which also records the
+    machine (:func:`amprl.provenance.host_facts` of the learner's ``device``)."""
+    run_dir, history = Path(run_dir), {**(history or {}), "host": host_facts(cfg.train.precision, device)}
     if not restart:
         check_new_run_folder(run_dir, overwrite)
     obj = build()  # loads the clips and builds the env: nothing written yet
@@ -100,11 +102,11 @@ def start_run(cfg: Config, run_dir: str | Path, build: Callable[[], Any], overwr
 
 @contextmanager
 def resume_run(run_dir: str | Path, cfg: Config, build: Callable[[dict], Any], driver: str = "embedded",
-               history: dict | None = None) -> Iterator[tuple[Any, dict]]:
+               history: dict | None = None, device: str = "cpu") -> Iterator[tuple[Any, dict]]:
     """Continue the run in ``run_dir``: yields ``(build(checkpoint state), changes)`` while holding the lock.
     ``build`` returns the driver with the state loaded (its ``iteration``, ``samples`` and ``incarnation``
     set); allowed changes are written to ``config.yaml`` and recorded in ``history.jsonl``; metrics rows past
-    the checkpoint are superseded."""
+    the checkpoint are superseded; the resume event records the machine, as :func:`start_run`'s does."""
     run_dir = Path(run_dir)
     if not is_run_folder(run_dir):
         raise AmprlError(f"{run_dir}: not a run folder (no {CONFIG})")
@@ -117,7 +119,8 @@ def resume_run(run_dir: str | Path, cfg: Config, build: Callable[[dict], Any], d
             write_text_atomic(run_dir / CONFIG, cfg.to_yaml())
             append_history(run_dir, "resume", samples=obj.samples, iteration=obj.iteration,
                            incarnation=obj.incarnation, superseded_metrics_rows=superseded,
-                           changes={k: {"old": o, "new": n} for k, (o, n) in changes.items()}, **(history or {}))
+                           changes={k: {"old": o, "new": n} for k, (o, n) in changes.items()},
+                           host=host_facts(cfg.train.precision, device), **(history or {}))
             yield obj, changes
         finally:
             _close(obj)

@@ -261,7 +261,7 @@ class Trainer:
 def new_run(cfg: Config, run_dir: Path, overwrite: bool = False, device: str = "cpu"):
     """Start a run in ``run_dir`` and hold its lock while the ``with`` body trains: yields the Trainer
     (:func:`amprl.run_open.start_run`: nothing is written until the clips have loaded)."""
-    return start_run(cfg, run_dir, lambda: Trainer(cfg, run_dir, device), overwrite)
+    return start_run(cfg, run_dir, lambda: Trainer(cfg, run_dir, device), overwrite, device=device)
 
 
 @contextmanager
@@ -281,5 +281,5 @@ def resumed_run(run_dir: Path, overrides: list[str] | None = None, device: str =
         trainer.load_state_dict(state)
         return trainer
 
-    with resume_run(run_dir, cfg, build) as opened:
+    with resume_run(run_dir, cfg, build, device=device) as opened:
         yield opened

@@ -67,7 +67,21 @@ def compare(a: Path, b: Path, labels: tuple[str, str], metrics: list[str]) -> st
                 cell = lambda v: f"{np.mean(v):.{d}f} ± {np.std(v):.{d}f} ({len(v)})"  # noqa: E731
                 lines.append(f"| {clip} | {t / 1e6:g}M | {NAMES.get(metric, metric)} | {cell(va)} | {cell(vb)} | "
                              f"{np.mean(va) - np.mean(vb):+.{d}f} | {verdict(va, vb)} |")
-    return "\n".join(lines)
+    return "\n".join(lines + hosts_note(ca, cb, labels))
+
+
+def hosts_note(ca: dict, cb: dict, labels: tuple[str, str]) -> list[str]:
+    """Where each seed's last point was trained (the ``host`` its curve records: precision and CPU), when any
+    curve records it: the same seed gives another draw on another kind of machine."""
+    rows = []
+    for label, side_curves in zip(labels, (ca, cb)):
+        for clip, runs in sorted(side_curves.items()):
+            ran = [f"seed {s} {h.get('precision', '?')} ({h.get('cpu', '?')})" for s, c in sorted(runs.items())
+                   if (h := c[-1].get("host"))]
+            if ran:
+                rows.append(f"- {label}, {clip}: {', '.join(ran)}; the other seeds ran before hosts were recorded"
+                            if len(ran) < len(runs) else f"- {label}, {clip}: {', '.join(ran)}")
+    return ["", "Where the seeds ran (precision, CPU):", *rows] if rows else []
 
 
 def main() -> int:

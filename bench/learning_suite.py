@@ -131,6 +131,8 @@ def train_in_pieces(run: Path, targets: list[int], first: list[str], episodes: i
     """Train ``run`` to each target in turn (the first piece with the ``amprl train`` arguments ``first``,
     the rest with ``--resume``), evaluating after each; the curve (one point per target) is kept in
     ``curve_file`` after every point, and points already there are not redone. ``report``: train nothing."""
+    from amprl.provenance import run_hosts
+
     curve = json.loads(curve_file.read_text()) if curve_file.exists() else []
     if set(targets) <= {p["target"] for p in curve}:  # complete: not retrained, even if its run folder is gone
         report = True
@@ -145,6 +147,7 @@ def train_in_pieces(run: Path, targets: list[int], first: list[str], episodes: i
         ev = evaluate(run, episodes, core, log, eval_steps)
         samples = samples_of(run)
         ev["unseen_policy_accuracy"] = unseen_accuracy(training_rows(run, samples))
+        ev["host"] = run_hosts(run)  # (precision, CPU and packages of the pieces that trained it)
         curve = sorted([p for p in curve if p["target"] != target] + [{"target": target, "samples": samples, **ev}],
                        key=lambda p: p["target"])  # (in target order: a rerun's file differs only where it differs)
         curve_file.write_text(json.dumps(curve, indent=1))

@@ -191,7 +191,7 @@ def open_learner(cfg: Config, run_dir: Path, store: Store, resume: bool, overwri
             learner.incarnation = next_incarnation(store, learner.incarnation)
             return learner
 
-        return _first(resume_run(run_dir, cfg, resumed, driver=DRIVER, history=tag))
+        return _first(resume_run(run_dir, cfg, resumed, driver=DRIVER, history=tag, device=device))
 
     def fresh() -> Learner:
         learner = Learner(cfg, run_dir, store, device)
@@ -203,7 +203,7 @@ def open_learner(cfg: Config, run_dir: Path, store: Store, resume: bool, overwri
         print(f"learner: {run_dir} was started by this run ({store.run_id}) but never checkpointed: starting it "
               "again", flush=True)
         tag["reason"] = "the previous learner of this run stopped before its first checkpoint"
-    return start_run(cfg, run_dir, fresh, overwrite, restart=again, history=tag)
+    return start_run(cfg, run_dir, fresh, overwrite, restart=again, history=tag, device=device)
 
 
 @contextmanager
