@@ -97,17 +97,15 @@ def freeze() -> Path:
     return code
 
 
-def claim_file(entry: dict) -> Path:
-    """Where the runner working on ``entry`` says so (one file per queued suite, by its --out and name)."""
+def claim_files(entry: dict) -> list[Path]:
+    """Where the runner working on ``entry`` says so: one file per run of the suite (its --out folder's name and
+    the run's), so two suites that share a run never train at once and two that share only an --out (seeds split
+    between cores) do."""
     a = suite_args(entry)
-    slug = "".join(c if c.isalnum() else "-" for c in f"{Path(a.out).name}-{entry['name']}")[:120]
-    return learning_suite.runs_root() / "claims" / f"{slug}.json"
+    return [learning_suite.runs_root() / "claims" / f"{Path(a.out).name}--{run}.json" for run in run_names(a)]
 
 
-def claimed_elsewhere(entry: dict, me: int) -> int | None:
-    """The pid of another live runner working on ``entry`` (a queue may list a suite under both cores, or be
-    edited so that one moves while the other core still runs it), else None."""
-    f = claim_file(entry)
+def _live_claimant(f: Path, me: int) -> int | None:
     try:
         pid = int(json.loads(f.read_text())["pid"])
     except (OSError, ValueError, KeyError):
@@ -123,6 +121,27 @@ def claimed_elsewhere(entry: dict, me: int) -> int | None:
     return pid
 
 
+def claimed_elsewhere(entry: dict, me: int) -> int | None:
+    """The pid of another live runner working on one of ``entry``'s runs (a queue may list a run under both
+    cores, or be edited so that one moves while the other core still runs it), else None."""
+    return next((pid for f in claim_files(entry) if (pid := _live_claimant(f, me)) is not None), None)
+
+
+def claim(entry: dict, core: int) -> list[Path]:
+    files = claim_files(entry)
+    for f in files:
+        f.parent.mkdir(parents=True, exist_ok=True)
+        f.write_text(json.dumps({"pid": os.getpid(), "core": core, "since": time.strftime("%F %T")}))
+    return files
+
+
+def release(files: list[Path]) -> None:
+    """Remove this runner's claims (not one another runner has written since)."""
+    for f in files:
+        if _live_claimant(f, os.getpid()) is None:
+            f.unlink(missing_ok=True)
+
+
 def run_core(core: int, queue_file: Path, code: Path) -> int:
     """Work down one core's queue (the runner process): each time, the first suite whose curves are short of
     their points, the queue file read again (so it may be edited while it runs). SIGTERM reaches the suite and
@@ -136,9 +155,7 @@ def run_core(core: int, queue_file: Path, code: Path) -> int:
             break
         e = pending[0]
         tried.add(e["name"])  # (a suite that stops short, e.g. on an error, is not started again by this runner)
-        claim = claim_file(e)
-        claim.parent.mkdir(parents=True, exist_ok=True)
-        claim.write_text(json.dumps({"pid": os.getpid(), "core": core, "since": time.strftime("%F %T")}))
+        claims = claim(e, core)
         have, want = progress(e)
         args = [x if not x.startswith("bench/results") else str(REPO / x) for x in e["args"]]
         cmd = [sys.executable, "bench/learning_suite.py", *args, "--jobs", "1", "--cores", str(core)]
@@ -150,7 +167,7 @@ def run_core(core: int, queue_file: Path, code: Path) -> int:
                 proc.wait()
                 break
             time.sleep(2)
-        claim.unlink(missing_ok=True)
+        release(claims)
         print(f"[{time.strftime('%F %T')}] {e['name']}: exit {proc.returncode}, {progress(e)[0]}/{want} points",
               flush=True)
     print(f"[{time.strftime('%F %T')}] core {core}: {'stopped' if stopping else 'queue done'}", flush=True)

@@ -45,19 +45,32 @@ def test_a_suite_another_live_runner_claims_is_skipped_and_a_dead_runners_claim_
     import subprocess
 
     monkeypatch.setenv("AMPRL_RUNS", str(tmp_path / "runs"))
-    entry = {"name": "walk, 3 seeds", "args": ["--samples", "10", "--clips", "walk", "--out", str(tmp_path / "o")]}
-    f = bench_queue.claim_file(entry)
+    out = str(tmp_path / "o")
+    entry = {"name": "walk, 3 seeds", "args": ["--samples", "10", "--clips", "walk", "--seeds", "0", "1", "2",
+                                              "--out", out]}
+    seed2 = {"name": "walk, seed 2", "args": ["--samples", "10", "--clips", "walk", "--seeds", "2", "--out", out]}
+    other_seeds = {"name": "walk, seeds 3 and 4", "args": ["--samples", "10", "--clips", "walk", "--seeds", "3", "4",
+                                                          "--out", out]}
     assert bench_queue.claimed_elsewhere(entry, os.getpid()) is None  # no claim
-    f.parent.mkdir(parents=True)
     other = subprocess.Popen([sys.executable, "-c", "import time; time.sleep(60)"])
     try:
-        f.write_text(json.dumps({"pid": other.pid}))
+        for f in bench_queue.claim_files(entry):
+            f.parent.mkdir(parents=True, exist_ok=True)
+            f.write_text(json.dumps({"pid": other.pid}))
         assert bench_queue.claimed_elsewhere(entry, os.getpid()) == other.pid
+        assert bench_queue.claimed_elsewhere(seed2, os.getpid()) == other.pid  # it shares a run: skipped
+        assert bench_queue.claimed_elsewhere(other_seeds, os.getpid()) is None  # same --out, other runs: free
         assert bench_queue.claimed_elsewhere(entry, other.pid) is None  # its own claim
+        bench_queue.release(bench_queue.claim_files(entry))  # another runner's claims are not removed
+        assert all(f.exists() for f in bench_queue.claim_files(entry))
     finally:
         other.kill()
         other.wait()
     assert bench_queue.claimed_elsewhere(entry, os.getpid()) is None  # the claimant is gone
+    mine = bench_queue.claim(seed2, core=1)
+    assert bench_queue.claimed_elsewhere(seed2, os.getpid()) is None and bench_queue.claimed_elsewhere(seed2, 1) == os.getpid()
+    bench_queue.release(mine)
+    assert not any(f.exists() for f in mine)
 
 
 def test_a_complete_curve_is_not_retrained_when_its_run_folder_is_gone(tmp_path, monkeypatch):
