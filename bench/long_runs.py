@@ -2,7 +2,7 @@
 
     python bench/long_runs.py status            # each queued suite: its curve points committed vs its targets
     python bench/long_runs.py start [--core N]  # run each core's queue in the background (one process per core)
-    python bench/long_runs.py stop              # SIGTERM the queue runners (the suites stop cleanly, resumable)
+    python bench/long_runs.py stop [--core N]   # SIGTERM the queue runners (the suites stop cleanly, resumable)
 
 The queue is ``bench/long_runs.yaml`` (committed): per core, a list of ``bench/learning_suite.py`` invocations,
 each with its ``--out`` under ``bench/results``. A runner works down its core's list in order: a suite whose
@@ -177,7 +177,7 @@ def run_core(core: int, queue_file: Path, code: Path) -> int:
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("command", choices=["status", "start", "stop", "_run"])
-    ap.add_argument("--core", type=int, help="start only this core's queue")
+    ap.add_argument("--core", type=int, help="start or stop only this core's queue")
     ap.add_argument("--code", help="(internal) the frozen code folder")
     ap.add_argument("--queue", default=str(QUEUE))
     a = ap.parse_args()
@@ -193,7 +193,9 @@ def main() -> int:
     if a.command == "_run":
         return run_core(a.core, Path(a.queue), Path(a.code))
     if a.command == "stop":
-        for pid in json.loads(pids.read_text()).values() if pids.exists() else []:
+        for core, pid in (json.loads(pids.read_text()) if pids.exists() else {}).items():
+            if a.core is not None and int(core) != a.core:
+                continue
             try:
                 os.kill(pid, signal.SIGTERM)
                 print(f"stopping queue runner {pid}")
