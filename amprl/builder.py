@@ -41,7 +41,7 @@ class ModelDims:
 def build_motion_library(cfg: Config, character: Character | None = None) -> MotionLibrary:
     character = character or load_character(cfg.character.name)
     motions = load_specs(cfg.motion.clips, character)
-    return MotionLibrary(motions, cfg.motion.weights, character)
+    return MotionLibrary(motions, cfg.motion.weights, character, world_root=cfg.env.world_root)
 
 
 def build_env(cfg: Config, seed: int | None = None, num_envs: int | None = None,

@@ -63,6 +63,11 @@ class EnvConfig(_Strict):
     termination_grace_steps: int = Field(5, ge=0, description="control steps after reset without early termination")
     fall_contact_bodies: list[str] | None = Field(None, description="bodies whose ground contact ends an episode (None: all but the feet)")
     num_amp_obs_steps: int = Field(2, ge=2, description="states per discriminator sample: (s, s') = 2 [paper]")
+    world_root: bool = Field(False, description="the root's own rotation and linear and angular velocity in world "
+                             "axes, in the policy's observation and in Φ, so the policy sees and D judges which way "
+                             "the character faces (every other body stays in the heading frame) [code: DeepMimic's "
+                             "single-clip runs, RecordWorldRootRot true and enable_amp_obs_local_root false; its "
+                             "task runs use the heading frame, as amprl's default does]")
     action_nan: Literal["reject", "zero"] = Field("reject", description="NaN actions: raise an error, or replace by 0")
 
 

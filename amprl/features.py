@@ -19,7 +19,12 @@ slot   content                                                    dim   units
        left foot) relative to the root, in the heading frame
 =====  =========================================================  ====  ======
 
-Φ does not depend on the character's heading or horizontal position, by construction.
+Φ does not depend on the character's heading or horizontal position, by construction. With ``world_root``
+(``env.world_root``, the authors' single-clip setting: ``enable_amp_obs_local_root`` false in
+DeepMimicCore/scenes/SceneImitateAMP.cpp) slots 1-12 — the root's rotation and its linear and angular velocity
+— are in world axes instead, so Φ says which way the character faces and moves, and D can tell a walk that
+has turned away from the clip's heading from the clip; the key body positions stay in the heading frame, as
+theirs do.
 """
 
 from __future__ import annotations
@@ -36,16 +41,22 @@ def amp_feature_dim(character: Character) -> int:
     return 1 + 6 + 3 + 3 + 6 * s + h + d + 3 * k
 
 
-def amp_features(character: Character, state: KinematicState) -> np.ndarray:
-    """Φ(s) for a batch of states: ``[..., amp_feature_dim]`` float32."""
+def root_frame(c: np.ndarray, s: np.ndarray, world_root: bool) -> tuple[np.ndarray, np.ndarray]:
+    """The (cos, sin) the root's own rotation and velocities are seen from: the heading's, or the world's."""
+    return (np.ones_like(c), np.zeros_like(s)) if world_root else (c, s)
+
+
+def amp_features(character: Character, state: KinematicState, world_root: bool = False) -> np.ndarray:
+    """Φ(s) for a batch of states: ``[..., amp_feature_dim]`` float32 (``world_root``: see the module)."""
     c, s = rot.heading_cos_sin(state.root_quat)
     c1, s1 = c[..., None], s[..., None]
+    cr, sr = root_frame(c, s, world_root)
     sph = rot.matrix_tan_norm(rot.euler_xyz_to_matrix(state.dof_pos[..., character.spherical_dofs]))
     parts = (
         state.root_pos[..., 2:3],
-        rot.quat_tan_norm_unyaw(state.root_quat, c, s),  # root rotation with heading removed
-        rot.unyaw(c, s, state.root_vel),
-        rot.unyaw(c, s, state.root_ang_vel),
+        rot.quat_tan_norm_unyaw(state.root_quat, cr, sr),  # root rotation with heading removed (or not)
+        rot.unyaw(cr, sr, state.root_vel),
+        rot.unyaw(cr, sr, state.root_ang_vel),
         sph.reshape(sph.shape[:-2] + (-1,)),
         state.dof_pos[..., character.hinge_dofs],
         state.dof_vel,

@@ -5,16 +5,21 @@
 # so an entry moved between cores is never run twice at once.
 cores:
   0:
+    # (every entry of the recipe names env.world_root: the recipe sets it since 2026-12-23, and a runner still on
+    # older frozen code refuses the key instead of running the other variant into the wrong folder)
     - name: walk 3M, the authors' recipe, 3 seeds
       args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "0", "1", "2", --config, deepmimic,
-             --out, bench/results/recipe-3M-deepmimic]
+             --set, env.world_root=false, --out, bench/results/recipe-3M-deepmimic]
     - name: walk 3M, the authors' recipe without its time-limit curriculum (10 s from the start), seeds 0 and 1
       args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "0", "1", --config, deepmimic,
-             --set, env.episode_steps_start=null, --set, env.episode_steps=300,
+             --set, env.world_root=false, --set, env.episode_steps_start=null, --set, env.episode_steps=300,
              --out, bench/results/recipe-3M-deepmimic-no-curriculum]
-    - name: spinkick 3M, the authors' recipe, 3 seeds
+    - name: walk 3M, the authors' recipe with the root in world axes (env.world_root), seeds 0 and 1
+      args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "0", "1", --config, deepmimic,
+             --set, env.world_root=true, --out, bench/results/recipe-3M-deepmimic-world-root]
+    - name: spinkick 3M, the authors' recipe with the root in world axes, 3 seeds
       args: [--samples, "3000000", --points, "3", --clips, spinkick, --seeds, "0", "1", "2", --config, deepmimic,
-             --out, bench/results/recipe-3M-deepmimic]
+             --set, env.world_root=true, --out, bench/results/recipe-3M-deepmimic-world-root]
     - name: spinkick 3M, the defaults, 3 seeds
       args: [--samples, "3000000", --points, "3", --clips, spinkick, --seeds, "0", "1", "2",
              --out, bench/results/recipe-3M-defaults]
@@ -27,8 +32,11 @@ cores:
   1:
     - name: walk 3M, the authors' recipe without its time-limit curriculum (10 s from the start), seed 2
       args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "2", --config, deepmimic,
-             --set, env.episode_steps_start=null, --set, env.episode_steps=300,
+             --set, env.world_root=false, --set, env.episode_steps_start=null, --set, env.episode_steps=300,
              --out, bench/results/recipe-3M-deepmimic-no-curriculum]
+    - name: walk 3M, the authors' recipe with the root in world axes (env.world_root), seed 2
+      args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "2", --config, deepmimic,
+             --set, env.world_root=true, --out, bench/results/recipe-3M-deepmimic-world-root]
     - name: dog trot and pace 5M, 3 seeds
       args: [--samples, "5000000", --points, "5", --clips, trot, pace, --seeds, "0", "1", "2",
              --out, bench/results/dog-5M]

@@ -106,6 +106,7 @@ class DeviceFeatures:
         self.key_body_ids = t(c.key_body_ids, torch.int64)
         self.spherical_dofs = t(c.spherical_dofs, torch.int64)
         self.hinge_dofs = t(c.hinge_dofs, torch.int64)
+        self.world_root = bool(env.world_root)  # (env.world_root: the root's rotation and velocities in world axes)
 
     # ------------------------------------------------------------------------ centre of mass
     def com_and_xipos(self, xpos, xquat):
@@ -132,9 +133,12 @@ class DeviceFeatures:
         bx, bq, bc = xpos[:, 1 : self.nb1], xquat[:, 1 : self.nb1], cvel[:, 1 : self.nb1]
         root = bx[:, 0]
         c, s = heading_cos_sin(bq[:, 0])
-        c1, s1 = c[:, None], s[:, None]
         n = len(bx)
-        rel = unyaw(c1, s1, bx[:, 1:] - root[:, None, :])
+        rel = unyaw(c[:, None], s[:, None], bx[:, 1:] - root[:, None, :])
+        c1, s1 = c[:, None].expand(n, bx.shape[1]), s[:, None].expand(n, bx.shape[1])
+        if self.world_root:  # (the root's row seen from the world)
+            first = torch.arange(bx.shape[1], device=bx.device) == 0
+            c1, s1 = torch.where(first, torch.ones_like(c1), c1), torch.where(first, torch.zeros_like(s1), s1)
         local_rot = quat_tan_norm_unyaw(bq, c1, s1)
         lin = unyaw(c1, s1, bc[..., 3:] + cross(bc[..., :3], bx - com[:, None, :]))
         ang = unyaw(c1, s1, bc[..., :3])
@@ -147,12 +151,13 @@ class DeviceFeatures:
         root_quat = qpos[:, 3:7] / torch.linalg.vector_norm(qpos[:, 3:7], dim=-1, keepdim=True)
         dof_pos, n = qpos[:, 7 : 7 + d], len(qpos)
         c, s = heading_cos_sin(root_quat)
+        cr, sr = (torch.ones_like(c), torch.zeros_like(s)) if self.world_root else (c, s)
         key = xpos[:, self.key_body_ids] - root_pos[:, None, :]
         return torch.cat([
             root_pos[:, 2:3],
-            quat_tan_norm_unyaw(root_quat, c, s),
-            unyaw(c, s, qvel[:, 0:3]),
-            unyaw(c, s, rotate(root_quat, qvel[:, 3:6])),
+            quat_tan_norm_unyaw(root_quat, cr, sr),
+            unyaw(cr, sr, qvel[:, 0:3]),
+            unyaw(cr, sr, rotate(root_quat, qvel[:, 3:6])),
             self._tan_norm(euler_xyz_matrix(dof_pos[:, self.spherical_dofs])).reshape(n, -1),
             dof_pos[:, self.hinge_dofs],
             qvel[:, 6 : 6 + d],

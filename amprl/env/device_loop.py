@@ -94,7 +94,7 @@ class DeviceLoop:
         self.clip_lengths = t(env.motion_lib.lengths, torch.float64)
         self.neutral_qpos = t(env._neutral)
         neutral = state_from_qpos_qvel(c, env._neutral[None], np.zeros((1, c.nv)))
-        self.neutral_phi = t(amp_features(c, neutral)[0])
+        self.neutral_phi = t(amp_features(c, neutral, env.world_root)[0])
         self.gen = torch.Generator(device=dev).manual_seed(seed)
         self._arange_contacts = torch.arange(len(self.con_world), device=dev)
         self._worst = torch.zeros((), dtype=torch.int64, device=dev)  # most contacts of one step

@@ -45,7 +45,11 @@ class CharacterEnv:
         self.character = character or load_character()
         if motion_lib.character.spec.name != self.character.spec.name:
             raise AmprlError(f"motion library is for '{motion_lib.character.spec.name}', env for '{self.character.spec.name}'")
+        if motion_lib.world_root != cfg.world_root:
+            raise AmprlError(f"the motion library's Φ has world_root={motion_lib.world_root}, the env has "
+                             f"env.world_root={cfg.world_root}: build the library with the env's config")
         self.motion_lib = motion_lib
+        self.world_root = cfg.world_root
         self.task = make_task(task_cfg)
         self.rng = np.random.default_rng(seed)
         self.num_envs = cfg.num_envs
@@ -165,11 +169,11 @@ class CharacterEnv:
                                self.xpos[idx][:, self.character.key_body_ids - 1])
 
     def amp_features(self, idx=slice(None)) -> np.ndarray:
-        return amp_features(self.character, self.kinematic_state(idx))
+        return amp_features(self.character, self.kinematic_state(idx), self.world_root)
 
     def observe(self, idx=slice(None)) -> np.ndarray:
         com, _ = self._com_and_xipos(idx)
-        body = policy_body_obs(self.xpos[idx], self.xquat[idx], self.cvel[idx], com)
+        body = policy_body_obs(self.xpos[idx], self.xquat[idx], self.cvel[idx], com, self.world_root)
         goal = self.task.goal_obs(self)[idx]
         return np.concatenate([body, goal.astype(np.float32)], axis=1)
 
@@ -214,7 +218,7 @@ class CharacterEnv:
         qpos[:, 2] += lift
         hist[:, :, 0] += lift[:, None].astype(np.float32)
         if outside.any():  # the current state changed: its Φ comes from the clamped pose
-            hist[outside, -1] = amp_features(c, state_from_qpos_qvel(c, qpos[outside], qvel[outside]))
+            hist[outside, -1] = amp_features(c, state_from_qpos_qvel(c, qpos[outside], qvel[outside]), self.world_root)
         return qpos, qvel, hist
 
     def _take_reset_states(self, n: int):

@@ -33,14 +33,21 @@ def body_linear_velocity(xpos: np.ndarray, cvel: np.ndarray, com: np.ndarray) ->
     return cvel[..., 3:] + rot.cross(cvel[..., :3], xpos - com[:, None, :])
 
 
-def policy_body_obs(xpos: np.ndarray, xquat: np.ndarray, cvel: np.ndarray, com: np.ndarray) -> np.ndarray:
+def policy_body_obs(xpos: np.ndarray, xquat: np.ndarray, cvel: np.ndarray, com: np.ndarray,
+                    world_root: bool = False) -> np.ndarray:
     """xpos ``[N, B, 3]``, xquat ``[N, B, 4]``, cvel ``[N, B, 6]`` of the character's bodies (root first)
-    and the subtree com ``[N, 3]`` → ``[N, body_obs_dim(B)]`` float32."""
+    and the subtree com ``[N, 3]`` → ``[N, body_obs_dim(B)]`` float32. ``world_root`` (``env.world_root``):
+    the root's own rotation and linear and angular velocity in world axes, every other body's in the heading
+    frame (the authors' ``RecordWorldRootRot`` true, DeepMimicCore/sim/CtController.cpp, in the controller
+    files of their single-clip runs), so the policy sees which way it faces."""
     n, b = xpos.shape[:2]
     root = xpos[:, 0, :]
     c, s = rot.heading_cos_sin(xquat[:, 0, :])
     c1, s1 = c[:, None], s[:, None]
-    rel = rot.unyaw(c1, s1, xpos[:, 1:] - root[:, None, :])
+    if world_root:  # (the root's row seen from the world: c = 1, s = 0)
+        c1, s1 = np.repeat(c1, b, axis=1), np.repeat(s1, b, axis=1)
+        c1[:, 0], s1[:, 0] = 1.0, 0.0
+    rel = rot.unyaw(c[:, None], s[:, None], xpos[:, 1:] - root[:, None, :])
     local_rot = rot.quat_tan_norm_unyaw(xquat, c1, s1)
     lin = rot.unyaw(c1, s1, body_linear_velocity(xpos, cvel, com))
     ang = rot.unyaw(c1, s1, cvel[..., :3])

@@ -20,7 +20,8 @@ from amprl.state import KinematicState, state_from_qpos_qvel
 
 
 class MotionLibrary:
-    def __init__(self, motions: Sequence[Motion], weights: Sequence[float] | None = None, character: Character | None = None):
+    def __init__(self, motions: Sequence[Motion], weights: Sequence[float] | None = None, character: Character | None = None,
+                 world_root: bool = False):
         if not motions:
             raise AmprlError("a motion library needs at least one clip")
         self.character = character or load_character(motions[0].character)
@@ -33,13 +34,15 @@ class MotionLibrary:
         self.motions = list(motions)
         self.weights = w / w.sum()
         self.lengths = np.array([m.length for m in motions])
+        self.world_root = world_root  # Φ's root rotation and velocities in world axes (env.world_root, amprl.features)
 
     @classmethod
-    def from_paths(cls, paths: Sequence[str | Path], weights=None, character: Character | None = None) -> "MotionLibrary":
+    def from_paths(cls, paths: Sequence[str | Path], weights=None, character: Character | None = None,
+                   world_root: bool = False) -> "MotionLibrary":
         from amprl.motion.io import load_motion
 
         character = character or load_character()
-        return cls([load_motion(p, character) for p in paths], weights, character)
+        return cls([load_motion(p, character) for p in paths], weights, character, world_root)
 
     def __len__(self) -> int:
         return len(self.motions)
@@ -77,7 +80,7 @@ class MotionLibrary:
         offsets = np.arange(num_steps) * dt
         t = (np.asarray(times)[:, None] + offsets[None, :]).reshape(-1)
         ids = np.repeat(np.asarray(motion_ids), num_steps)
-        phi = amp_features(self.character, self.state(ids, t))
+        phi = amp_features(self.character, self.state(ids, t), self.world_root)
         return phi.reshape(n, num_steps * phi.shape[-1])
 
     def sample_amp_obs(self, n: int, num_steps: int, dt: float, rng: np.random.Generator) -> np.ndarray:

@@ -12,6 +12,11 @@ env:
   episode_steps_start: 15
   episode_anneal_samples: 32000000
   episode_anneal_power: 4.0
+  # The root's rotation and velocities in world axes, in the policy's observation (RecordWorldRootRot true in
+  # data/controllers/humanoid3d_rot_ctrl.txt, which every single-clip AMP args file uses; DeepMimicCore/sim/
+  # CtController.cpp) and in D's input (enable_amp_obs_local_root false, its default: DeepMimicCore/scenes/
+  # SceneImitateAMP.cpp RecordAMPObsPose/Vel): the policy sees, and D judges, which way it faces and moves
+  world_root: true
 ppo:
   gamma: 0.95             # "Discount": 0.95
   lam: 0.95               # "TDLambda": 0.95

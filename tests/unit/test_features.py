@@ -92,3 +92,33 @@ def test_phi_is_invariant_to_vertical_rotation_and_horizontal_shift(spinkick, ch
     b = amp_features(character, moved.state_at(character, t))
     scale = np.maximum(1.0, np.abs(a))
     assert (np.abs(a - b) / scale).max() < 2e-5
+
+
+def test_world_root_phi_turns_only_the_roots_rotation_and_velocities_with_the_character(spinkick, character):
+    """``env.world_root`` (the authors' single-clip Φ): turning the clip about z changes slots 1-12 — the root's
+    rotation and velocities, now world vectors that turn with it — and nothing else; with the heading frame
+    (the default) nothing changes."""
+    yaw = 0.7
+    moved = _transformed(spinkick, yaw, 3.0, -2.0)
+    t = np.linspace(0, 2 * spinkick.length, 41)
+    a = amp_features(character, spinkick.state_at(character, t), world_root=True)
+    b = amp_features(character, moved.state_at(character, t), world_root=True)
+    local = amp_features(character, spinkick.state_at(character, t))
+    root = slice(1, 13)
+    rest = np.r_[0, 13 : a.shape[1]]
+    np.testing.assert_allclose(a[:, rest], b[:, rest], atol=2e-5)
+    np.testing.assert_allclose(a[:, rest], local[:, rest], atol=1e-6)  # (outside the root slots: the same Φ)
+    q = rot.about_z(np.full(len(t), yaw))
+    for lo in (1, 4, 7, 10):  # the rotation's two axes, the linear and the angular velocity: each turned by yaw
+        np.testing.assert_allclose(rot.rotate(q, a[:, lo : lo + 3].astype(np.float64)), b[:, lo : lo + 3], atol=2e-5)
+    assert np.abs(a[:, root] - b[:, root]).max() > 0.1  # (the slots do depend on the heading)
+
+
+def test_world_root_phi_of_a_character_facing_plus_y_says_so(character):
+    qpos = character.neutral_qpos()
+    qpos[3:7] = rot.about_z(np.pi / 2)  # facing +y
+    qvel = np.zeros(character.nv)
+    qvel[1] = 2.0  # moving along +y
+    phi = amp_features(character, state_from_qpos_qvel(character, qpos[None], qvel[None]), world_root=True)[0]
+    np.testing.assert_allclose(phi[1:4], [0, 1, 0], atol=1e-6)  # its x axis points along +y
+    np.testing.assert_allclose(phi[7:10], [0, 2, 0], atol=1e-6)  # and it moves along +y, in world axes

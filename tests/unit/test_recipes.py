@@ -40,6 +40,7 @@ def test_the_deepmimic_recipe_resolves_by_name_and_states_the_authors_values():
     assert (a.momentum, a.batch_size, a.style_reward_scale) == (0.9, 256, 2.0)
     assert a.updates_per_iteration == 32  # ceil(DiscStepsPerBatch 2 x 4,096 / 256)
     assert (p.gamma, p.lam, p.epochs, p.minibatch_size) == (0.95, 0.95, 1, 256)
+    assert e.world_root and not Config.load().env.world_root  # their single-clip runs see the root in world axes
     assert Config.load("deepmimic", ["env.num_envs=16"]).amp.updates_per_iteration == 8  # derived from the batch
     with pytest.raises(ConfigError, match="not a shipped recipe \\(deepmimic"):
         Config.load("deepmimc")

@@ -153,9 +153,10 @@ def _simulated(qpos, qvel):
 
 
 @settings(max_examples=25, deadline=None)
-@given(s=states())
-def test_phi_and_the_policy_observation_agree_with_their_device_twins_on_random_states(s):
-    """On the simulator's own arrays (mj_forward of random states), to float32 precision (the device's)."""
+@given(s=states(), world_root=st.booleans())
+def test_phi_and_the_policy_observation_agree_with_their_device_twins_on_random_states(s, world_root):
+    """On the simulator's own arrays (mj_forward of random states), to float32 precision (the device's), in the
+    heading frame and with ``env.world_root``."""
     from amprl.env.observations import policy_body_obs
     from amprl.features import amp_features
     from amprl.state import kinematic_state
@@ -164,13 +165,17 @@ def test_phi_and_the_policy_observation_agree_with_their_device_twins_on_random_
     qpos, qvel = s
     xpos, xquat, cvel = _simulated(qpos, qvel)
     c = env.character
-    phi = amp_features(c, kinematic_state(c, qpos, qvel, xpos[:, c.key_body_ids]))
+    phi = amp_features(c, kinematic_state(c, qpos, qvel, xpos[:, c.key_body_ids]), world_root)
     f32 = lambda x: torch.as_tensor(x, dtype=torch.float32)  # noqa: E731  (the device loop runs in float32)
-    np.testing.assert_allclose(f.amp_features(f32(qpos), f32(qvel), f32(xpos)).numpy(), phi, atol=2e-4, rtol=1e-4)
-    body = xpos[:, 1:], xquat[:, 1:], cvel[:, 1:]
-    com = np.einsum("nbi,b->ni", body[0] + rot.rotate(body[1], env._body_ipos), env._body_mass) / env._body_mass.sum()
-    obs = policy_body_obs(*body, com)
-    np.testing.assert_allclose(f.body_obs(f32(xpos), f32(xquat), f32(cvel)).numpy(), obs, atol=2e-4, rtol=1e-4)
+    f.world_root = world_root
+    try:
+        np.testing.assert_allclose(f.amp_features(f32(qpos), f32(qvel), f32(xpos)).numpy(), phi, atol=2e-4, rtol=1e-4)
+        body = xpos[:, 1:], xquat[:, 1:], cvel[:, 1:]
+        com = np.einsum("nbi,b->ni", body[0] + rot.rotate(body[1], env._body_ipos), env._body_mass) / env._body_mass.sum()
+        obs = policy_body_obs(*body, com, world_root)
+        np.testing.assert_allclose(f.body_obs(f32(xpos), f32(xquat), f32(cvel)).numpy(), obs, atol=2e-4, rtol=1e-4)
+    finally:
+        f.world_root = False
     assert np.isfinite(phi).all() and abs(obs[:, 0] - qpos[:, 2]).max() < 1e-6  # (its first slot: the root height, float32)
 
 
