@@ -26,9 +26,9 @@ cores:
     - name: walk 3M, BCE beside LSGAN, seed 0
       args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "0", --set, amp.loss=bce,
              --out, bench/results/bce-3M]
-    - name: tracking backflip 5M (the ceiling)
+    - name: tracking backflip 5M (the ceiling), the root in world axes as the authors' tracker
       args: [--samples, "5000000", --points, "5", --clips, backflip, --seeds, "0", --set, task.name=track,
-             --out, bench/results/track-5M]
+             --set, env.world_root=true, --out, bench/results/track-5M-world-root]
   1:
     - name: walk 3M, the authors' recipe without its time-limit curriculum (10 s from the start), seed 2
       args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "2", --config, deepmimic,
@@ -45,4 +45,4 @@ cores:
              --out, bench/results/dog-5M]
     - name: dog trot tracking ceiling 5M
       args: [--samples, "5000000", --points, "5", --clips, trot, --seeds, "0", --set, task.name=track,
-             --out, bench/results/dog-track-5M]
+             --set, env.world_root=true, --out, bench/results/dog-track-5M]
