@@ -144,16 +144,24 @@ def test_a_tiny_trainer_learns_in_either_precision(tmp_path, precision):
     assert sum(r["value_loss"] for r in last) / 3 < first["value_loss"] / 3
 
 
-def test_a_run_resumes_under_another_precision_and_its_checkpoint_stays_fp32(tmp_path):
-    run = tmp_path / "run"
+def fp32_then_bf16(run, check=lambda tr, changes: None):
+    """A tiny run trained one iteration in fp32, then resumed for one in bf16 (``check`` sees the resumed one)."""
     with new_run(tiny("train.precision=fp32"), run) as tr:
         tr.train_iteration()
         tr.save()
     with resumed_run(run, ["train.precision=bf16"]) as (tr, changes):
-        assert changes == {"train.precision": ("fp32", "bf16")} and tr.agent.precision == "bf16"
-        assert tr.policy.bf16 and tr.value.bf16 and tr.disc.bf16
+        check(tr, changes)
         tr.train_iteration()
         tr.save()
+
+
+def test_a_run_resumes_under_another_precision_and_its_checkpoint_stays_fp32(tmp_path):
+    def resumed_in_bf16(tr, changes):
+        assert changes == {"train.precision": ("fp32", "bf16")} and tr.agent.precision == "bf16"
+        assert tr.policy.bf16 and tr.value.bf16 and tr.disc.bf16
+
+    run = tmp_path / "run"
+    fp32_then_bf16(run, resumed_in_bf16)
     state = load_checkpoint(run / CHECKPOINT)
     floats = [v for part in ("policy", "value", "disc") for v in state[part].values() if v.is_floating_point()]
     assert floats and all(v.dtype in (torch.float32, torch.float64) for v in floats)

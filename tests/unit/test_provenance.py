@@ -9,9 +9,8 @@ import torch
 
 from amprl.provenance import run_hosts
 from amprl.run_folder import read_history
-from amprl.train import new_run, resumed_run
 from tests.conftest import REPO
-from tests.unit.test_precision import tiny
+from tests.unit.test_precision import fp32_then_bf16
 
 sys.path.append(str(REPO / "bench"))  # (after the packages: bench/cluster.py must not hide cluster/)
 from compare import compare  # noqa: E402
@@ -19,11 +18,7 @@ from compare import compare  # noqa: E402
 
 def test_each_start_and_resume_records_the_precision_cpu_and_packages_it_ran_with(tmp_path):
     run = tmp_path / "run"
-    with new_run(tiny("train.precision=fp32"), run) as tr:
-        tr.train_iteration()
-        tr.save()
-    with resumed_run(run, ["train.precision=bf16"]) as (tr, _):
-        tr.save()
+    fp32_then_bf16(run)
     start, resume = read_history(run)
     assert start["host"]["precision"] == "fp32" and resume["host"]["precision"] == "bf16"
     assert start["host"]["cpu"] == torch.backends.cpu.get_cpu_capability()
