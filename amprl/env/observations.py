@@ -44,13 +44,14 @@ def policy_body_obs(xpos: np.ndarray, xquat: np.ndarray, cvel: np.ndarray, com: 
     root = xpos[:, 0, :]
     c, s = rot.heading_cos_sin(xquat[:, 0, :])
     c1, s1 = c[:, None], s[:, None]
-    if world_root:  # (the root's row seen from the world: c = 1, s = 0)
-        c1, s1 = np.repeat(c1, b, axis=1), np.repeat(s1, b, axis=1)
-        c1[:, 0], s1[:, 0] = 1.0, 0.0
-    rel = rot.unyaw(c[:, None], s[:, None], xpos[:, 1:] - root[:, None, :])
+    rel = rot.unyaw(c1, s1, xpos[:, 1:] - root[:, None, :])
+    world_lin = body_linear_velocity(xpos, cvel, com)
     local_rot = rot.quat_tan_norm_unyaw(xquat, c1, s1)
-    lin = rot.unyaw(c1, s1, body_linear_velocity(xpos, cvel, com))
+    lin = rot.unyaw(c1, s1, world_lin)
     ang = rot.unyaw(c1, s1, cvel[..., :3])
+    if world_root:  # (the root's row as the world sees it)
+        local_rot[:, 0] = rot.quat_tan_norm(xquat[:, 0])
+        lin[:, 0], ang[:, 0] = world_lin[:, 0], cvel[:, 0, :3]
     out = np.empty((n, body_obs_dim(b)), dtype=np.float32)
     out[:, 0] = root[:, 2]
     i = 1
