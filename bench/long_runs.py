@@ -38,16 +38,40 @@ def state_root() -> Path:
     return Path(os.environ.get("AMPRL_STATE", Path.home() / ".local" / "state" / "amprl"))
 
 
+class QueueError(ValueError):
+    """The queue file cannot be used (unreadable YAML, a wrong shape, an entry without --out): one line saying so."""
+
+
 def load_queue(path: Path = QUEUE) -> dict[int, list[dict]]:
     """``{core: [entry, ...]}``; an entry is ``{"name", "args"}`` with ``--out`` among its args."""
-    data = yaml.safe_load(path.read_text()) or {}
+    try:
+        data = yaml.safe_load(path.read_text()) or {}
+    except (OSError, yaml.YAMLError) as err:
+        raise QueueError(f"{path}: cannot read the queue: {' '.join(str(err).split())}") from None
     out: dict[int, list[dict]] = {}
-    for core, entries in (data.get("cores") or {}).items():
-        for e in entries:
+    cores = data.get("cores") if isinstance(data, dict) else None
+    if not isinstance(cores, dict):
+        raise QueueError(f"{path}: the queue needs a 'cores' mapping of core number to a list of entries")
+    for core, entries in cores.items():
+        for e in entries or []:
+            if not isinstance(e, dict) or not isinstance(e.get("args"), list) or not e.get("name"):
+                raise QueueError(f"{path}: core {core}: an entry needs a 'name' and a list of 'args', got {e!r}")
             if "--out" not in e["args"]:
-                raise SystemExit(f"{path}: queue entry {e.get('name')!r} has no --out")
-        out[int(core)] = entries
+                raise QueueError(f"{path}: queue entry {e.get('name')!r} has no --out")
+        out[int(core)] = entries or []
     return out
+
+
+def reread_queue(path: Path, last: dict[int, list[dict]] | None) -> dict[int, list[dict]]:
+    """The queue as a runner reads it between suites: a file that has become unusable (an edit half-made) is
+    said in the log, and the runner goes on with the queue it read last rather than stopping its core."""
+    try:
+        return load_queue(path)
+    except QueueError as err:
+        if last is None:
+            raise
+        print(f"[{time.strftime('%F %T')}] {err}; going on with the queue as last read", flush=True)
+        return last
 
 
 def suite_args(entry: dict) -> argparse.Namespace:
@@ -146,10 +170,11 @@ def run_core(core: int, queue_file: Path, code: Path) -> int:
     """Work down one core's queue (the runner process): each time, the first suite whose curves are short of
     their points, the queue file read again (so it may be edited while it runs). SIGTERM reaches the suite and
     its trainer (one process group): the trainer finishes its iteration and checkpoints."""
-    stopping, tried = [], set()
+    stopping, tried, queue = [], set(), None
     signal.signal(signal.SIGTERM, lambda *_: stopping.append(True))
     while not stopping:
-        pending = [e for e in load_queue(queue_file).get(core, []) if e["name"] not in tried and not complete(e)
+        queue = reread_queue(queue_file, queue)
+        pending = [e for e in queue.get(core, []) if e["name"] not in tried and not complete(e)
                    and claimed_elsewhere(e, os.getpid()) is None]
         if not pending:
             break
@@ -181,7 +206,10 @@ def main() -> int:
     ap.add_argument("--code", help="(internal) the frozen code folder")
     ap.add_argument("--queue", default=str(QUEUE))
     a = ap.parse_args()
-    queue = load_queue(Path(a.queue))
+    try:
+        queue = load_queue(Path(a.queue))
+    except QueueError as err:
+        raise SystemExit(f"error: {err}") from None
     pids = learning_suite.runs_root() / "long_runs.pids.json"
     if a.command == "status":
         for core, entries in sorted(queue.items()):

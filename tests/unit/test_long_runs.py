@@ -31,7 +31,23 @@ def test_progress_counts_the_curve_points_each_queued_suite_holds(tmp_path):
 def test_a_queue_entry_without_an_out_folder_is_refused(tmp_path):
     q = tmp_path / "q.yaml"
     q.write_text("cores:\n  0:\n    - name: lost\n      args: [--samples, '10', --clips, walk]\n")
-    with pytest.raises(SystemExit, match="lost"):
+    with pytest.raises(bench_queue.QueueError, match="lost"):
+        bench_queue.load_queue(q)
+
+
+def test_a_queue_file_broken_while_a_runner_works_is_said_once_and_the_last_good_queue_kept(tmp_path, capsys):
+    q = tmp_path / "q.yaml"
+    q.write_text("cores:\n  0:\n    - name: a\n      args: [--clips, walk, --out, x]\n")
+    good = bench_queue.reread_queue(q, None)
+    assert [e["name"] for e in good[0]] == ["a"]
+    q.write_text("cores:\n  0:\n    - name: b (moved: to core 1)\n      args: [--out, y]\n")  # (an unquoted ': ')
+    assert bench_queue.reread_queue(q, good) is good
+    said = capsys.readouterr().out
+    assert said.count("\n") == 1 and "cannot read the queue" in said and str(q) in said
+    with pytest.raises(bench_queue.QueueError, match="cannot read the queue"):
+        bench_queue.reread_queue(q, None)  # (a runner with no queue yet has nothing to go on with)
+    q.write_text("- just a list\n")
+    with pytest.raises(bench_queue.QueueError, match="'cores' mapping"):
         bench_queue.load_queue(q)
 
 
