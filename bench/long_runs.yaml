@@ -20,6 +20,10 @@ cores:
     - name: spinkick 3M, the authors' recipe with the root in world axes, 3 seeds
       args: [--samples, "3000000", --points, "3", --clips, spinkick, --seeds, "0", "1", "2", --config, deepmimic,
              --set, env.world_root=true, --out, bench/results/recipe-3M-deepmimic-world-root]
+    - name: walk 3M, the authors' recipe with the root in world axes and without its curriculum, seeds 0 and 1
+      args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "0", "1", --config, deepmimic,
+             --set, env.world_root=true, --set, env.episode_steps_start=null, --set, env.episode_steps=300,
+             --out, bench/results/recipe-3M-deepmimic-world-root-no-curriculum]
     - name: walk 3M, BCE beside LSGAN, seed 0
       args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "0", --set, amp.loss=bce,
              --out, bench/results/bce-3M]
@@ -37,6 +41,10 @@ cores:
     - name: spinkick 3M, the defaults, 3 seeds (moved to core 1 on 2026-12-24, so that the spinkick comparison decides before the dog trains on)
       args: [--samples, "3000000", --points, "3", --clips, spinkick, --seeds, "0", "1", "2",
              --out, bench/results/recipe-3M-defaults]
+    - name: walk 3M, the authors' recipe with the root in world axes and without its curriculum, seed 2
+      args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "2", --config, deepmimic,
+             --set, env.world_root=true, --set, env.episode_steps_start=null, --set, env.episode_steps=300,
+             --out, bench/results/recipe-3M-deepmimic-world-root-no-curriculum]
     - name: dog trot and pace 5M, 3 seeds
       args: [--samples, "5000000", --points, "5", --clips, trot, pace, --seeds, "0", "1", "2",
              --out, bench/results/dog-5M]
