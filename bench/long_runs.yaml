@@ -17,13 +17,13 @@ cores:
     - name: walk 3M, the authors' recipe with the root in world axes (env.world_root), seeds 0 and 1
       args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "0", "1", --config, deepmimic,
              --set, env.world_root=true, --out, bench/results/recipe-3M-deepmimic-world-root]
-    - name: spinkick 3M, the authors' recipe with the root in world axes, 3 seeds
-      args: [--samples, "3000000", --points, "3", --clips, spinkick, --seeds, "0", "1", "2", --config, deepmimic,
-             --set, env.world_root=true, --out, bench/results/recipe-3M-deepmimic-world-root]
     - name: walk 3M, the authors' recipe with the root in world axes and without its curriculum, seeds 0 and 1
       args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "0", "1", --config, deepmimic,
              --set, env.world_root=true, --set, env.episode_steps_start=null, --set, env.episode_steps=300,
              --out, bench/results/recipe-3M-deepmimic-world-root-no-curriculum]
+    - name: spinkick 3M, the authors' recipe with the root in world axes, 3 seeds
+      args: [--samples, "3000000", --points, "3", --clips, spinkick, --seeds, "0", "1", "2", --config, deepmimic,
+             --set, env.world_root=true, --out, bench/results/recipe-3M-deepmimic-world-root]
     - name: walk 3M, BCE beside LSGAN, seed 0
       args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "0", --set, amp.loss=bce,
              --out, bench/results/bce-3M]
