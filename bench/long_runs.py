@@ -53,12 +53,14 @@ def load_queue(path: Path = QUEUE) -> dict[int, list[dict]]:
     if not isinstance(cores, dict):
         raise QueueError(f"{path}: the queue needs a 'cores' mapping of core number to a list of entries")
     for core, entries in cores.items():
+        if not isinstance(core, int):
+            raise QueueError(f"{path}: {core!r} under 'cores' is not a core number")
         for e in entries or []:
             if not isinstance(e, dict) or not isinstance(e.get("args"), list) or not e.get("name"):
                 raise QueueError(f"{path}: core {core}: an entry needs a 'name' and a list of 'args', got {e!r}")
             if "--out" not in e["args"]:
                 raise QueueError(f"{path}: queue entry {e.get('name')!r} has no --out")
-        out[int(core)] = entries or []
+        out[core] = entries or []
     return out
 
 

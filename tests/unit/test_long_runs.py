@@ -49,6 +49,9 @@ def test_a_queue_file_broken_while_a_runner_works_is_said_once_and_the_last_good
     q.write_text("- just a list\n")
     with pytest.raises(bench_queue.QueueError, match="'cores' mapping"):
         bench_queue.load_queue(q)
+    q.write_text("cores:\n  first:\n    - name: a\n      args: [--out, x]\n")
+    with pytest.raises(bench_queue.QueueError, match="'first' under 'cores' is not a core number"):
+        bench_queue.load_queue(q)
 
 
 def test_the_committed_queue_loads_and_names_an_out_folder_per_entry():
