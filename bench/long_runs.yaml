@@ -21,6 +21,10 @@ cores:
       args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "0", "1", --config, deepmimic,
              --set, env.world_root=true, --set, env.episode_steps_start=null, --set, env.episode_steps=300,
              --out, bench/results/recipe-3M-deepmimic-world-root-no-curriculum]
+    - name: spinkick 3M, the candidate default (the recipe, the root in world axes, no curriculum), seeds 0 and 1
+      args: [--samples, "3000000", --points, "3", --clips, spinkick, --seeds, "0", "1", --config, deepmimic,
+             --set, env.world_root=true, --set, env.episode_steps_start=null, --set, env.episode_steps=300,
+             --out, bench/results/recipe-3M-deepmimic-world-root-no-curriculum]
     - name: spinkick 3M, the authors' recipe with the root in world axes, 3 seeds
       args: [--samples, "3000000", --points, "3", --clips, spinkick, --seeds, "0", "1", "2", --config, deepmimic,
              --set, env.world_root=true, --out, bench/results/recipe-3M-deepmimic-world-root]
@@ -43,6 +47,10 @@ cores:
              --out, bench/results/recipe-3M-defaults]
     - name: walk 3M, the authors' recipe with the root in world axes and without its curriculum, seed 2
       args: [--samples, "3000000", --points, "3", --clips, walk, --seeds, "2", --config, deepmimic,
+             --set, env.world_root=true, --set, env.episode_steps_start=null, --set, env.episode_steps=300,
+             --out, bench/results/recipe-3M-deepmimic-world-root-no-curriculum]
+    - name: spinkick 3M, the candidate default (the recipe, the root in world axes, no curriculum), seed 2
+      args: [--samples, "3000000", --points, "3", --clips, spinkick, --seeds, "2", --config, deepmimic,
              --set, env.world_root=true, --set, env.episode_steps_start=null, --set, env.episode_steps=300,
              --out, bench/results/recipe-3M-deepmimic-world-root-no-curriculum]
     - name: dog trot and pace 5M, 3 seeds
