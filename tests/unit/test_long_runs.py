@@ -126,3 +126,18 @@ def test_compare_calls_a_difference_only_beyond_the_larger_seed_range(tmp_path):
     assert "called (0.04 > 0.01)" in row(a, far) and "-0.040" in row(a, far)
     assert "inside the spread" in row(a, near)
     assert row(a, one).endswith("| 1 seed |")
+
+
+def test_compare_summary_is_one_row_per_suite_called_against_the_first(tmp_path):
+    import compare
+
+    a = _suite(tmp_path / "a", {0: 0.060, 1: 0.065, 2: 0.070})
+    far = _suite(tmp_path / "far", {0: 0.100, 1: 0.110, 2: 0.105})
+    near = _suite(tmp_path / "near", {0: 0.050, 1: 0.090, 2: 0.070})
+    later = _suite(tmp_path / "later", {0: 0.01}, target=1_000_000)  # no point at 3M
+    table = compare.summary([a, far, near, later], ["a", "far", "near", "later"], "walk", 3_000_000, ["pose_error_m"])
+    rows = {line.split(" | ")[0].lstrip("| "): line for line in table.splitlines() if line.startswith("| ")}
+    assert rows["a"] == "| a | 0, 1, 2 | 0.065 ± 0.004 (3) | not recorded ×3 |"
+    assert "0.105 ± 0.004 (3); called |" in rows["far"]
+    assert "; inside the spread |" in rows["near"]
+    assert "none at 3M" in rows["later"]
