@@ -73,16 +73,19 @@ def test_cluster_up_with_two_actors_trains_reports_status_stops_on_ctrl_c_and_it
     assert r.returncode == 2 and "trained by the cluster" in r.stderr
 
 
-def test_one_actor_with_lag_zero_matches_the_embedded_trainer(tmp_path):
+@pytest.mark.parametrize("recipe", [[], ["--config", "deepmimic"]], ids=["defaults", "deepmimic"])
+def test_one_actor_with_lag_zero_matches_the_embedded_trainer(tmp_path, recipe):
     """Same seed, 1 actor, max_policy_lag 0. The first iteration is the same computation in both
     drivers (same initial networks, env seed, action noise stream, D, minibatch order), so its
     numbers match to float precision. From the second on, D differs: its policy samples come from
     the replay's own RNG stream instead of the embedded trainer's one shared stream, so later
     iterations agree only within a tolerance (the episodes still match while the policies are
     this close). Both run the episode-length curriculum: actors take the limit from their policy
-    version, the embedded trainer from its samples, and the two agree."""
+    version, the embedded trainer from its samples, and the two agree. The same holds under the
+    authors' recipe (its D balance, D steps derived per batch, style reward x 2, the root in world
+    axes, the pow-4 time-limit schedule), the candidate for the defaults."""
     emb, clu = tmp_path / "embedded", tmp_path / "cluster"
-    sets = [*SETS, "--set", "cluster.max_policy_lag=0", "--set", "env.episode_steps_start=5",
+    sets = [*recipe, *SETS, "--set", "cluster.max_policy_lag=0", "--set", "env.episode_steps_start=5",
             "--set", "env.episode_anneal_samples=1024"]
     e = subprocess.Popen([sys.executable, "-m", "amprl.cli.main", "train", "--out", str(emb), "--max-samples", "1024", *sets],
                          cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
