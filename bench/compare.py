@@ -49,6 +49,12 @@ def side(runs: dict[int, list[dict]], target: int, metric: str) -> list[float]:
     return vals
 
 
+def cell(v: list[float], metric: str) -> str:
+    """``mean ± sd (n)`` of one metric's values over seeds (falls to 2 decimals, errors to 3)."""
+    d = 2 if metric == "fall_rate" else 3
+    return f"{np.mean(v):.{d}f} ± {np.std(v):.{d}f} ({len(v)})"
+
+
 def verdict(a: list[float], b: list[float]) -> str:
     if min(len(a), len(b)) < 2:
         return "1 seed"
@@ -57,8 +63,8 @@ def verdict(a: list[float], b: list[float]) -> str:
     return f"called ({gap:.3g} > {spread:.3g})" if gap > spread else f"inside the spread ({gap:.3g} ≤ {spread:.3g})"
 
 
-def compare(a: Path, b: Path, labels: tuple[str, str], metrics: list[str]) -> str:
-    ca, cb = curves(a), curves(b)
+def compare(a: Path, b: Path, labels: tuple[str, str], metrics: list[str], clip: str | None = None) -> str:
+    ca, cb = ({k: v for k, v in curves(f).items() if clip in (None, k)} for f in (a, b))
     lines = [f"| clip | samples | metric | {labels[0]} (seeds) | {labels[1]} (seeds) | difference | call |",
              "|---|---|---|---|---|---|---|"]
     for clip in sorted(set(ca) & set(cb)):
@@ -69,8 +75,8 @@ def compare(a: Path, b: Path, labels: tuple[str, str], metrics: list[str]) -> st
                 if not va or not vb:
                     continue
                 d = 3 if metric != "fall_rate" else 2
-                cell = lambda v: f"{np.mean(v):.{d}f} ± {np.std(v):.{d}f} ({len(v)})"  # noqa: E731
-                lines.append(f"| {clip} | {t / 1e6:g}M | {NAMES.get(metric, metric)} | {cell(va)} | {cell(vb)} | "
+                lines.append(f"| {clip} | {t / 1e6:g}M | {NAMES.get(metric, metric)} | {cell(va, metric)} | "
+                             f"{cell(vb, metric)} | "
                              f"{np.mean(va) - np.mean(vb):+.{d}f} | {verdict(va, vb)} |")
     return "\n".join(lines + hosts_note(ca, cb, labels))
 
@@ -109,13 +115,12 @@ def summary(folders: list[Path], labels: list[str], clip: str, target: int, metr
         cells = []
         for metric in metrics:
             v = side({s: runs[s] for s in seeds}, target, metric)
-            d = 3 if metric != "fall_rate" else 2
-            cell = f"{np.mean(v):.{d}f} ± {np.std(v):.{d}f} ({len(v)})" if v else "—"
+            text = cell(v, metric) if v else "—"
             if i == 0:
                 first[metric] = v
             elif v and first.get(metric):
-                cell += f"; {verdict(v, first[metric]).split(' (')[0]}"
-            cells.append(cell)
+                text += f"; {verdict(v, first[metric]).split(' (')[0]}"
+            cells.append(text)
         lines.append(f"| {label} | {', '.join(map(str, seeds))} | {' | '.join(cells)} | {ran_on(runs, seeds, target)} |")
     return "\n".join(lines)
 
@@ -131,7 +136,7 @@ def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("folders", type=Path, nargs="+", help="two suites (side by side), or with --at any number")
     ap.add_argument("--at", type=int, help="one evaluation point (samples, e.g. 3000000): one row per suite")
-    ap.add_argument("--clip", default="walk", help="with --at: the clip (default walk)")
+    ap.add_argument("--clip", help="only this clip (with --at the default is walk; side by side, every shared clip)")
     ap.add_argument("--labels", nargs="+", help="one name per folder (default: the folders' names)")
     ap.add_argument("--metrics", nargs="+", default=METRICS)
     ap.add_argument("--out", type=Path, help="also write the table here")
@@ -143,9 +148,9 @@ def main() -> int:
     if len(labels) != len(args.folders):
         raise SystemExit(f"error: --labels names {len(labels)} suites, {len(args.folders)} folders given")
     if args.at is not None:
-        table = summary(args.folders, labels, args.clip, args.at, args.metrics)
+        table = summary(args.folders, labels, args.clip or "walk", args.at, args.metrics)
     elif len(args.folders) == 2:
-        table = compare(*args.folders, tuple(labels), args.metrics)
+        table = compare(*args.folders, tuple(labels), args.metrics, args.clip)
     else:
         raise SystemExit(f"error: {len(args.folders)} folders: side by side takes two; give --at for one row each")
     print(table)

@@ -141,3 +141,15 @@ def test_compare_summary_is_one_row_per_suite_called_against_the_first(tmp_path)
     assert "0.105 ± 0.004 (3); called |" in rows["far"]
     assert "; inside the spread |" in rows["near"]
     assert "none at 3M" in rows["later"]
+
+
+def test_compare_side_by_side_keeps_to_the_clip_asked_for(tmp_path):
+    import compare
+
+    a = _suite(tmp_path / "a", {0: 0.060, 1: 0.065})
+    b = _suite(tmp_path / "b", {0: 0.100, 1: 0.110})
+    for folder in (a, b):
+        (folder / "spinkick-seed0.curve.json").write_text(json.dumps([{"target": 3_000_000, "pose_error_m": 0.3}]))
+    clips = lambda table: {line.split(" | ")[0].lstrip("| ") for line in table.splitlines()[2:] if line.startswith("| ")}  # noqa: E731
+    assert clips(compare.compare(a, b, ("a", "b"), ["pose_error_m"])) == {"spinkick", "walk"}
+    assert clips(compare.compare(a, b, ("a", "b"), ["pose_error_m"], clip="walk")) == {"walk"}

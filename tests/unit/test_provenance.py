@@ -50,6 +50,8 @@ def test_the_comparison_says_where_each_seed_ran_and_which_seeds_predate_the_rec
     assert "- b, walk: seed 0 bf16 (AVX512), seed 1 bf16 (AVX512)" in table
     _curve(b, "walk-seed0")
     _curve(b, "walk-seed1")
-    assert "- b, walk: every seed ran before hosts were recorded" in compare(a, b, ("a", "b"), ["pose_error_m"])
+    table = compare(a, b, ("a", "b"), ["pose_error_m"])
+    assert "Where the seeds ran" in table
+    assert "- b, walk: every seed ran before hosts were recorded" in table
     _curve(a, "walk-seed1")
     assert "Where the seeds ran" not in compare(a, b, ("a", "b"), ["pose_error_m"])
