@@ -96,6 +96,23 @@ class Procs:
         p.send_signal(signal.SIGKILL)
         p.wait()
 
+    def kill_while(self, name: str, condition, timeout: float, what: str) -> None:
+        """SIGKILL ``name`` at a moment ``condition()`` holds: the process is frozen (SIGSTOP) before the check,
+        so it cannot leave that state between the check and the kill; if it was not there, it goes on (SIGCONT)
+        and the check is tried again, for at most ``timeout`` seconds."""
+        p = self.procs[name]
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            if p.poll() is not None:
+                raise AssertionError(f"{name} exited (rc {p.returncode}) before {what}:\n{self.log(name)[-3000:]}")
+            p.send_signal(signal.SIGSTOP)
+            if condition():
+                self.kill(name)
+                return
+            p.send_signal(signal.SIGCONT)
+            time.sleep(0.05)
+        raise AssertionError(f"timed out after {timeout:.0f} s waiting for {what}:\n{self.log(name)[-3000:]}")
+
     def log(self, name: str) -> str:
         return (self.logs / f"{name}.log").read_text()
 

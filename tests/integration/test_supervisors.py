@@ -122,9 +122,7 @@ def test_a_learner_killed_mid_update_restarts_with_the_same_command_and_trains_w
         p.wait_rows(1)
 
         def kill_mid_update():
-            wait_for(lambda: p.store.learner_busy() is not None, 120, "the learner mid-update", p.procs["learner"],
-                     p.logs / "learner.log")
-            p.kill("learner")
+            p.kill_while("learner", lambda: p.store.learner_busy() is not None, 120, "the learner mid-update")
             assert p.store.learner_busy() is not None  # the mark outlives a kill -9: the restart must not wait on it
 
         kill_mid_update()
