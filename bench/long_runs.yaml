@@ -25,6 +25,10 @@ cores:
       args: [--samples, "3000000", --points, "3", --clips, spinkick, --seeds, "0", "1", --config, deepmimic,
              --set, env.world_root=true, --set, env.episode_steps_start=null, --set, env.episode_steps=300,
              --out, bench/results/recipe-3M-deepmimic-world-root-no-curriculum]
+    - name: dog pace 5M under the candidate default (the recipe, the root in world axes, no curriculum), seed 0
+      args: [--samples, "5000000", --points, "5", --clips, pace, --seeds, "0", --config, deepmimic,
+             --set, env.world_root=true, --set, env.episode_steps_start=null, --set, env.episode_steps=300,
+             --out, bench/results/dog-5M-candidate]
     - name: spinkick 3M, the authors' recipe with the root in world axes, 3 seeds
       args: [--samples, "3000000", --points, "3", --clips, spinkick, --seeds, "0", "1", "2", --config, deepmimic,
              --set, env.world_root=true, --out, bench/results/recipe-3M-deepmimic-world-root]
@@ -53,6 +57,10 @@ cores:
       args: [--samples, "3000000", --points, "3", --clips, spinkick, --seeds, "2", --config, deepmimic,
              --set, env.world_root=true, --set, env.episode_steps_start=null, --set, env.episode_steps=300,
              --out, bench/results/recipe-3M-deepmimic-world-root-no-curriculum]
+    - name: dog trot 5M under the candidate default (the recipe, the root in world axes, no curriculum), seed 0
+      args: [--samples, "5000000", --points, "5", --clips, trot, --seeds, "0", --config, deepmimic,
+             --set, env.world_root=true, --set, env.episode_steps_start=null, --set, env.episode_steps=300,
+             --out, bench/results/dog-5M-candidate]
     - name: dog trot and pace 5M, 3 seeds
       args: [--samples, "5000000", --points, "5", --clips, trot, pace, --seeds, "0", "1", "2",
              --out, bench/results/dog-5M]
