@@ -63,11 +63,13 @@ class EnvConfig(_Strict):
     termination_grace_steps: int = Field(5, ge=0, description="control steps after reset without early termination")
     fall_contact_bodies: list[str] | None = Field(None, description="bodies whose ground contact ends an episode (None: all but the feet)")
     num_amp_obs_steps: int = Field(2, ge=2, description="states per discriminator sample: (s, s') = 2 [paper]")
-    world_root: bool = Field(False, description="the root's own rotation and linear and angular velocity in world "
-                             "axes, in the policy's observation and in Φ, so the policy sees and D judges which way "
-                             "the character faces (every other body stays in the heading frame) [code: DeepMimic's "
-                             "single-clip runs, RecordWorldRootRot true and enable_amp_obs_local_root false; its "
-                             "task runs use the heading frame, as amprl's default does]")
+    world_root: bool | None = Field(None, description="the root's own rotation and linear and angular velocity in "
+                                    "world axes, in the policy's observation and in Φ, so the policy sees and D judges "
+                                    "which way the character faces (every other body stays in the heading frame); None: "
+                                    "the task's (TASK_WORLD_ROOT: style and track in world axes, the goal tasks in the "
+                                    "heading frame) [code: DeepMimic's single-clip runs, RecordWorldRootRot true and "
+                                    "enable_amp_obs_local_root false; its task runs the heading frame; measured on walk, "
+                                    "3 seeds at 3M: 0.056 m vs 0.155 m in the heading frame, docs/results.md]")
     action_nan: Literal["reject", "zero"] = Field("reject", description="NaN actions: raise an error, or replace by 0")
 
 
@@ -153,8 +155,9 @@ class PPOConfig(_Strict):
                                 "tasks 0.99, single-clip imitation 0.95]")
     lam: float = Field(0.95, ge=0, le=1, description="GAE / TD(λ) [paper]")
     clip: float = Field(0.2, gt=0, description="ratio clip [code; the paper prints 0.02]")
-    epochs: int = Field(2, ge=1, description="passes over each rollout [cpu; code: 1]")
-    minibatch_size: int = Field(512, ge=1, description="[cpu; paper 256]")
+    epochs: int = Field(1, ge=1, description="passes over each rollout [code: 1; chosen with the authors' recipe, "
+                        "docs/results.md]")
+    minibatch_size: int = Field(256, ge=1, description="[paper, code: 256]")
     policy_lr: float = Field(5e-5, gt=0, description="Adam [cpu: the paper's SGD 2e-6–4e-6 needs 1e8 samples]")
     value_lr: float = Field(5e-4, gt=0, description="Adam")
     value_loss_weight: float = 1.0
@@ -173,16 +176,19 @@ class AmpConfig(_Strict):
                                  "the policy completely (unseen-batch accuracy 0.98-0.99, walk 0.212 m at 3M); 2.5e-6 "
                                  "kept it at 0.6-0.9 and walk reached 0.064 m at 3M]")
     momentum: float = Field(0.9, ge=0, lt=1, description="momentum of D's SGD [paper 0.9]")
-    updates_per_iteration: int = Field(4, ge=0, description="D minibatch steps per iteration [code: 2 per batch; "
-                                       "measured: 1 was worse on walk, docs/experiments/discriminator-health.md]")
+    updates_per_iteration: int | None = Field(None, ge=0, description="D minibatch steps per iteration (0: no D); "
+                                              "None: derived from steps_per_batch [code]")
     batch_size: int = Field(256, ge=1, description="K reference + K policy samples per D step [paper]")
-    steps_per_batch: float | None = Field(None, gt=0, description="when set, updates_per_iteration is derived (a value given "
-                                          "for it is replaced) as the authors derive it: ceil(steps_per_batch x samples per iteration / "
-                                          "batch_size) [code: DiscStepsPerBatch 2 → 32 steps per 4,096 samples]")
-    grad_penalty: float = Field(10.0, ge=0, description="w_gp [paper; measured with adam: 50 helped walk, "
-                                "docs/experiments/discriminator-health.md]")
-    logit_reg: float = Field(0.05, ge=0, description="on the last layer's weights [code]")
-    weight_decay: float = Field(1e-4, ge=0, description="on all D weights [code: 5e-4 with SGD]")
+    steps_per_batch: float | None = Field(2.0, gt=0, description="when updates_per_iteration is not given, it is derived as "
+                                   "the authors derive it: ceil(steps_per_batch x samples per iteration / batch_size) "
+                                   "[code: DiscStepsPerBatch 2 → 32 steps per 4,096 samples; chosen with the "
+                                   "authors' recipe over 3 seeds on walk and spinkick, docs/results.md]")
+    grad_penalty: float = Field(40.0, ge=0, description="w_gp on 0.5 E|∇D|² [code: DiscGradPenalty 10 in a loss a "
+                                "quarter of ours, tests/unit/test_recipes.py]")
+    logit_reg: float = Field(0.1, ge=0, description="λ Σw² on the last layer's weights [code: DiscLogitRegWeight "
+                             "0.05 on l2_loss, in our units]")
+    weight_decay: float = Field(1e-3, ge=0, description="λ Σw² on all D weights [code: DiscWeightDecay 5e-4 on "
+                                "l2_loss, in our units]")
     replay_size: int = Field(100_000, ge=1, description="policy-feature replay for D [DeepMimic: 100k with keep "
                              "probability 1, mostly the last ~25 iterations; measured: the anchors' 200k at 0.01 still "
                              "held 61 % of the first 200k samples at 10M (computed) and D scored 93-99 % of the current "
@@ -191,13 +197,13 @@ class AmpConfig(_Strict):
                                     "old one [DeepMimic: 1.0; the IsaacGym anchors: 0.01 with 200k, the old default]")
     replay_iterations: int | None = Field(None, ge=1, description="replay size in iterations (× steps_per_iteration "
                                           "× num_envs transitions); overrides replay_size when set")
-    current_batch_fraction: float = Field(0.5, ge=0, le=1, description="share of each D round's policy samples "
-                                          "drawn from the newest batch instead of the replay [IsaacGym AMP: 0.5; measured "
-                                          "on walk with the old replay: D's accuracy on the batch it scores 0.86-0.89 "
-                                          "(0.0: 0.01-0.22); with the defaults here, docs/experiments/"
+    current_batch_fraction: float = Field(0.0, ge=0, le=1, description="share of each D round's policy samples "
+                                          "drawn from the newest batch instead of the replay [code: 0, D samples only "
+                                          "its buffer; IsaacGym AMP: 0.5, the earlier default, docs/experiments/"
                                           "discriminator-defaults.md]")
-    style_reward_scale: float = Field(1.0, gt=0, description="r_S multiplier [the paper has none; measured: 2 was worse "
-                                      "on walk, 0.134 m vs 0.085 m at 1.46M samples, docs/experiments/discriminator-health.md]")
+    style_reward_scale: float = Field(2.0, gt=0, description="r_S multiplier [code: RewardScale 2; the paper has "
+                                      "none; under the earlier D settings 2 measured worse on walk at 1.46M, one seed, "
+                                      "docs/experiments/discriminator-health.md]")
     task_reward_weight: float | None = Field(None, ge=0, le=1, description="w_G (default: the task's; 0.5 tasks, 0 style); w_S = 1 − w_G")
     style_termination_reward: float | None = Field(None, ge=0, description="end an episode (as a fall: no "
                                                    "bootstrap) when the style reward stays below this for "
@@ -294,8 +300,15 @@ class ClusterConfig(_Strict):
 
 # The discount each task trains with when ppo.gamma is not set [paper appendix: 0.99 for the tasks,
 # 0.95 for single-clip imitation; DeepMimic's AMP agent: "Discount": 0.95].
-TASK_DISCOUNT = {"style": 0.99, "heading": 0.99, "location": 0.99, "dribble": 0.99, "strike": 0.99, "obstacles": 0.99,
+TASK_DISCOUNT = {"style": 0.95, "heading": 0.99, "location": 0.99, "dribble": 0.99, "strike": 0.99, "obstacles": 0.99,
                  "track": 0.95}  # (track: DeepMimic's ct_agent_humanoid_ppo.txt "Discount": 0.95)
+
+
+# Whether the root is seen in world axes when env.world_root is not set: as the authors' controller files for
+# each kind of run (humanoid3d_rot_ctrl.txt, single-clip AMP and tracking: RecordWorldRootRot true; their task
+# controllers: the heading frame, which a goal in the heading frame needs).
+TASK_WORLD_ROOT = {"style": True, "track": True, "heading": False, "location": False, "dribble": False,
+                   "strike": False, "obstacles": False}
 
 
 class Config(_Strict):
@@ -315,16 +328,22 @@ class Config(_Strict):
     def _task_defaults(self):
         if self.ppo.gamma is None:  # resolved once here: the saved config.yaml states the discount used
             self.ppo.gamma = TASK_DISCOUNT[self.task.name]
-        if self.amp.steps_per_batch is not None:  # (derived here, so the saved config states the D steps it ran)
-            samples = self.train.steps_per_iteration * self.env.num_envs
-            steps = math.ceil(self.amp.steps_per_batch * samples / self.amp.batch_size)
-            if self.amp.updates_per_iteration != steps:
-                self.amp.updates_per_iteration = steps
+        if self.env.world_root is None:
+            self.env.world_root = TASK_WORLD_ROOT[self.task.name]
+        if self.amp.updates_per_iteration is None:  # (derived here, so the saved config states the D steps it ran)
+            if self.amp.steps_per_batch is None:
+                raise ValueError("amp.updates_per_iteration and amp.steps_per_batch are both unset: give one")
+            self.amp.updates_per_iteration = self.derived_disc_steps()
         e = self.env
         if e.episode_steps_start is not None and e.episode_steps_start > e.episode_steps:
             raise ValueError(f"env.episode_steps_start ({e.episode_steps_start}) must not exceed env.episode_steps "
                              f"({e.episode_steps})")
         return self
+
+    def derived_disc_steps(self) -> int:
+        """D steps per iteration as the authors derive them: ceil(steps_per_batch x samples / batch_size)."""
+        samples = self.train.steps_per_iteration * self.env.num_envs
+        return math.ceil(self.amp.steps_per_batch * samples / self.amp.batch_size)
 
     @classmethod
     def load(cls, path=None, overrides=None) -> "Config":
@@ -337,7 +356,11 @@ class Config(_Strict):
         what the run trained with (:data:`RUN_CONFIG_BEFORE`), not today's default; a retired key is dropped
         (:data:`RETIRED`; :attr:`retired` keeps those whose value differs from what amprl now does)."""
         cfg = load_model(cls, path, overrides, saved=True)
-        return cfg.as_saved(yaml.safe_load(Path(path).read_text()) or {}, {o.split("=", 1)[0] for o in overrides or ()})
+        given = {o.split("=", 1)[0] for o in overrides or ()}
+        if (cfg.amp.steps_per_batch is not None and "amp.updates_per_iteration" not in given
+                and given & {"amp.steps_per_batch", "amp.batch_size", "train.steps_per_iteration"}):
+            cfg.amp.updates_per_iteration = cfg.derived_disc_steps()  # (the saved count was derived from these)
+        return cfg.as_saved(yaml.safe_load(Path(path).read_text()) or {}, given)
 
     @classmethod
     def from_saved(cls, data: dict) -> "Config":

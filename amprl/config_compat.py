@@ -10,6 +10,7 @@ from amprl.errors import ConfigError
 RUN_CONFIG_BEFORE = {
     "train.precision": "fp32",  # 2026-12-20: fp32 until then
     "train.overlap": False,  # 2026-12-20: collection and update in turn until then
+    "env.world_root": False,  # 2026-12-23: the heading frame until then (since 2026-12-24 the task's by default)
 }
 
 # Options removed after they were measured and not adopted (docs/changelog.md has the measurement that retired

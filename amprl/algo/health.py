@@ -23,10 +23,10 @@ class OverpowerMonitor:
     """Warns when the discriminator's accuracy stays above ``threshold`` (style reward collapsing),
     with what helped in our measurements."""
 
-    # docs/experiments/discriminator-health.md: the six-clip suite and the walk ablations at 1.46M samples
-    HINT = ("raise amp.grad_penalty (50 helped with the retired Adam D) or lower amp.learning_rate (neither measured "
-            "with sgd); fewer amp.updates_per_iteration did not help with adam, amp.style_reward_scale=2 did not help "
-            "with sgd (walk: 0.134 m vs 0.085 m)")
+    # docs/experiments/discriminator-health.md and discriminator-defaults.md (walk, under earlier defaults)
+    HINT = ("raise amp.grad_penalty (50 helped with the retired Adam D) or lower amp.learning_rate (with the SGD D, "
+            "1e-5 separated the policy completely where 2.5e-6 kept D's unseen accuracy at 0.6-0.9); fewer "
+            "amp.updates_per_iteration did not help with the Adam D")
 
     def __init__(self, threshold: float = 0.99, patience: int = 10):
         self.threshold, self.patience, self.streak = threshold, patience, 0

@@ -45,11 +45,11 @@ class CharacterEnv:
         self.character = character or load_character()
         if motion_lib.character.spec.name != self.character.spec.name:
             raise AmprlError(f"motion library is for '{motion_lib.character.spec.name}', env for '{self.character.spec.name}'")
-        if motion_lib.world_root != cfg.world_root:
+        if cfg.world_root is not None and motion_lib.world_root != cfg.world_root:
             raise AmprlError(f"the motion library's Φ has world_root={motion_lib.world_root}, the env has "
                              f"env.world_root={cfg.world_root}: build the library with the env's config")
         self.motion_lib = motion_lib
-        self.world_root = cfg.world_root
+        self.world_root = motion_lib.world_root  # (an EnvConfig outside a Config leaves it None: the library's)
         self.task = make_task(task_cfg)
         self.rng = np.random.default_rng(seed)
         self.num_envs = cfg.num_envs

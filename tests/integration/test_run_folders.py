@@ -16,6 +16,7 @@ import torch
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from amprl.config import Config
 from amprl.run_folder import parse_metrics, read_history, reconcile_metrics
 from tests.conftest import REPO
 from tests.integration.test_train_cli import SMALL
@@ -69,7 +70,7 @@ def test_resume_applies_changed_learning_rates_std_and_d_updates_and_records_the
     assert [h["event"] for h in hist] == ["start", "resume"]
     assert hist[1]["samples"] == 512 and hist[1]["incarnation"] == 1
     assert hist[1]["changes"]["amp.learning_rate"] == {"old": 2.5e-6, "new": 3e-3}
-    assert hist[1]["changes"]["amp.grad_penalty"] == {"old": 10.0, "new": 5.0}
+    assert hist[1]["changes"]["amp.grad_penalty"] == {"old": Config().amp.grad_penalty, "new": 5.0}
     assert [m["iteration"] for m in metrics(run)] == [1, 2, 3]
 
 

@@ -11,6 +11,7 @@ import imageio_ffmpeg
 import pytest
 import torch
 
+from amprl.config import Config
 from tests.integration.test_motions_cli import amprl
 from tests.conftest import REPO
 
@@ -54,7 +55,7 @@ def test_eval_json(run):
     assert res["fall_rate"] * 3 == pytest.approx(round(res["fall_rate"] * 3))
     assert (res["fall_rate"] == 0) == (res["episode_length"] == 300)
     assert res["task_return"] == 0.0 and res["still_task_return"] == 0.0  # style task
-    assert 0 <= res["style_reward"] <= 1 and 0 < res["pose_error_m"] < 1 and 0 < res["pose_error_horizon_m"] < 1
+    assert 0 <= res["style_reward"] <= Config().amp.style_reward_scale and 0 < res["pose_error_m"] < 1 and 0 < res["pose_error_horizon_m"] < 1
     assert res["horizon_steps"] == 60
     assert 0 < res["nearest_pose_m"] < res["pose_error_horizon_m"]  # the nearest frame of any clip, not the timed one
 

@@ -51,7 +51,7 @@ def test_bce_variant_same_interface():
     d = FixedD(1, [1.0], 0.0)
     loss, m = disc_loss(d, torch.tensor([[2.0]]), torch.tensor([[-1.0]]), AmpConfig(loss="bce", grad_penalty=0, logit_reg=0, weight_decay=0))
     assert loss.item() == pytest.approx(math.log(1 + math.exp(-2.0)) + math.log(1 + math.exp(-1.0)), rel=1e-5)
-    r = style_reward(d, torch.tensor([[0.0]]), AmpConfig(loss="bce"))
+    r = style_reward(d, torch.tensor([[0.0]]), AmpConfig(loss="bce", style_reward_scale=1.0))
     assert r.item() == pytest.approx(math.log(2.0), rel=1e-5)
 
 
@@ -175,10 +175,11 @@ def test_unseen_policy_accuracy_is_the_share_of_scored_transitions_with_negative
 
     d = FixedD(1, [1.0], 0.0)  # D(z) = z, identity normaliser
     amp_obs = torch.tensor([[-2.0], [-0.5], [0.5], [-3.0]]).reshape(2, 2, 1)
-    r_s, total, acc = score_transitions(d, amp_obs, torch.zeros(2, 2), 0.0, AmpConfig())
+    cfg = AmpConfig()
+    r_s, total, acc = score_transitions(d, amp_obs, torch.zeros(2, 2), 0.0, cfg)
     assert acc == 0.75
     assert r_s.shape == (2, 2) and torch.allclose(total, r_s)
-    assert r_s[1, 0].item() == pytest.approx(1 - 0.25 * 0.5**2)
+    assert r_s[1, 0].item() == pytest.approx(cfg.style_reward_scale * (1 - 0.25 * 0.5**2))
 
 
 def test_discriminator_separates_reference_from_random_policy(character):

@@ -52,8 +52,8 @@ def test_discount_defaults_per_task_and_an_explicit_one_wins():
 
 
 def test_style_termination_ends_episodes_whose_style_reward_stays_low(tmp_path):
-    # a threshold above any LSGAN reward (≤ 1): every episode ends after exactly K low steps
-    tr = Trainer(Config.load(overrides=TINY + ["amp.style_termination_reward=1.5", "amp.style_termination_steps=3",
+    # a threshold above any LSGAN reward (≤ amp.style_reward_scale, 2): every episode ends after exactly K low steps
+    tr = Trainer(Config.load(overrides=TINY + ["amp.style_termination_reward=2.5", "amp.style_termination_steps=3",
                                                "env.early_termination=false"]), tmp_path)
     r = tr.collect()
     term = r.terminated.numpy()
@@ -69,7 +69,7 @@ def test_style_termination_ends_episodes_whose_style_reward_stays_low(tmp_path):
 
 
 def test_style_termination_streak_survives_a_checkpoint(tmp_path):
-    cfg = Config.load(overrides=TINY + ["amp.style_termination_reward=1.5", "amp.style_termination_steps=5",
+    cfg = Config.load(overrides=TINY + ["amp.style_termination_reward=2.5", "amp.style_termination_steps=5",
                                         "train.steps_per_iteration=3", "env.early_termination=false"])
     tr = Trainer(cfg, tmp_path)
     tr.train_iteration()

@@ -140,12 +140,12 @@ class Identity(Discriminator):
 def test_bce_style_reward_is_minus_log_one_minus_sigmoid_not_its_mirror():
     d = Identity()
     logits = torch.tensor([[2.0], [-1.5]])
-    r = style_reward(d, logits, AmpConfig(loss="bce")).numpy()
+    r = style_reward(d, logits, AmpConfig(loss="bce", style_reward_scale=1.0)).numpy()
     expect = [-math.log(1 - 1 / (1 + math.exp(-2.0))), -math.log(1 - 1 / (1 + math.exp(1.5)))]
     mirror = [-math.log(1 / (1 + math.exp(-2.0))), -math.log(1 / (1 + math.exp(1.5)))]
     assert abs(expect[0] - mirror[0]) > 1.0
     np.testing.assert_allclose(r, expect, rtol=1e-5)
-    assert style_reward(d, torch.tensor([[50.0]]), AmpConfig(loss="bce")).item() == pytest.approx(-math.log(1e-4))
+    assert style_reward(d, torch.tensor([[50.0]]), AmpConfig(loss="bce", style_reward_scale=1.0)).item() == pytest.approx(-math.log(1e-4))
 
 
 def test_lsgan_style_reward_is_clipped_at_zero_and_scaled():

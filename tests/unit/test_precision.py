@@ -134,7 +134,8 @@ def test_a_tiny_trainer_learns_in_either_precision(tmp_path, precision):
     """Over 12 iterations (D's step raised so that it moves that fast) D comes to tell every reference sample
     from the policy's and V's loss falls at least threefold; the PPO step's own learning is the bandit above."""
     cfg = tiny(f"train.precision={precision}", "ppo.hidden=[128,64]", "amp.hidden=[128,64]",
-               "amp.updates_per_iteration=4", "amp.learning_rate=1e-3", "ppo.value_lr=2e-3")
+               "amp.updates_per_iteration=4", "amp.learning_rate=1e-3", "ppo.value_lr=2e-3",
+               "ppo.epochs=2")  # (2 passes over each 128-sample rollout: V's loss falls within the 12 iterations)
     with new_run(cfg, tmp_path / precision) as tr:
         assert tr.agent.precision == precision
         rows = [tr.train_iteration() for _ in range(12)]

@@ -40,10 +40,23 @@ def test_the_deepmimic_recipe_resolves_by_name_and_states_the_authors_values():
     assert (a.momentum, a.batch_size, a.style_reward_scale) == (0.9, 256, 2.0)
     assert a.updates_per_iteration == 32  # ceil(DiscStepsPerBatch 2 x 4,096 / 256)
     assert (p.gamma, p.lam, p.epochs, p.minibatch_size) == (0.95, 0.95, 1, 256)
-    assert e.world_root and not Config.load().env.world_root  # their single-clip runs see the root in world axes
+    assert e.world_root and not Config.load(overrides=["task.name=heading"]).env.world_root  # (as their task runs)
     assert Config.load("deepmimic", ["env.num_envs=16"]).amp.updates_per_iteration == 8  # derived from the batch
     with pytest.raises(ConfigError, match="not a shipped recipe \\(deepmimic"):
         Config.load("deepmimc")
+
+
+def test_the_defaults_are_the_recipe_without_its_time_limit_curriculum():
+    """Chosen on walk and spinkick over 3 seeds (docs/results.md): every key the recipe sets is the default's,
+    except the curriculum and its 20-s end, which the defaults replace by 10-s episodes from the start."""
+    from amprl.config_resume import flatten
+
+    recipe = flatten(Config.load("deepmimic").model_dump(mode="json"))
+    defaults = flatten(Config.load().model_dump(mode="json"))
+    differ = {k for k in recipe if recipe[k] != defaults[k]}
+    assert differ == {"env.episode_steps", "env.episode_steps_start", "env.episode_anneal_samples",
+                      "env.episode_anneal_power"}
+    assert (defaults["env.episode_steps"], defaults["env.episode_steps_start"]) == (300, None)
 
 
 def test_the_time_limit_follows_the_authors_pow4_annealer():
@@ -81,3 +94,18 @@ def test_our_loss_at_the_recipe_is_four_times_the_authors_and_so_are_its_gradien
     step = [lr_ours * a for a in g_ours]
     np.testing.assert_allclose(torch.cat([s.flatten() for s in step]).numpy(),
                                torch.cat([lr_theirs * b.flatten() for b in g_theirs]).numpy(), rtol=1e-10, atol=1e-18)
+
+
+def test_d_steps_are_derived_unless_given_and_derived_again_when_a_resume_changes_their_inputs(tmp_path):
+    assert Config.load().amp.updates_per_iteration == 32  # ceil(2 x 64 x 64 / 256)
+    assert Config.load(overrides=["amp.updates_per_iteration=3"]).amp.updates_per_iteration == 3  # given: kept
+    assert Config.load(overrides=["amp.steps_per_batch=1"]).amp.updates_per_iteration == 16
+    with pytest.raises(ConfigError, match="steps_per_batch are both unset"):
+        Config.load(overrides=["amp.steps_per_batch=null"])
+    saved = tmp_path / "config.yaml"
+    saved.write_text(Config.load().to_yaml())  # (a run folder's dump states the derived 32)
+    assert Config.load_run(saved).amp.updates_per_iteration == 32
+    assert Config.load_run(saved, ["amp.steps_per_batch=1"]).amp.updates_per_iteration == 16
+    assert Config.load_run(saved, ["train.steps_per_iteration=32"]).amp.updates_per_iteration == 16
+    assert Config.load_run(saved, ["amp.steps_per_batch=1", "amp.updates_per_iteration=5"]).amp.updates_per_iteration == 5
+    assert Config.load_run(saved, ["ppo.epochs=2"]).amp.updates_per_iteration == 32

@@ -3,6 +3,7 @@
 
 import numpy as np
 import pytest
+import yaml
 
 from amprl import rotations as rot
 from amprl.builder import build_env, build_motion_library
@@ -42,7 +43,26 @@ def test_the_observation_and_phi_differ_from_the_heading_frame_only_in_the_roots
 
 def test_a_library_built_for_the_other_frame_is_refused_with_one_line():
     cfg = Config.load(overrides=["env.num_envs=1", "env.world_root=true"])
-    lib = build_motion_library(Config.load(overrides=["env.num_envs=1"]))
+    lib = build_motion_library(Config.load(overrides=["env.num_envs=1", "env.world_root=false"]))
     with pytest.raises(AmprlError, match=r"world_root=False.*env.world_root=True") as e:
         CharacterEnv(cfg.env, cfg.task, lib, character=lib.character)
     assert "\n" not in str(e.value)
+
+
+def test_unset_it_is_the_tasks_and_a_run_saved_before_it_existed_keeps_the_heading_frame(tmp_path):
+    """Style and tracking see the root in world axes by default (the authors' single-clip controller files), the
+    goal tasks the heading frame; the saved config states the resolved value; a config.yaml from before the key
+    existed reads as the heading frame it trained with; the gymnasium env resolves it as a Config does."""
+    from amprl.config import TASK_WORLD_ROOT
+    from amprl.env.gym import AmprlHumanoidEnv
+
+    for task, world in TASK_WORLD_ROOT.items():
+        cfg = Config.load(overrides=[f"task.name={task}"])
+        assert cfg.env.world_root is world and f"world_root: {str(world).lower()}" in cfg.to_yaml(), task
+    assert TASK_WORLD_ROOT["style"] and TASK_WORLD_ROOT["track"] and not TASK_WORLD_ROOT["heading"]
+    assert Config.load(overrides=["task.name=heading", "env.world_root=true"]).env.world_root is True
+    old = Config().model_dump(mode="json")
+    del old["env"]["world_root"]
+    (tmp_path / "config.yaml").write_text(yaml.safe_dump(old))
+    assert Config.load_run(tmp_path / "config.yaml").env.world_root is False
+    assert AmprlHumanoidEnv("style").env.world_root and not AmprlHumanoidEnv("heading").env.world_root
