@@ -61,12 +61,20 @@ cores:
       args: [--samples, "5000000", --points, "5", --clips, trot, --seeds, "0", --config, deepmimic,
              --set, env.world_root=true, --set, env.episode_steps_start=null, --set, env.episode_steps=300,
              --out, bench/results/dog-5M-candidate]
-    - name: dog trot and pace 5M, 3 seeds
-      args: [--samples, "5000000", --points, "5", --clips, trot, pace, --seeds, "0", "1", "2",
-             --out, bench/results/dog-5M]
-    - name: dog canter and spin 5M, seed 0
-      args: [--samples, "5000000", --points, "5", --clips, canter, spin, --seeds, "0",
-             --out, bench/results/dog-5M]
+    # (since 2026-12-24 the candidate is the defaults, key for key; the flags stay so that a runner still on older
+    # frozen code runs the same thing; bench/results/dog-5M holds trot and pace seed 0 under the earlier defaults)
+    - name: dog trot and pace 5M under the candidate default (now the defaults), seeds 1 and 2
+      args: [--samples, "5000000", --points, "5", --clips, trot, pace, --seeds, "1", "2", --config, deepmimic,
+             --set, env.world_root=true, --set, env.episode_steps_start=null, --set, env.episode_steps=300,
+             --out, bench/results/dog-5M-candidate]
+    - name: dog canter 5M under the candidate default (now the defaults), seed 0
+      args: [--samples, "5000000", --points, "5", --clips, canter, --seeds, "0", --config, deepmimic,
+             --set, env.world_root=true, --set, env.episode_steps_start=null, --set, env.episode_steps=300,
+             --out, bench/results/dog-5M-candidate]
+    - name: dog spin 5M under the candidate default with the root in the heading frame (the authors' spin), seed 0
+      args: [--samples, "5000000", --points, "5", --clips, spin, --seeds, "0", --config, deepmimic,
+             --set, env.world_root=false, --set, env.episode_steps_start=null, --set, env.episode_steps=300,
+             --out, bench/results/dog-5M-candidate-spin-heading]
     - name: dog trot tracking ceiling 5M
       args: [--samples, "5000000", --points, "5", --clips, trot, --seeds, "0", --set, task.name=track,
              --set, env.world_root=true, --out, bench/results/dog-track-5M]
