@@ -14,8 +14,8 @@ import urllib.request
 
 from tests.integration.cluster_procs import Procs, wait_for
 
-# a threshold above any LSGAN style reward (≤ 1): every episode ends after exactly 3 steps
-SETS = ["amp.style_termination_reward=1.5", "amp.style_termination_steps=3", "env.early_termination=false"]
+# a threshold above any LSGAN style reward (≤ amp.style_reward_scale, 2): every episode ends after exactly 3 steps
+SETS = ["amp.style_termination_reward=2.5", "amp.style_termination_steps=3", "env.early_termination=false"]
 
 
 def terminations(address: str) -> float:
