@@ -311,6 +311,11 @@ TASK_WORLD_ROOT = {"style": True, "track": True, "heading": False, "location": F
                    "strike": False, "obstacles": False}
 
 
+def resolved_world_root(world_root: bool | None, task: str) -> bool:
+    """``env.world_root`` as a run uses it: the value given, else the task's (``TASK_WORLD_ROOT``)."""
+    return TASK_WORLD_ROOT[task] if world_root is None else world_root
+
+
 class Config(_Strict):
     env: EnvConfig = Field(default_factory=EnvConfig)
     config_version: int = Field(CONFIG_VERSION, description="the layout of a saved config: 2 since the retired "
@@ -328,8 +333,7 @@ class Config(_Strict):
     def _task_defaults(self):
         if self.ppo.gamma is None:  # resolved once here: the saved config.yaml states the discount used
             self.ppo.gamma = TASK_DISCOUNT[self.task.name]
-        if self.env.world_root is None:
-            self.env.world_root = TASK_WORLD_ROOT[self.task.name]
+        self.env.world_root = resolved_world_root(self.env.world_root, self.task.name)
         if self.amp.updates_per_iteration is None:  # (derived here, so the saved config states the D steps it ran)
             if self.amp.steps_per_batch is None:
                 raise ValueError("amp.updates_per_iteration and amp.steps_per_batch are both unset: give one")

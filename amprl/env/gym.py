@@ -18,7 +18,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.vector import AutoresetMode, VectorEnv
 
-from amprl.config import TASK_WORLD_ROOT, EnvConfig, TaskConfig
+from amprl.config import EnvConfig, TaskConfig, resolved_world_root
 from amprl.env.env import CharacterEnv
 from amprl.motion.library import MotionLibrary
 from amprl.motion.sources import DEFAULT_MOTION, load_specs
@@ -28,8 +28,7 @@ def _make(num_envs, task, motion, seed, env_overrides, auto_reset) -> CharacterE
     specs = [motion] if isinstance(motion, str) else list(motion)
     cfg = EnvConfig(num_envs=num_envs, **(env_overrides or {}))
     tcfg = task if isinstance(task, TaskConfig) else TaskConfig(name=task)
-    world_root = TASK_WORLD_ROOT[tcfg.name] if cfg.world_root is None else cfg.world_root  # (as a Config resolves it)
-    lib = MotionLibrary(load_specs(specs), world_root=world_root)
+    lib = MotionLibrary(load_specs(specs), world_root=resolved_world_root(cfg.world_root, tcfg.name))
     return CharacterEnv(cfg, tcfg, lib, seed=seed, auto_reset=auto_reset)
 
 
