@@ -1,7 +1,8 @@
 """The long learning runs, queued per core, resumable, and recoverable on a fresh machine.
 
     python bench/long_runs.py status            # each queued suite: its curve points committed vs its targets
-    python bench/long_runs.py start [--core N]  # run each core's queue in the background (one process per core)
+    python bench/long_runs.py start [--core N] [--deadline 13:40 [--rate 900]]
+                                                # run each core's queue in the background (one process per core)
     python bench/long_runs.py stop [--core N]   # SIGTERM the queue runners (the suites stop cleanly, resumable)
 
 The queue is ``bench/long_runs.yaml`` (committed): per core, a list of ``bench/learning_suite.py`` invocations,
@@ -13,11 +14,19 @@ fresh machine), a suite retrains from the start and rewrites its curve points as
 The code the runs use is frozen once per commit (``git archive`` into ``$AMPRL_STATE/code/<commit>``, stamped
 with a COMMIT file the suite's tables cite), so editing the work tree does not change a run under way. Logs go
 to ``$AMPRL_RUNS/long-runs-core<N>.log``. ``$AMPRL_STATE`` defaults to ``~/.local/state/amprl``.
+
+Where the run folders do not outlive the machine (a session that ends at a known time), ``--deadline`` makes
+each runner start only a suite it expects to finish by then: the samples it still has to train (its budget per
+run, less what its run folders already hold) at the core's rate (``--rate`` samples/s, else the rate the runner
+measured on its last suite, and until then nothing is skipped; an entry's own ``rate:`` key, e.g. for a tracking
+run, which trains no D, comes first), with ``FIT_MARGIN`` for the evaluations. A suite that would not fit is left
+for later, said in the log, and the next one that fits runs instead.
 """
 
 from __future__ import annotations
 
 import argparse
+import datetime as dt
 import json
 import os
 import signal
@@ -60,6 +69,8 @@ def load_queue(path: Path = QUEUE) -> dict[int, list[dict]]:
                 raise QueueError(f"{path}: core {core}: an entry needs a 'name' and a list of 'args', got {e!r}")
             if "--out" not in e["args"]:
                 raise QueueError(f"{path}: queue entry {e.get('name')!r} has no --out")
+            if "rate" in e and not (isinstance(e["rate"], (int, float)) and e["rate"] > 0):
+                raise QueueError(f"{path}: queue entry {e['name']!r}: rate must be a positive number of samples/s")
         out[core] = entries or []
     return out
 
@@ -108,6 +119,51 @@ def trained(entry: dict) -> list[tuple[str, int]]:
     folder = Path(a.runs) / Path(a.out).name
     return [(name, learning_suite.samples_of(folder / name)) for name in run_names(a)
             if (folder / name / "checkpoint.pt").exists()]
+
+
+FIT_MARGIN = 1.15  # (wall time per trained sample, evaluations and start-ups included: 1.05–1.10 measured on the
+#                    dog's 5M suites, 2026-12-24, 5 points of 32 episodes of 20 s each)
+
+
+def samples_to_train(entry: dict) -> int:
+    """Samples a suite still has to train on this machine: its budget for each run whose curve is short of its
+    points, less what that run's folder already holds."""
+    a = suite_args(entry)
+    targets = set(learning_suite.point_targets(a.samples, a.points))
+    folder = Path(a.runs) / Path(a.out).name
+    left = 0
+    for name in run_names(a):
+        f = REPO / a.out / f"{name}.curve.json"
+        if f.exists() and targets <= {p["target"] for p in json.loads(f.read_text())}:
+            continue
+        left += max(0, a.samples - learning_suite.samples_of(folder / name))
+    return left
+
+
+def parse_deadline(text: str, now: dt.datetime | None = None) -> dt.datetime:
+    """``HH:MM`` (today, local time) or an ISO date and time; one that has passed is refused."""
+    now = now or dt.datetime.now()
+    try:
+        when = (dt.datetime.combine(now.date(), dt.time.fromisoformat(text)) if len(text) <= 8
+                else dt.datetime.fromisoformat(text))
+    except ValueError:
+        raise QueueError(f"--deadline {text!r}: give HH:MM (today) or an ISO date and time") from None
+    if when <= now:
+        raise QueueError(f"--deadline {text}: that time has passed ({now:%F %H:%M} now)")
+    return when
+
+
+def fits(entry: dict, deadline: dt.datetime | None, rate: float | None, margin: float = FIT_MARGIN,
+         now: dt.datetime | None = None) -> tuple[bool, str]:
+    """Whether a suite is expected to finish by ``deadline`` at ``rate`` samples/s (× ``margin`` for what is not
+    training), and the reckoning in words."""
+    if "rate" in entry:  # (the entry's own expected rate, e.g. a tracking run, which has no D to train)
+        rate, margin = float(entry["rate"]), FIT_MARGIN
+    if deadline is None or not rate:
+        return True, ""
+    need = samples_to_train(entry) / rate * margin
+    left = (deadline - (now or dt.datetime.now())).total_seconds()
+    return need <= left, f"needs ~{need / 60:.0f} min at {rate:.0f} samples/s, {max(left, 0) / 60:.0f} min left"
 
 
 def freeze() -> Path:
@@ -168,20 +224,37 @@ def release(files: list[Path]) -> None:
             f.unlink(missing_ok=True)
 
 
-def run_core(core: int, queue_file: Path, code: Path) -> int:
+def next_suite(pending: list[dict], deadline: dt.datetime | None, rate: float | None, margin: float,
+               said: set) -> dict | None:
+    """The first pending suite expected to finish by the deadline; each one left for later is said once."""
+    for e in pending:
+        ok, why = fits(e, deadline, rate, margin)
+        if ok:
+            return e
+        if e["name"] not in said:
+            said.add(e["name"])
+            print(f"[{time.strftime('%F %T')}] {e['name']}: left for later ({why}, deadline {deadline:%H:%M})",
+                  flush=True)
+    return None
+
+
+def run_core(core: int, queue_file: Path, code: Path, deadline: dt.datetime | None = None,
+             rate: float | None = None) -> int:
     """Work down one core's queue (the runner process): each time, the first suite whose curves are short of
-    their points, the queue file read again (so it may be edited while it runs). SIGTERM reaches the suite and
-    its trainer (one process group): the trainer finishes its iteration and checkpoints."""
-    stopping, tried, queue = [], set(), None
+    their points and that fits before ``deadline``, the queue file read again (so it may be edited while it
+    runs). SIGTERM reaches the suite and its trainer (one process group): the trainer finishes its iteration and
+    checkpoints."""
+    stopping, tried, said, queue, margin = [], set(), set(), None, FIT_MARGIN
     signal.signal(signal.SIGTERM, lambda *_: stopping.append(True))
     while not stopping:
         queue = reread_queue(queue_file, queue)
         pending = [e for e in queue.get(core, []) if e["name"] not in tried and not complete(e)
                    and claimed_elsewhere(e, os.getpid()) is None]
-        if not pending:
+        e = next_suite(pending, deadline, rate, margin, said)
+        if e is None:
             break
-        e = pending[0]
         tried.add(e["name"])  # (a suite that stops short, e.g. on an error, is not started again by this runner)
+        before, t0 = samples_to_train(e), time.monotonic()
         claims = claim(e, core)
         have, want = progress(e)
         args = [x if not x.startswith("bench/results") else str(REPO / x) for x in e["args"]]
@@ -195,8 +268,11 @@ def run_core(core: int, queue_file: Path, code: Path) -> int:
                 break
             time.sleep(2)
         release(claims)
-        print(f"[{time.strftime('%F %T')}] {e['name']}: exit {proc.returncode}, {progress(e)[0]}/{want} points",
-              flush=True)
+        gained = before - samples_to_train(e)
+        if gained > 0 and not stopping:  # (measured over the whole suite, its evaluations included: no margin)
+            rate, margin = gained / (time.monotonic() - t0), 1.0
+        print(f"[{time.strftime('%F %T')}] {e['name']}: exit {proc.returncode}, {progress(e)[0]}/{want} points"
+              + (f"; {rate:.0f} samples/s" if rate else ""), flush=True)
     print(f"[{time.strftime('%F %T')}] core {core}: {'stopped' if stopping else 'queue done'}", flush=True)
     return 0
 
@@ -207,9 +283,15 @@ def main() -> int:
     ap.add_argument("--core", type=int, help="start or stop only this core's queue")
     ap.add_argument("--code", help="(internal) the frozen code folder")
     ap.add_argument("--queue", default=str(QUEUE))
+    ap.add_argument("--deadline", help="start only suites expected to finish by then (HH:MM today, or ISO)")
+    ap.add_argument("--rate", type=float, help="samples/s per core for --deadline's reckoning (default: measured "
+                    "on each runner's last suite; nothing is skipped before the first)")
     a = ap.parse_args()
     try:
         queue = load_queue(Path(a.queue))
+        deadline = parse_deadline(a.deadline) if a.deadline else None
+        if a.rate is not None and a.rate <= 0:
+            raise QueueError(f"--rate must be positive, got {a.rate}")
     except QueueError as err:
         raise SystemExit(f"error: {err}") from None
     pids = learning_suite.runs_root() / "long_runs.pids.json"
@@ -221,7 +303,7 @@ def main() -> int:
                       + "".join(f"\n          {run}: {n:,} samples trained" for run, n in trained(e)))
         return 0
     if a.command == "_run":
-        return run_core(a.core, Path(a.queue), Path(a.code))
+        return run_core(a.core, Path(a.queue), Path(a.code), deadline, a.rate)
     if a.command == "stop":
         for core, pid in (json.loads(pids.read_text()) if pids.exists() else {}).items():
             if a.core is not None and int(core) != a.core:
@@ -237,8 +319,11 @@ def main() -> int:
     started = json.loads(pids.read_text()) if pids.exists() else {}
     for core in [a.core] if a.core is not None else sorted(queue):
         log = open(learning_suite.runs_root() / f"long-runs-core{core}.log", "a")
+        extra = [*(["--deadline", deadline.isoformat()] if deadline else []),
+                 *(["--rate", str(a.rate)] if a.rate else [])]
         p = subprocess.Popen([sys.executable, __file__, "_run", "--core", str(core), "--code", str(code),
-                              "--queue", a.queue], stdout=log, stderr=subprocess.STDOUT, start_new_session=True)
+                              "--queue", a.queue, *extra], stdout=log, stderr=subprocess.STDOUT,
+                             start_new_session=True)
         started[str(core)] = p.pid
         print(f"core {core}: queue runner {p.pid}, code {code}, log {log.name}")
     pids.write_text(json.dumps(started))

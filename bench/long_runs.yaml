@@ -24,6 +24,7 @@ cores:
     args: [--samples, '3000000', --points, '3', --clips, spinkick, --seeds, '0', '1', '2', --config, deepmimic, --set,
       env.world_root=true, --out, bench/results/recipe-3M-deepmimic-world-root]
   - name: tracking backflip 5M (the ceiling), the root in world axes as the authors' tracker
+    rate: 1400  # (as the dog's tracking)
     args: [--samples, '5000000', --points, '5', --clips, backflip, --seeds, '0', --set, task.name=track, --set, env.world_root=true,
       --out, bench/results/track-5M-world-root]
   1:
@@ -31,6 +32,7 @@ cores:
     args: [--samples, '5000000', --points, '5', --clips, trot, --seeds, '2', --config, deepmimic, --set, env.world_root=true,
       --set, env.episode_steps_start=null, --set, env.episode_steps=300, --out, bench/results/dog-5M-candidate]
   - name: dog trot tracking ceiling 5M
+    rate: 1400  # (no D to train: its update and reference sampling, ~37 % of an AMP run's time, py-spy 2026-12-24)
     args: [--samples, '5000000', --points, '5', --clips, trot, --seeds, '0', --set, task.name=track, --set, env.world_root=true,
       --out, bench/results/dog-track-5M]
   - name: dog pace 5M under the defaults, seed 2

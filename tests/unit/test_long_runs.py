@@ -49,6 +49,9 @@ def test_a_queue_file_broken_while_a_runner_works_is_said_once_and_the_last_good
     q.write_text("- just a list\n")
     with pytest.raises(bench_queue.QueueError, match="'cores' mapping"):
         bench_queue.load_queue(q)
+    q.write_text("cores:\n  0:\n    - name: a\n      rate: fast\n      args: [--out, x]\n")
+    with pytest.raises(bench_queue.QueueError, match="'a': rate must be a positive number"):
+        bench_queue.load_queue(q)
     q.write_text("cores:\n  first:\n    - name: a\n      args: [--out, x]\n")
     with pytest.raises(bench_queue.QueueError, match="'first' under 'cores' is not a core number"):
         bench_queue.load_queue(q)
@@ -106,6 +109,53 @@ def test_a_complete_curve_is_not_retrained_when_its_run_folder_is_gone(tmp_path,
                                    None, tmp_path / "log", curve)
     trains = [c[0] for c in calls if isinstance(c[0], list) and c[0][0] == "train"]
     assert len(trains) == 3 and trains[0][:3] == ["train", "--motion", "w"] and "--overwrite" in trains[0]
+
+
+def _entry(name, out, samples, seeds, runs):
+    return {"name": name, "args": ["--samples", str(samples), "--points", "2", "--clips", "walk", "--seeds",
+                                   *map(str, seeds), "--out", str(out), "--runs", str(runs)]}
+
+
+def test_with_a_deadline_a_suite_that_would_not_finish_is_left_and_the_next_that_fits_runs(tmp_path, monkeypatch,
+                                                                                            capsys):
+    import datetime as dt
+
+    runs, out = tmp_path / "runs", tmp_path / "out"
+    trained = {"walk-seed1": 1_500_000}  # (a run folder this machine still holds: half of it is done)
+    monkeypatch.setattr(learning_suite, "samples_of", lambda run: trained.get(run.name, 0))
+    out.mkdir()
+    _curve(out / "walk-seed2.curve.json", [1_000_000, 2_000_000])  # (complete: nothing left to train)
+    big = _entry("big", out, 2_000_000, [0, 1, 2], runs)
+    small = _entry("small", out, 500_000, [3], runs)
+    assert bench_queue.samples_to_train(big) == 2_000_000 + 500_000 + 0
+    assert bench_queue.samples_to_train(small) == 500_000
+    now = dt.datetime(2026, 12, 24, 12, 0)
+    deadline = now + dt.timedelta(minutes=45)  # 2,700 s: at 1,000 samples/s × 1.15, 2.5M needs 48 min, 0.5M 10
+    assert not bench_queue.fits(big, deadline, 1000.0, now=now)[0]
+    ok, why = bench_queue.fits(small, deadline, 1000.0, now=now)
+    assert ok and "~10 min" in why
+    assert bench_queue.fits(big, deadline, 1000.0, margin=1.0, now=now)[0]  # (2,500 s of the 2,700 left)
+    assert bench_queue.fits(big, None, 1000.0)[0] and bench_queue.fits(big, deadline, None)[0]  # (no reckoning)
+    assert bench_queue.fits({**big, "rate": 2000}, deadline, 1000.0, now=now)[0]  # (the entry's own rate first)
+    far = dt.datetime.now() + dt.timedelta(minutes=45)
+    said = set()
+    assert bench_queue.next_suite([big, small], far, 1000.0, bench_queue.FIT_MARGIN, said) is small
+    assert bench_queue.next_suite([big, small], far, 1000.0, bench_queue.FIT_MARGIN, said) is small
+    log = capsys.readouterr().out
+    assert log.count("big: left for later") == 1 and "min left" in log  # (said once, not at every look)
+    assert bench_queue.next_suite([big], far, 100.0, bench_queue.FIT_MARGIN, said) is None
+
+
+def test_a_deadline_is_a_time_to_come_in_a_form_given(monkeypatch):
+    import datetime as dt
+
+    now = dt.datetime(2026, 12, 24, 12, 0)
+    assert bench_queue.parse_deadline("13:40", now) == dt.datetime(2026, 12, 24, 13, 40)
+    assert bench_queue.parse_deadline("2026-12-25T01:00", now) == dt.datetime(2026, 12, 25, 1, 0)
+    with pytest.raises(bench_queue.QueueError, match="has passed"):
+        bench_queue.parse_deadline("11:59", now)
+    with pytest.raises(bench_queue.QueueError, match="HH:MM"):
+        bench_queue.parse_deadline("soon", now)
 
 
 def _suite(folder, values_by_seed, target=3_000_000):
