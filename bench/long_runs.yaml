@@ -9,6 +9,11 @@ cores:
   - name: dog trot 5M under the defaults, seed 1
     args: [--samples, '5000000', --points, '5', --clips, trot, --seeds, '1', --config, deepmimic, --set, env.world_root=true,
       --set, env.episode_steps_start=null, --set, env.episode_steps=300, --out, bench/results/dog-5M-candidate]
+  # (the authors halve the actor's step for the dog, ct_agent_dog_amp.txt ActorStepsize 1e-6 against the humanoid's
+  # 2e-6; trot seeds 1 and 2 under the defaults fell in 0 % and 66 % of episodes at 2M, 2026-12-24)
+  - name: dog trot 3M, the policy's step halved (ppo.policy_lr 2.5e-5), seed 1
+    args: [--samples, '3000000', --points, '3', --clips, trot, --seeds, '1', --config, deepmimic, --set, env.world_root=true,
+      --set, env.episode_steps_start=null, --set, env.episode_steps=300, --set, ppo.policy_lr=2.5e-5, --out, bench/results/dog-3M-policy-lr2.5e-5]
   - name: dog pace 5M under the defaults, seed 1
     args: [--samples, '5000000', --points, '5', --clips, pace, --seeds, '1', --config, deepmimic, --set, env.world_root=true,
       --set, env.episode_steps_start=null, --set, env.episode_steps=300, --out, bench/results/dog-5M-candidate]
@@ -31,6 +36,9 @@ cores:
   - name: dog trot 5M under the defaults, seed 2
     args: [--samples, '5000000', --points, '5', --clips, trot, --seeds, '2', --config, deepmimic, --set, env.world_root=true,
       --set, env.episode_steps_start=null, --set, env.episode_steps=300, --out, bench/results/dog-5M-candidate]
+  - name: dog trot 3M, the policy's step halved (ppo.policy_lr 2.5e-5), seed 2
+    args: [--samples, '3000000', --points, '3', --clips, trot, --seeds, '2', --config, deepmimic, --set, env.world_root=true,
+      --set, env.episode_steps_start=null, --set, env.episode_steps=300, --set, ppo.policy_lr=2.5e-5, --out, bench/results/dog-3M-policy-lr2.5e-5]
   - name: dog pace 5M under the defaults, seed 2
     args: [--samples, '5000000', --points, '5', --clips, pace, --seeds, '2', --config, deepmimic, --set, env.world_root=true,
       --set, env.episode_steps_start=null, --set, env.episode_steps=300, --out, bench/results/dog-5M-candidate]
