@@ -19,7 +19,9 @@ along the way and next to the untrained policy on the same clip.
 * ``--config deepmimic`` (or a YAML): every run starts from that config, ``--set`` on top; the dog's clips
   (trot pace canter spin) train the converted dog3d;
 * run folders live in ``$AMPRL_RUNS`` (default ``~/.local/state/amprl/runs``), outside the work tree;
-* writes ``OUT/suite.json``, ``OUT/table.md`` and ``OUT/pose_error.png`` and prints the table;
+* writes ``OUT/<run>.curve.json`` (each point as it arrives) and ``OUT/<run>.untrained.json`` (commit both), then
+  ``OUT/suite.json``, ``OUT/table.md`` and ``OUT/pose_error.png`` and prints the table (suites that share an OUT
+  rewrite these three: commit the per-run files);
   ``--report`` makes them from what OUT holds (``*.partial.*`` while clips are short of the budget),
   ``--report --refresh-last`` first evaluates each clip's last point again with this ``amprl eval``.
 
@@ -196,6 +198,8 @@ def _suite_clip(clip: str, seed: int | None, a, core: int) -> dict:
         return None  # not started
     base = untrained(clip, runs, [*a.set, *extra], name, a.config)
     before = evaluate(base, a.episodes, core, log, a.eval_steps)
+    # (kept per run, beside its curve: suites that share an --out rewrite its suite.json and table.md)
+    (out / f"{name}.untrained.json").write_text(json.dumps(before, indent=1))
     targets = point_targets(a.samples, a.points)
     recipe = ["--config", a.config] if a.config else []
     curve = train_in_pieces(run, targets, [*recipe, "--motion", str(fixture(clip)), *sets], a.episodes, core, log, curve_file,

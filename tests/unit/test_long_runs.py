@@ -203,3 +203,22 @@ def test_compare_side_by_side_keeps_to_the_clip_asked_for(tmp_path):
     clips = lambda table: {line.split(" | ")[0].lstrip("| ") for line in table.splitlines()[2:] if line.startswith("| ")}  # noqa: E731
     assert clips(compare.compare(a, b, ("a", "b"), ["pose_error_m"])) == {"spinkick", "walk"}
     assert clips(compare.compare(a, b, ("a", "b"), ["pose_error_m"], clip="walk")) == {"walk"}
+
+
+def test_a_suite_keeps_each_runs_untrained_evaluation_beside_its_curve(tmp_path, monkeypatch):
+    """Suites sharing an --out rewrite its suite.json: the untrained policy's numbers must live per run."""
+    import amprl.cli.motions
+
+    ev = {"pose_error_m": 0.184, "fall_rate": 1.0}
+    monkeypatch.setattr(learning_suite, "untrained", lambda *a, **k: tmp_path / "base")
+    monkeypatch.setattr(learning_suite, "evaluate", lambda run, *a, **k: dict(ev) if run.name == "base" else {})
+    monkeypatch.setattr(learning_suite, "train_in_pieces", lambda *a, **k: [{"target": 10, "samples": 10}])
+    monkeypatch.setattr(learning_suite, "training_rows", lambda *a, **k: [])
+    monkeypatch.setattr(amprl.cli.motions, "inspect_report", lambda *a, **k: {"joint_limit_violations_deg": {}})
+    out = tmp_path / "out"
+    out.mkdir()
+    a = learning_suite.build_parser().parse_args(["--samples", "10", "--clips", "walk", "--seeds", "2",
+                                                  "--out", str(out), "--runs", str(tmp_path / "runs")])
+    got = learning_suite._suite_clip("walk", 2, a, 0)
+    assert got["untrained"] == ev
+    assert json.loads((out / "walk-seed2.untrained.json").read_text()) == ev
