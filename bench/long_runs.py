@@ -96,15 +96,25 @@ def run_names(a: argparse.Namespace) -> list[str]:
     return [learning_suite.run_name(clip, seed) for clip in a.clips for seed in a.seeds or [None]]
 
 
+def wanted_targets(a: argparse.Namespace) -> set[int]:
+    return set(learning_suite.point_targets(a.samples, a.points))
+
+
+def curve_targets(a: argparse.Namespace, name: str) -> set[int]:
+    """The evaluation points (sample targets) run ``name``'s committed curve holds."""
+    f = REPO / a.out / f"{name}.curve.json"
+    return {p["target"] for p in json.loads(f.read_text())} if f.exists() else set()
+
+
+def run_folder(a: argparse.Namespace, name: str) -> Path:
+    return Path(a.runs) / Path(a.out).name / name
+
+
 def progress(entry: dict) -> tuple[int, int]:
     """(curve points present, points wanted) of one queued suite, from its committed curves."""
     a = suite_args(entry)
-    targets = set(learning_suite.point_targets(a.samples, a.points))
-    have = 0
-    for name in run_names(a):
-        f = REPO / a.out / f"{name}.curve.json"
-        if f.exists():
-            have += len({p["target"] for p in json.loads(f.read_text())} & targets)
+    targets = wanted_targets(a)
+    have = sum(len(curve_targets(a, name) & targets) for name in run_names(a))
     return have, len(run_names(a)) * len(targets)
 
 
@@ -116,28 +126,24 @@ def complete(entry: dict) -> bool:
 def trained(entry: dict) -> list[tuple[str, int]]:
     """(run, samples in its checkpoint) of each of a suite's run folders that exists on this machine."""
     a = suite_args(entry)
-    folder = Path(a.runs) / Path(a.out).name
-    return [(name, learning_suite.samples_of(folder / name)) for name in run_names(a)
-            if (folder / name / "checkpoint.pt").exists()]
+    return [(name, learning_suite.samples_of(run_folder(a, name))) for name in run_names(a)
+            if (run_folder(a, name) / "checkpoint.pt").exists()]
 
 
-FIT_MARGIN = 1.15  # (wall time per trained sample, evaluations and start-ups included: 1.05–1.10 measured on the
-#                    dog's 5M suites, 2026-12-24, 5 points of 32 episodes of 20 s each)
+# Wall time per trained sample, evaluations and start-ups included, until a runner has measured its own: the dog's
+# 1M pieces took 714–1,111 s of training at 900–1,400 samples/s, and each point adds an evaluation of 32 episodes of
+# 20 s (52–55 s, two at once) and a trainer start (6 s), so 1.05–1.08 (2026-12-24); 1.15 leaves room for a slower
+# evaluation (a policy that survives longer) and the untrained evaluation
+FIT_MARGIN = 1.15
 
 
 def samples_to_train(entry: dict) -> int:
     """Samples a suite still has to train on this machine: its budget for each run whose curve is short of its
     points, less what that run's folder already holds."""
     a = suite_args(entry)
-    targets = set(learning_suite.point_targets(a.samples, a.points))
-    folder = Path(a.runs) / Path(a.out).name
-    left = 0
-    for name in run_names(a):
-        f = REPO / a.out / f"{name}.curve.json"
-        if f.exists() and targets <= {p["target"] for p in json.loads(f.read_text())}:
-            continue
-        left += max(0, a.samples - learning_suite.samples_of(folder / name))
-    return left
+    targets = wanted_targets(a)
+    return sum(max(0, a.samples - learning_suite.samples_of(run_folder(a, name))) for name in run_names(a)
+               if not targets <= curve_targets(a, name))
 
 
 def parse_deadline(text: str, now: dt.datetime | None = None) -> dt.datetime:
