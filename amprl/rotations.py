@@ -116,21 +116,19 @@ def slerp(a: np.ndarray, b: np.ndarray, t: np.ndarray) -> np.ndarray:
 
 
 def euler_xyz_to_matrix(angles: np.ndarray) -> np.ndarray:
-    """R = Rx(a)·Ry(b)·Rz(c) for intrinsic x-y-z angles ``[..., 3]`` (MuJoCo's three hinges)."""
-    c_, s_ = np.cos(angles), np.sin(angles)
-    ca, cb, cc = c_[..., 0], c_[..., 1], c_[..., 2]
-    sa, sb, sc = s_[..., 0], s_[..., 1], s_[..., 2]
-    m = np.empty(angles.shape[:-1] + (3, 3), dtype=angles.dtype)
-    m[..., 0, 0] = cb * cc
-    m[..., 0, 1] = -cb * sc
-    m[..., 0, 2] = sb
-    m[..., 1, 0] = ca * sc + sa * sb * cc
-    m[..., 1, 1] = ca * cc - sa * sb * sc
-    m[..., 1, 2] = -sa * cb
-    m[..., 2, 0] = sa * sc - ca * sb * cc
-    m[..., 2, 1] = sa * cc + ca * sb * sc
-    m[..., 2, 2] = ca * cb
-    return m
+    """R = Rx(a)·Ry(b)·Rz(c) for intrinsic x-y-z angles ``[..., 3]`` (MuJoCo's three hinges) → ``[..., 3, 3]``
+    (computed batch-last, contiguous over the batch; the result is a view of that layout)."""
+    t = np.ascontiguousarray(np.moveaxis(np.asarray(angles), -1, 0))
+    return np.moveaxis(euler_xyz_matrix_first(np.cos(t), np.sin(t)), (0, 1), (-2, -1))
+
+
+def euler_xyz_matrix_first(c: np.ndarray, s: np.ndarray) -> np.ndarray:
+    """:func:`euler_xyz_to_matrix` from the angles' cosines and sines ``[3, ...]`` → ``[3, 3, ...]``."""
+    ca, cb, cc = c
+    sa, sb, sc = s
+    return np.array([[cb * cc, -cb * sc, sb],
+                     [ca * sc + sa * sb * cc, ca * cc - sa * sb * sc, -sa * cb],
+                     [sa * sc - ca * sb * cc, sa * cc + ca * sb * sc, ca * cb]])
 
 
 def axis_angle_to_matrix(axis: np.ndarray, angle: np.ndarray) -> np.ndarray:

@@ -47,8 +47,9 @@ def kinematic_state(character: Character, qpos: np.ndarray, qvel: np.ndarray, ke
 
 def state_from_qpos_qvel(character: Character, qpos: np.ndarray, qvel: np.ndarray) -> KinematicState:
     """Key-body positions from our forward kinematics (the motion library's side)."""
-    xpos, _ = character.forward_kinematics(qpos[..., 0:3], qpos[..., 3:7], qpos[..., 7 : 7 + character.num_dof])
-    return kinematic_state(character, qpos, qvel, xpos[..., character.key_body_ids, :])
+    key_pos = character.body_positions(qpos[..., 0:3], qpos[..., 3:7], qpos[..., 7 : 7 + character.num_dof],
+                                       character.key_body_ids)
+    return kinematic_state(character, qpos, qvel, key_pos)
 
 
 def state_from_mjdata(character: Character, datas: list[mujoco.MjData]) -> KinematicState:

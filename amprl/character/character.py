@@ -23,6 +23,7 @@ import mujoco
 import numpy as np
 
 from amprl import rotations as rot
+from amprl.character.kinematics import KinematicTree
 from amprl.errors import CharacterError
 
 
@@ -143,8 +144,9 @@ class Character:
         self._parent = m.body_parentid.copy()
         self._body_pos = m.body_pos.copy()
         self._body_rot = rot.to_matrix(m.body_quat.copy())  # [nbody, 3, 3]
-        self._sph_body = self.dof_body[self.spherical_dofs[:, 0]]
+        self._sph_body = self.dof_body[self.spherical_dofs[:, 0]]  # (also the torch twin's, amprl.env.device_library)
         self._hinge_body = self.dof_body[self.hinge_dofs]
+        self._tree = KinematicTree.from_model(m, self.spherical_dofs, self.hinge_dofs)
         geoms = np.flatnonzero(m.geom_bodyid > 0)
         self._geom_body = m.geom_bodyid[geoms]
         self._geom_pos = m.geom_pos[geoms].copy()
@@ -193,28 +195,22 @@ class Character:
         """World position and orientation of every body (world body included at index 0).
 
         root_pos ``[..., 3]``, root_quat ``[..., 4]`` (w, x, y, z), dof_pos ``[..., num_dof]`` →
-        ``(xpos [..., nbody, 3], xmat [..., nbody, 3, 3])``, equal to MuJoCo's ``mj_kinematics``.
-        Vectorised: one closed-form rotation per joint for the whole batch, then one matrix
-        product per body down the tree."""
+        ``(xpos [..., nbody, 3], xmat [..., nbody, 3, 3])``, equal to MuJoCo's ``mj_kinematics``; views of
+        :class:`~amprl.character.kinematics.KinematicTree`'s batch-last arrays."""
         batch = np.shape(root_pos)[:-1]
-        nb = self.model.nbody
-        dof_pos = np.asarray(dof_pos, dtype=np.float64)
-        local = np.empty(batch + (nb, 3, 3))
-        local[..., :, :, :] = self._body_rot  # fixed body frames (identity for the humanoid)
-        sph = rot.euler_xyz_to_matrix(dof_pos[..., self.spherical_dofs])  # [..., S, 3, 3]
-        hin = rot.axis_angle_to_matrix(self.dof_axis[self.hinge_dofs], dof_pos[..., self.hinge_dofs])
-        local[..., self._sph_body, :, :] = self._body_rot[self._sph_body] @ sph
-        local[..., self._hinge_body, :, :] = self._body_rot[self._hinge_body] @ hin
-        xpos = np.zeros(batch + (nb, 3))
-        xmat = np.empty(batch + (nb, 3, 3))
-        xmat[..., 0, :, :] = np.eye(3)
-        xpos[..., 1, :] = root_pos
-        xmat[..., 1, :, :] = rot.to_matrix(rot.normalize(np.asarray(root_quat, dtype=np.float64)))
-        for b in range(2, nb):
-            p = self._parent[b]
-            xpos[..., b, :] = xpos[..., p, :] + xmat[..., p, :, :] @ self._body_pos[b]
-            xmat[..., b, :, :] = xmat[..., p, :, :] @ local[..., b, :, :]
-        return xpos, xmat
+        xpos, xmat = self._solve(root_pos, root_quat, dof_pos)
+        return (np.moveaxis(xpos, -1, 0).reshape(batch + xpos.shape[:-1]),
+                np.moveaxis(xmat, -1, 0).reshape(batch + xmat.shape[:-1]))
+
+    def body_positions(self, root_pos, root_quat, dof_pos, bodies) -> np.ndarray:
+        """World positions ``[..., len(bodies), 3]`` of ``bodies`` (ids), e.g. the key bodies of Φ."""
+        batch = np.shape(root_pos)[:-1]
+        xpos, _ = self._solve(root_pos, root_quat, dof_pos)
+        return np.ascontiguousarray(np.moveaxis(xpos[bodies], -1, 0)).reshape(batch + (len(bodies), 3))
+
+    def _solve(self, root_pos, root_quat, dof_pos):
+        flat = (np.reshape(root_pos, (-1, 3)), np.reshape(root_quat, (-1, 4)), np.reshape(dof_pos, (-1, self.num_dof)))
+        return self._tree.solve(*flat)
 
     def neutral_qpos(self) -> np.ndarray:
         """Standing pose: all DoFs at 0 (clamped into range), feet on the floor."""

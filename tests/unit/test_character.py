@@ -73,6 +73,32 @@ def test_forward_kinematics_equals_mujoco(character):
         np.testing.assert_allclose(xmat[t].reshape(-1, 9), d.xmat, atol=1e-12)
 
 
+ROTATED_TREE = """<mujoco><worldbody><body name="root"><freejoint/><geom size="0.1"/>
+  <body name="ball" pos="0.1 0.2 0.3" quat="0.9 0.1 -0.3 0.2">
+    <joint name="bx" axis="1 0 0"/><joint name="by" axis="0 1 0"/><joint name="bz" axis="0 0 1"/><geom size="0.1"/>
+    <body name="knee" pos="0 -0.4 0.1" quat="0.5 0.5 0.5 -0.5"><joint name="k" axis="0 0.6 0.8"/><geom size="0.1"/>
+      <body name="fixed" pos="0.2 0 0" quat="0.7 0 0.7 0.1"><geom size="0.1"/></body></body></body>
+</body></worldbody></mujoco>"""
+
+
+def test_forward_kinematics_of_rotated_attach_frames_a_tilted_hinge_and_a_fixed_body_equals_mujoco():
+    """The tree solver's paths the humanoid and the dog do not take (their bodies' frames are all identity)."""
+    from amprl.character.kinematics import KinematicTree
+
+    m = mujoco.MjModel.from_xml_string(ROTATED_TREE)
+    tree = KinematicTree.from_model(m, np.array([[0, 1, 2]]), np.array([3]))
+    rng = np.random.default_rng(1)
+    qpos = np.concatenate([rng.normal(size=(7, 3)), rot.normalize(rng.normal(size=(7, 4))),
+                           rng.uniform(-3, 3, size=(7, 4))], axis=1)
+    xpos, xmat = tree.solve(qpos[:, :3], qpos[:, 3:7], qpos[:, 7:])
+    d = mujoco.MjData(m)
+    for t in range(7):
+        d.qpos[:] = qpos[t]
+        mujoco.mj_kinematics(m, d)
+        np.testing.assert_allclose(xpos[..., t], d.xpos, atol=1e-12)
+        np.testing.assert_allclose(xmat[..., t].reshape(-1, 9), d.xmat, atol=1e-12)
+
+
 def test_stands_still_for_2s_held_by_pd_targets(character):
     m = character.model
     d = mujoco.MjData(m)

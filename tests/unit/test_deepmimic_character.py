@@ -154,6 +154,30 @@ def test_the_converted_dog_is_a_character_whose_clips_load_replay_and_validate(d
     assert duty["canter"] < duty["trot"] < duty["pace"]  # a canter has a flight phase; a pace the longest stance
 
 
+def test_the_dogs_forward_kinematics_equals_mujoco_through_its_attach_frames(dog_files):
+    """Our batched FK of the converted dog (58 DoF), over a [4, 5] batch of random poses, equals mj_kinematics, and
+    the key-body positions Φ takes are its rows."""
+    from amprl import rotations as rot
+    from amprl.character import load_character as load
+
+    c = load(str(dog_files))
+    rng = np.random.default_rng(0)
+    qpos = np.zeros((4, 5, c.nq))
+    qpos[..., :3] = rng.normal(size=(4, 5, 3))
+    qpos[..., 3:7] = rot.normalize(rng.normal(size=(4, 5, 4)))
+    qpos[..., 7:] = rng.uniform(-3, 3, size=(4, 5, c.num_dof))
+    xpos, xmat = c.forward_kinematics(qpos[..., :3], qpos[..., 3:7], qpos[..., 7:])
+    assert xpos.shape == (4, 5, c.model.nbody, 3) and xmat.shape == (4, 5, c.model.nbody, 3, 3)
+    key = c.body_positions(qpos[..., :3], qpos[..., 3:7], qpos[..., 7:], c.key_body_ids)
+    np.testing.assert_array_equal(key, xpos[..., c.key_body_ids, :])
+    d = mujoco.MjData(c.model)
+    for i, j in np.ndindex(4, 5):
+        d.qpos[:] = qpos[i, j]
+        mujoco.mj_kinematics(c.model, d)
+        np.testing.assert_allclose(xpos[i, j], d.xpos, atol=1e-12)
+        np.testing.assert_allclose(xmat[i, j].reshape(-1, 9), d.xmat, atol=1e-12)
+
+
 def test_motions_inspect_takes_the_converted_character_and_names_a_bad_one(dog_files, tmp_path):
     clip = str(DOG / "motions" / "dog3d_trot.txt")
     r = subprocess.run([sys.executable, "-m", "amprl.cli.main", "motions", "inspect", "--json", "--character",
