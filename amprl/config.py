@@ -171,10 +171,9 @@ class PPOConfig(_Strict):
 class AmpConfig(_Strict):
     loss: Literal["lsgan", "bce"] = Field("lsgan", description="lsgan = the paper's Eq. 8; bce = most anchors")
     hidden: list[int] = Field(default_factory=lambda: [1024, 512], description="discriminator MLP [paper]")
-    learning_rate: float = Field(2.5e-6, gt=0, description="D step size [paper 1e-5; measured, docs/experiments/"
-                                 "discriminator-defaults.md: with the fresh negatives below, 1e-5 made D separate "
-                                 "the policy completely (unseen-batch accuracy 0.98-0.99, walk 0.212 m at 3M); 2.5e-6 "
-                                 "kept it at 0.6-0.9 and walk reached 0.064 m at 3M]")
+    learning_rate: float = Field(2.5e-6, gt=0, description="D step size [code: DiscStepSize 1e-5 in a loss a quarter "
+                                 "of ours, tests/unit/test_recipes.py; adopted with the authors' recipe over 3 seeds, "
+                                 "docs/results.md]")
     momentum: float = Field(0.9, ge=0, lt=1, description="momentum of D's SGD [paper 0.9]")
     updates_per_iteration: int | None = Field(None, ge=0, description="D minibatch steps per iteration (0: no D); "
                                               "None: derived from steps_per_batch [code]")
@@ -209,10 +208,9 @@ class AmpConfig(_Strict):
                                                    "bootstrap) when the style reward stays below this for "
                                                    "style_termination_steps control steps [ProtoMotions; None: off]")
     style_termination_steps: int = Field(10, ge=1, description="control steps in a row below style_termination_reward")
-    overpower_accuracy: float = Field(0.99, gt=0.5, le=1, description="warn when D accuracy stays above this")
     unseen_accuracy_band: tuple[float, float] = Field((0.3, 0.95), description="warn when D's accuracy on the batch "
-                                                      "it scores (unseen by it) stays outside [low, high] ["
-                                                      "the band where the style reward keeps a gradient]")
+                                                      "it scores (unseen by it) stays below low, or above high with "
+                                                      "the style reward 0 on most of that batch (amprl.algo.health)")
     strength_patience: int = Field(20, ge=1, description="batches outside unseen_accuracy_band before the warning")
     @model_validator(mode="after")
     def _band(self):

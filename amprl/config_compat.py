@@ -25,6 +25,9 @@ RETIRED: dict[str, tuple[object, object, str]] = {
     "amp.lr_scale_bounds": (ANY, ANY, "it bounded amp.target_policy_accuracy, retired with it"),
     "amp.optimizer": ("sgd", "adam", "Adam for D: walk 0.131 m vs SGD's 0.085 m at 1.46M"),
     "amp.replay_fifo": (False, False, "never measured"),
+    "amp.overpower_accuracy": (ANY, ANY, "it set only a warning, on D's accuracy over its own training batches, that "
+                               "fired in every run under the defaults, whose D is above 0.99 from ~1M samples in the "
+                               "runs that imitate best"),
     "motion.reference_poses": ("as_recorded", "as_recorded", "clamping clips into the joint ranges did not lower "
                                "the pose error on spinkick, backflip or roll"),
     "task.observe_goal": (True, True, "an ablation (the goal observation's worth), measured once"),

@@ -15,7 +15,7 @@ RESUME_MAY_CHANGE = frozenset({
     "ppo.off_policy_weight_clip",
     "amp.learning_rate", "amp.updates_per_iteration", "amp.batch_size", "amp.grad_penalty", "amp.logit_reg",
     "amp.weight_decay", "amp.replay_keep_prob", "amp.current_batch_fraction", "amp.style_reward_scale", "amp.task_reward_weight",
-    "amp.overpower_accuracy", "amp.unseen_accuracy_band", "amp.strength_patience", "amp.style_termination_reward",
+    "amp.unseen_accuracy_band", "amp.strength_patience", "amp.style_termination_reward",
     "amp.style_termination_steps",
     "train.steps_per_iteration", "train.max_samples", "train.checkpoint_every", "train.torch_threads",
     "train.overlap", "train.precision",  # (checkpoints are fp32 whatever the precision: a run resumes under another)

@@ -50,8 +50,8 @@ METRICS: dict[str, tuple[str, str, tuple[str, ...]]] = {
     "amprl_style_reward_zero_ratio": ("gauge", "Share of the last trained batch's transitions whose style reward is 0 "
                                       "(LSGAN's clip, D <= -1: saturated, no gradient)", ()),
     "amprl_disc_strength_state": ("gauge", "D strength on the unseen batch: 1 too strong (above "
-                                  "amp.unseen_accuracy_band for amp.strength_patience batches), -1 too weak "
-                                  "(below it), 0 inside", ()),
+                                  "amp.unseen_accuracy_band with the style reward 0 on most of the batch, for "
+                                  "amp.strength_patience batches), -1 too weak (below the band), 0 neither", ()),
     "amprl_disc_learning_rate": ("gauge", "D's step size in its last round (amp.learning_rate; a resumed run's --set may change it)", ()),
     "amprl_disc_grad_penalty": ("gauge", "Mean squared gradient norm of D on reference samples (the penalty's term)", ()),
     "amprl_disc_rounds_total": ("counter", "Discriminator update rounds completed", ()),

@@ -220,8 +220,7 @@ class Trainer:
             "torch_ppo_rng": a.ppo_gen.get_state(), "torch_global_rng": torch.get_rng_state(),
             "env": self.env.state_dict(), "obs": torch.as_tensor(self.obs).cpu(),
             "counters": {"iteration": self.iteration, "samples": self.samples, "updates": a.updates,
-                         "incarnation": self.incarnation, "monitor_streak": a.monitor.streak,
-                         **a.strength_counters()},
+                         "incarnation": self.incarnation, **a.strength_counters()},
         }
 
     def load_state_dict(self, s: dict) -> None:
@@ -249,7 +248,6 @@ class Trainer:
         self.iteration, self.samples, a.updates = int(c["iteration"]), int(c["samples"]), int(c["updates"])
         a.rounds = self.iteration if self.cfg.amp.updates_per_iteration > 0 else 0
         self.incarnation = int(c["incarnation"]) + 1
-        a.monitor.streak = int(c["monitor_streak"])
         a.load_strength_counters(c)
         a.restore_config_settings()
         self.sync_behaviour()

@@ -81,8 +81,7 @@ class Learner:
         return {"driver": DRIVER, "config": self.cfg.model_dump(mode="json"), **a.policy_state(),
                 "disc": self.disc.state_dict(), "torch_ppo_rng": a.ppo_gen.get_state(),
                 "counters": {"iteration": self.iteration, "samples": self.samples, "updates": a.updates,
-                             "incarnation": self.incarnation, "monitor_streak": a.monitor.streak,
-                             **a.strength_counters()}}
+                             "incarnation": self.incarnation, **a.strength_counters()}}
 
     def load_state_dict(self, s: dict) -> None:
         # (the driver and the saved config were checked by amprl.run_open.checkpoint_state)
@@ -93,7 +92,6 @@ class Learner:
         c = s["counters"]
         self.iteration, self.samples, a.updates = int(c["iteration"]), int(c["samples"]), int(c["updates"])
         self.incarnation = int(c["incarnation"]) + 1
-        a.monitor.streak = int(c["monitor_streak"])
         a.load_strength_counters(c)
         a.restore_config_settings()
 

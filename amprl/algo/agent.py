@@ -28,7 +28,7 @@ import numpy as np
 import torch
 
 from amprl.algo.amp import disc_samples_per_round, discriminator_round, sample_reference, score_transitions
-from amprl.algo.health import OverpowerMonitor, StrengthMonitor
+from amprl.algo.health import StrengthMonitor
 from amprl.algo.ppo import add_proximal_log_probs, policy_round, ppo_batch
 from amprl.algo.rollout import rollout_metrics
 from amprl.builder import (build_disc_optimizer, build_models, build_policy_optimizers, restore_config_settings,
@@ -56,7 +56,6 @@ class AMPAgent:
         self.rng = np.random.default_rng(seeds.stream(cfg.train.seed, seeds.DISC))
         self.ppo_gen = torch.Generator().manual_seed(seeds.stream(cfg.train.seed, seeds.PPO))
         self.task_weight = task_reward_weight(cfg)
-        self.monitor = OverpowerMonitor(cfg.amp.overpower_accuracy)
         self.strength = StrengthMonitor(tuple(cfg.amp.unseen_accuracy_band), cfg.amp.strength_patience)
         self.updates = 0  # policy updates (the policy version's second part)
         self.rounds = 0  # D rounds
@@ -74,15 +73,12 @@ class AMPAgent:
 
         1. score the batch with the D that has not trained on it (the style reward, mixed with the task's);
         2. ``disc_round()``: the D side's part (the embedded trainer inserts the batch into its replay and takes
-           D's round; the cluster learner reports the D service's newest round, trained elsewhere), its
-           metrics flagged by the overpowering monitor;
+           D's round; the cluster learner reports the D service's newest round, trained elsewhere);
         3. the policy step (GAE → PPO; ``lags``/``same_numerics`` as in :meth:`policy_step`);
         4. the metrics row: the rollout's numbers, D's accuracy on the unseen batch, D strength, the time limit
            the batch was collected under. A driver adds only its own timings and counters."""
         r_style, rewards, unseen_acc = self.score(rollout.amp_obs, rollout.task_rewards)
         m = disc_round() if disc_round is not None else {}
-        if "disc_ref_accuracy" in m:
-            m.update(self.disc_health(m))
         m.update(self.policy_step(rollout, rewards, lags, same_numerics))
         m.update({**rollout_metrics(rollout, r_style, rewards), "unseen_policy_accuracy": unseen_acc,
                   **self.strength_health(r_style, unseen_acc),
@@ -97,11 +93,11 @@ class AMPAgent:
     def strength_health(self, style_rewards: torch.Tensor, unseen_accuracy: float) -> dict:
         """The D-strength part of a scored batch's metrics row: the style reward's spread over the batch, the share
         of its transitions whose style reward is 0 (saturated), and the :class:`StrengthMonitor` state (+1 too
-        strong, −1 too weak, 0 inside amp.unseen_accuracy_band)."""
+        strong: above amp.unseen_accuracy_band and saturated on most of the batch; −1 too weak; 0 neither)."""
+        # LSGAN's clip: r_S = 0 where D <= -1 (or >= 3): those transitions give the policy no gradient
+        zero = (style_rewards <= 0).float().mean().item()
         return {"style_reward_std": style_rewards.std().item() if style_rewards.numel() > 1 else 0.0,
-                # LSGAN's clip: r_S = 0 where D <= -1 (or >= 3): those transitions give the policy no gradient
-                "style_reward_zero_fraction": (style_rewards <= 0).float().mean().item(),
-                "unseen_strength_state": self.strength.update(unseen_accuracy)}
+                "style_reward_zero_fraction": zero, "unseen_strength_state": self.strength.update(unseen_accuracy, zero)}
 
     def policy_step(self, rollout, rewards: torch.Tensor, lags: torch.Tensor | None = None,
                     same_numerics: bool = False) -> dict:
@@ -134,10 +130,6 @@ class AMPAgent:
         m = discriminator_round(self.disc, self.disc_opt, ref.to(self.device), pol, self.cfg.amp)
         self.rounds += 1
         return {**m, "disc_learning_rate": self.disc_opt.param_groups[0]["lr"]}
-
-    def disc_health(self, m: dict) -> dict:
-        """The overpowering flag of a D round's metrics (warns once per streak; see OverpowerMonitor)."""
-        return {"disc_overpowering": float(self.monitor.update(m["disc_ref_accuracy"], m["disc_policy_accuracy"]))}
 
     @property
     def disc_samples_per_round(self) -> int:

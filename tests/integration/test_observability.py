@@ -181,13 +181,13 @@ def test_the_embedded_trainer_exports_the_same_learning_metrics_on_metrics_port(
     assert style in (rows[k - 1]["style_reward"], rows[k]["style_reward"] if len(rows) > k else None)
 
 
-def test_alert_rules_fire_on_an_overpowering_or_out_of_band_discriminator_and_a_stalled_learner_and_configs_check():
+def test_alert_rules_fire_on_a_saturating_or_stale_discriminator_and_a_stalled_learner_and_configs_check():
     r = promtool("test", "rules", str(REPO / "tests" / "prometheus" / "amprl.rules.test.yml"))
     assert r.returncode == 0 and "SUCCESS" in r.stdout, r.stdout + r.stderr
     for conf in ("prometheus.yml", "local.yml"):
         r = promtool("check", "config", str(PROM / conf))
         assert r.returncode == 0, r.stdout + r.stderr
-        assert "5 rules found" in r.stdout
+        assert "4 rules found" in r.stdout
 
 
 def test_the_shipped_dashboard_is_what_its_generator_writes_and_has_every_row():

@@ -3,43 +3,19 @@ rule_files:
   - ../../deploy/prometheus/rules/amprl.rules.yml
 evaluation_interval: 1m
 tests:
-  # D pinned at 1.0 / 0.995 for half an hour: overpowering fires once 10 min of history + 5 min "for" passed.
-  # A second run with a healthy D (reference accuracy 0.9) must not fire.
-  - interval: 1m
-    input_series:
-      - series: 'amprl_disc_reference_accuracy_ratio{run_id="pinned",role="discriminator",instance="d:9100",job="amprl"}'
-        values: '1x40'
-      - series: 'amprl_disc_policy_accuracy_ratio{run_id="pinned",role="discriminator",instance="d:9100",job="amprl"}'
-        values: '0.995x40'
-      - series: 'amprl_disc_reference_accuracy_ratio{run_id="healthy",role="discriminator",instance="h:9100",job="amprl"}'
-        values: '0.9x40'
-      - series: 'amprl_disc_policy_accuracy_ratio{run_id="healthy",role="discriminator",instance="h:9100",job="amprl"}'
-        values: '1x40'
-    alert_rule_test:
-      - eval_time: 3m
-        alertname: AmprlDiscriminatorOverpowering
-        exp_alerts: []
-      - eval_time: 30m
-        alertname: AmprlDiscriminatorOverpowering
-        exp_alerts:
-          - exp_labels:
-              severity: warning
-              run_id: pinned
-              role: discriminator
-              instance: d:9100
-              job: amprl
-            exp_annotations:
-              summary: "run pinned: the discriminator separates reference and policy samples perfectly"
-              description: >-
-                Reference and policy accuracy have both stayed above 0.99 for 10+ minutes. A run on
-                amp.optimizer=adam: use the paper's sgd (the default); else raise amp.grad_penalty
-                (BENCHMARKS.md: Discriminator health).
-  # Unseen-batch accuracy: one run pinned at 0.99 (too strong), one at 0.05 (too weak), one that dips
+  # Unseen-batch accuracy: one run pinned at 0.99 with its style reward clipped on 80 % of the batch (too strong),
+  # one at 0.99 with it clipped on 0.1 % (the defaults' D: no alert), one at 0.05 (too weak), one that dips
   # to 0.97 for 8 minutes only and is otherwise 0.8 (healthy: no alert).
   - interval: 1m
     input_series:
       - series: 'amprl_unseen_policy_accuracy_ratio{run_id="strong",role="learner",instance="s:9100",job="amprl"}'
         values: '0.99x40'
+      - series: 'amprl_style_reward_zero_ratio{run_id="strong",role="learner",instance="s:9100",job="amprl"}'
+        values: '0.8x40'
+      - series: 'amprl_unseen_policy_accuracy_ratio{run_id="separating",role="trainer",instance="p:9100",job="amprl"}'
+        values: '0.99x40'
+      - series: 'amprl_style_reward_zero_ratio{run_id="separating",role="trainer",instance="p:9100",job="amprl"}'
+        values: '0.001x40'
       - series: 'amprl_unseen_policy_accuracy_ratio{run_id="weak",role="trainer",instance="w:9100",job="amprl"}'
         values: '0.05x40'
       - series: 'amprl_unseen_policy_accuracy_ratio{run_id="ok",role="learner",instance="o:9100",job="amprl"}'
@@ -61,11 +37,11 @@ tests:
               instance: s:9100
               job: amprl
             exp_annotations:
-              summary: "run strong: the discriminator separates the current policy on over 95% of unseen transitions"
+              summary: "run strong: the style reward is 0 on most of the batch the discriminator scores"
               description: >-
-                The style reward is near 0 on most of the batch and carries little gradient. Lower
-                amp.learning_rate or amp.updates_per_iteration, or raise amp.grad_penalty (BENCHMARKS.md:
-                Fresher discriminator negatives).
+                D separates the current policy and clips its style reward to 0 on over half of the batch: those
+                transitions give the policy no style gradient. A larger amp.grad_penalty or a smaller
+                amp.learning_rate shrinks D's margins (docs/metrics.md).
       - eval_time: 30m
         alertname: AmprlDiscriminatorTooWeak
         exp_alerts:
@@ -78,8 +54,8 @@ tests:
             exp_annotations:
               summary: "run weak: the discriminator calls most of the current policy's transitions reference"
               description: >-
-                D is grading an older policy, whose samples fill its replay. Set amp.current_batch_fraction=0.5,
-                amp.replay_fifo=true or a smaller amp.replay_iterations (BENCHMARKS.md: A longer horizon).
+                D is grading an older policy, whose samples fill its replay. Set amp.current_batch_fraction=0.5
+                or a smaller amp.replay_iterations (docs/experiments/longer-horizon.md).
   # The learner iterates for 20 minutes, then stops; its process keeps being scraped.
   - interval: 1m
     input_series:

@@ -44,14 +44,3 @@ def test_the_retired_optimiser_key_is_refused_naming_it_and_where_it_went():
 
     with pytest.raises(AmprlError, match="amp.optimizer .*changelog"):
         Config.load(overrides=["amp.optimizer=adam"])
-
-
-def test_overpower_warning_fires_once_after_patience_and_names_what_helped(caplog):
-    from amprl.algo.health import OverpowerMonitor
-
-    advice = "amp.grad_penalty"
-    m = OverpowerMonitor(0.99, patience=3)
-    with caplog.at_level("WARNING", logger="amprl"):
-        assert [m.update(1.0, 1.0) for _ in range(5)] == [False, False, True, False, False]
-        assert not m.update(1.0, 0.9)  # a round at 0.95 resets the streak
-    assert len(caplog.records) == 1 and advice in caplog.text and "docs/experiments/discriminator-health.md" in caplog.text

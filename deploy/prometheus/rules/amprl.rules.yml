@@ -2,36 +2,22 @@
 groups:
   - name: amprl
     rules:
-      # AMP's style reward is shaped by D's confidence margin alone once D separates reference and
-      # policy samples perfectly: accuracy above 0.99 on both for 10 minutes (the trainer's
-      # amp.overpower_accuracy threshold) means the policy is no longer being pulled toward the clips.
-      - alert: AmprlDiscriminatorOverpowering
-        expr: |
-          min_over_time(amprl_disc_reference_accuracy_ratio[10m]) > 0.99
-          and min_over_time(amprl_disc_policy_accuracy_ratio[10m]) > 0.99
-        for: 5m
-        labels:
-          severity: warning
-        annotations:
-          summary: "run {{ $labels.run_id }}: the discriminator separates reference and policy samples perfectly"
-          description: >-
-            Reference and policy accuracy have both stayed above 0.99 for 10+ minutes. A run on
-            amp.optimizer=adam: use the paper's sgd (the default); else raise amp.grad_penalty
-            (BENCHMARKS.md: Discriminator health).
-      # D's accuracy on the batch it scores (not yet trained on) outside amp.unseen_accuracy_band's default
-      # [0.3, 0.95] for 10 minutes: too strong, the style reward is near 0 on most transitions; too weak,
-      # D grades an older policy (the trainer logs the same warning, StrengthMonitor).
+      # D's accuracy on the batch it scores (not yet trained on) above amp.unseen_accuracy_band's default 0.95
+      # while the style reward is 0 (LSGAN's clip, D <= -1) on over half of that batch, for 10 minutes: those
+      # transitions give the policy no style gradient (the trainer logs the same warning, StrengthMonitor).
+      # Accuracy alone is no alert: under the defaults it is 0.91-1.00 from 1M samples in the runs that imitate
+      # best, with the reward unclipped (amprl/algo/health.py). Below 0.3: D grades an older policy.
       - alert: AmprlDiscriminatorTooStrong
-        expr: amprl_unseen_policy_accuracy_ratio > 0.95
+        expr: amprl_unseen_policy_accuracy_ratio > 0.95 and amprl_style_reward_zero_ratio > 0.5
         for: 10m
         labels:
           severity: warning
         annotations:
-          summary: "run {{ $labels.run_id }}: the discriminator separates the current policy on over 95% of unseen transitions"
+          summary: "run {{ $labels.run_id }}: the style reward is 0 on most of the batch the discriminator scores"
           description: >-
-            The style reward is near 0 on most of the batch and carries little gradient. Lower
-            amp.learning_rate or amp.updates_per_iteration, or raise amp.grad_penalty (BENCHMARKS.md:
-            Fresher discriminator negatives).
+            D separates the current policy and clips its style reward to 0 on over half of the batch: those
+            transitions give the policy no style gradient. A larger amp.grad_penalty or a smaller
+            amp.learning_rate shrinks D's margins (docs/metrics.md).
       - alert: AmprlDiscriminatorTooWeak
         expr: amprl_unseen_policy_accuracy_ratio < 0.3
         for: 10m
@@ -40,8 +26,8 @@ groups:
         annotations:
           summary: "run {{ $labels.run_id }}: the discriminator calls most of the current policy's transitions reference"
           description: >-
-            D is grading an older policy, whose samples fill its replay. Set amp.current_batch_fraction=0.5,
-            amp.replay_fifo=true or a smaller amp.replay_iterations (BENCHMARKS.md: A longer horizon).
+            D is grading an older policy, whose samples fill its replay. Set amp.current_batch_fraction=0.5
+            or a smaller amp.replay_iterations (docs/experiments/longer-horizon.md).
       # The learner (or the embedded trainer) has done no iteration for 5 minutes while its process
       # is up: actors down, replay unreachable, or the rate limiter holding it.
       - alert: AmprlLearnerStalled
