@@ -32,6 +32,10 @@ cores:
     rate: 1400
     args: [--samples, '5000000', --points, '5', --clips, backflip, --seeds, '0', --set, task.name=track, --set, env.world_root=true,
       --out, bench/results/track-5M-world-root]
+  - name: tracking spinkick 5M (the ceiling; the first run stopped at 4M, 2026-12-21), the root in world axes
+    rate: 1400
+    args: [--samples, '5000000', --points, '5', --clips, spinkick, --seeds, '0', --set, task.name=track, --set, env.world_root=true,
+      --out, bench/results/track-5M-world-root]
   1:
   - name: dog pace 5M under the defaults, seed 2
     args: [--samples, '5000000', --points, '5', --clips, pace, --seeds, '2', --config, deepmimic, --set, env.world_root=true,
