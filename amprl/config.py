@@ -20,6 +20,7 @@ from pydantic import BaseModel, ConfigDict, Field, PrivateAttr, model_validator
 
 from amprl.config_compat import RETIRED, RUN_CONFIG_BEFORE, refuse_retired, strip_retired  # noqa: F401
 from amprl.config_load import load_model
+from amprl.download import DEEPMIMIC_CHARACTERS
 
 CONFIG_VERSION = 2  # the layout of saved configs (Config.config_version): 2 since the retired options went
 
@@ -121,12 +122,15 @@ class TaskConfig(_Strict):
         return self
 
 
+NAMED_CHARACTERS = tuple(f"deepmimic:{c}" for c in DEEPMIMIC_CHARACTERS)
+
+
 class CharacterConfig(_Strict):
     """The simulated character: its model, DoF layout, key bodies, feet and PD gains (amprl.character)."""
 
-    name: str = Field("humanoid", description="humanoid (amprl's DeepMimic humanoid3d MJCF), or the path of an MJCF "
-                      "written by `amprl characters convert` (its mapping file beside it; docs/characters.md); a "
-                      "path is stored absolute")
+    name: str = Field("humanoid", description="humanoid (amprl's DeepMimic humanoid3d MJCF), deepmimic:dog3d (the "
+                      "paper's dog, fetched and converted on first use), or the path of an MJCF written by `amprl "
+                      "characters convert` (its mapping file beside it; docs/characters.md); a path is stored absolute")
 
     @model_validator(mode="after")
     def _absolute(self):
@@ -137,8 +141,9 @@ class CharacterConfig(_Strict):
             absolute = str(p.resolve())
             if absolute != self.name:
                 self.name = absolute
-        elif self.name != "humanoid":
-            raise ValueError(f"character.name must be humanoid or the path of a converted MJCF (.xml), got {self.name!r}")
+        elif self.name != "humanoid" and self.name not in NAMED_CHARACTERS:
+            raise ValueError(f"character.name must be humanoid, {', '.join(NAMED_CHARACTERS)} or the path of a "
+                             f"converted MJCF (.xml), got {self.name!r}")
         return self
 
 

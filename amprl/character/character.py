@@ -284,10 +284,16 @@ def _group_name(model, body: str, default: str) -> str:
 
 @functools.lru_cache(maxsize=None)
 def load_character(name: str = "humanoid") -> Character:
-    """The named character, or an MJCF written by ``amprl characters convert`` (its path); cached, read-only."""
+    """The named character (``humanoid``, or an upstream one such as ``deepmimic:dog3d``: fetched and converted in
+    the cache, :mod:`amprl.character.named`), or an MJCF written by ``amprl characters convert`` (its path);
+    cached, read-only."""
+    from amprl.character.named import is_named, named_character_xml
+
     if name in SPECS:
         return Character(SPECS[name])
+    if is_named(name):
+        return Character(spec_from_mapping(named_character_xml(name)))
     if name.endswith(".xml") and Path(name).is_file():
         return Character(spec_from_mapping(name))
-    raise CharacterError(f"unknown character '{name}' (known: {', '.join(SPECS)}; or the path of an MJCF written by "
-                         "amprl characters convert)")
+    raise CharacterError(f"unknown character '{name}' (known: {', '.join(SPECS)}, deepmimic:dog3d; or the path of an "
+                         "MJCF written by amprl characters convert)")

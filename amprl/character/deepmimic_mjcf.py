@@ -4,6 +4,7 @@ conventions), a motion frame as the model's ``qpos``, and DeepMimic's own forwar
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 from xml.sax.saxutils import quoteattr
 
@@ -140,13 +141,23 @@ def mapping(char: DMCharacter) -> dict:
 
 
 def write_character(char: DMCharacter, out: str | Path) -> tuple[Path, Path]:
-    """``out`` (.xml) and its mapping beside it (``<stem>.mapping.json``)."""
+    """``out`` (.xml) and its mapping beside it (``<stem>.mapping.json``). A file that already holds what would be
+    written is left alone; any other is replaced atomically (processes loading the character meanwhile read a
+    whole file, the old or the new)."""
     out = Path(out)
     out.parent.mkdir(parents=True, exist_ok=True)
-    out.write_text(to_mjcf(char, out.stem))
     side = out.with_name(out.stem + ".mapping.json")
-    side.write_text(json.dumps(mapping(char), indent=1) + "\n")
+    _write_if_changed(side, json.dumps(mapping(char), indent=1) + "\n")
+    _write_if_changed(out, to_mjcf(char, out.stem))
     return out, side
+
+
+def _write_if_changed(path: Path, text: str) -> None:
+    if path.exists() and path.read_text() == text:
+        return
+    tmp = path.with_name(f"{path.name}.{os.getpid()}.part")
+    tmp.write_text(text)
+    tmp.replace(path)
 
 
 # ------------------------------------------------------------------------------------------ frames

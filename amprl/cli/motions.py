@@ -16,8 +16,9 @@ from amprl.errors import AmprlError
 app = typer.Typer(help="Inspect, convert, download and render motion clips.", no_args_is_help=True)
 
 
-CHARACTER_HELP = ("The character: humanoid (amprl's), or the path of an MJCF written by amprl characters convert "
-                  "(its mapping file beside it says the clips' frame layout).")
+CHARACTER_HELP = ("The character: humanoid (amprl's), deepmimic:dog3d (the paper's dog, fetched and converted on "
+                  "first use), or the path of an MJCF written by amprl characters convert (its mapping file beside it "
+                  "says the clips' frame layout).")
 
 
 def inspect_report(spec: str, character: str = "humanoid") -> dict:
@@ -157,12 +158,15 @@ def convert(
 @app.command()
 def download(
     source: str = typer.Argument(..., help="Where from: 'deepmimic' (xbpeng/DeepMimic at a pinned commit)."),
-    clips: str = typer.Option("", help="Comma-separated clip names (default: all: walk,run,jog,spinkick,backflip,roll)."),
+    clips: str = typer.Option("", help="Comma-separated clip names (default: all: walk,run,jog,spinkick,backflip,"
+                              "roll and the dog's dog3d_trot,dog3d_pace,dog3d_canter,dog3d_spin)."),
 ):
     """Fetch clips, verify their pinned sha256, keep them in $AMPRL_CACHE (default ~/.cache/amprl).
 
-    $AMPRL_MIRROR overrides the upstream base URL (the folder holding motions/)."""
-    from amprl.motion.download import SOURCES, download_deepmimic
+    A dog clip brings the dog's character and controller files (character.name=deepmimic:dog3d). A clip named
+    to train, inspect or render is fetched then if it is not cached. $AMPRL_MIRROR overrides the upstream base
+    URL (the folder holding motions/, characters/ and controllers/)."""
+    from amprl.download import SOURCES, download_deepmimic
 
     if source not in SOURCES:
         raise AmprlError(f"unknown source '{source}'; known: {', '.join(SOURCES)}")

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from amprl.character import Character, load_character
 from amprl.errors import AmprlError, MotionFormatError
-from amprl.motion.download import resolve_named_clip
+from amprl.download import resolve_named_clip
 from amprl.motion.io import SUFFIXES, load_motion
 from amprl.motion.motion import Motion
 

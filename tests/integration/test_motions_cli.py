@@ -78,9 +78,10 @@ def test_convert_any_format_to_npz_and_back(tmp_path):
 
 @pytest.fixture
 def mirror(tmp_path, fixtures):
-    """A real HTTP server on loopback serving a copy of DeepMimic's data/ layout."""
+    """A real HTTP server on loopback serving a copy of DeepMimic's data/ layout (the humanoid's and the dog's)."""
     root = tmp_path / "mirror"
     shutil.copytree(fixtures / "deepmimic", root)
+    shutil.copytree(fixtures / "deepmimic_dog3d", root, dirs_exist_ok=True)
     handler = functools.partial(http.server.SimpleHTTPRequestHandler, directory=str(root))
     server = http.server.ThreadingHTTPServer(("127.0.0.1", 0), handler)
     thread = threading.Thread(target=server.serve_forever, daemon=True)
@@ -102,6 +103,45 @@ def test_download_fetches_verifies_and_caches(tmp_path, mirror, fixtures):
     assert "cached" in again.stdout
     rep = json.loads(amprl("motions", "inspect", "deepmimic:walk", "--json", env=env).stdout)
     assert rep["frames"] == 39
+
+
+def test_a_dog_clip_brings_the_dogs_character_and_controller_files(tmp_path, mirror, fixtures):
+    _, url = mirror
+    env = {"AMPRL_MIRROR": url, "AMPRL_CACHE": str(tmp_path / "cache")}
+    r = amprl("motions", "download", "deepmimic", "--clips", "dog3d_trot", env=env)
+    assert r.stdout.count("fetched") == 3
+    dog = fixtures / "deepmimic_dog3d"
+    for rel in ("motions/dog3d_trot.txt", "characters/dog3d.txt", "controllers/dog3d_rot_ctrl.txt"):
+        (cached,) = (tmp_path / "cache/deepmimic").rglob(rel.split("/")[1])
+        assert cached.read_bytes() == (dog / rel).read_bytes()
+    rep = json.loads(amprl("motions", "inspect", "--json", "--character", "deepmimic:dog3d", "deepmimic:dog3d_trot",
+                           env=env).stdout)
+    assert rep["frames"] == 32 and rep["max_replay_feature_error"] <= 1e-5
+
+
+def test_the_dog_trains_in_one_command_on_an_empty_cache(tmp_path, mirror):
+    """`amprl train` with the dog and its clip named: both fetched (sha256-checked) and converted on first use, said
+    on stderr; the run stores the name, and a second process reads the cached conversion."""
+    _, url = mirror
+    env = {"AMPRL_MIRROR": url, "AMPRL_CACHE": str(tmp_path / "cache")}
+    run = tmp_path / "run"
+    tiny = ["env.num_envs=4", "train.steps_per_iteration=16", "ppo.hidden=[32]", "amp.hidden=[32]",
+            "amp.replay_size=1000", "amp.batch_size=16", "amp.updates_per_iteration=1"]
+    r = amprl("train", "--set", "character.name=deepmimic:dog3d", "--motion", "deepmimic:dog3d_trot", "--out", run,
+              "--max-samples", "128", *[x for t in tiny for x in ("--set", t)], env=env)
+    assert r.stderr.count("fetched") == 3, r.stderr
+    assert "character:\n  name: deepmimic:dog3d" in (run / "config.yaml").read_text()
+    (xml,) = (tmp_path / "cache/deepmimic").rglob("converted/dog3d.xml")
+    mtime = xml.stat().st_mtime_ns
+    e = amprl("eval", run, "--episodes", "1", "--json", env=env)
+    assert json.loads(e.stdout)["episode_length"] >= 1 and "fetched" not in e.stderr
+    assert xml.stat().st_mtime_ns == mtime  # the same conversion: not rewritten
+
+
+def test_an_unknown_named_character_is_one_line(tmp_path):
+    r = amprl("train", "--set", "character.name=deepmimic:cat3d", "--out", tmp_path / "run", check=False)
+    assert r.returncode == 2 and "Traceback" not in r.stderr
+    assert "character.name must be humanoid, deepmimic:dog3d or the path" in r.stderr
 
 
 def test_download_refuses_a_file_with_the_wrong_checksum(tmp_path, mirror):

@@ -220,7 +220,7 @@ def test_a_bad_character_name_is_one_line():
     from amprl.config import Config
     from amprl.errors import ConfigError
 
-    with pytest.raises(ConfigError, match="character.name must be humanoid or the path"):
+    with pytest.raises(ConfigError, match="character.name must be humanoid, deepmimic:dog3d or the path"):
         Config.load(overrides=["character.name=dog"])
     with pytest.raises(ConfigError, match="no MJCF at /nonexistent/dog.xml"):
         Config.load(overrides=["character.name=/nonexistent/dog.xml"])
