@@ -3,7 +3,7 @@
 Each body's rotation is held as ``[3, 3, N]`` and its position as ``[3, N]``: a 3×3 product down the tree is nine
 contiguous multiply-adds over the batch instead of numpy's per-matrix loop over ``[N, 3, 3]`` stacks, which is
 what the discriminator's reference batches (16,384 poses per D round under the authors' 32 steps) spent their
-time in. Same arithmetic as MuJoCo's ``mj_kinematics`` for a tree of hinges at body origins (``tests/unit/
+time in. Equal to MuJoCo's ``mj_kinematics`` (to rounding) for a tree of hinges at body origins (``tests/unit/
 test_character.py`` holds it to MuJoCo; ``bench/throughput.py --fk`` times it against the stacked form).
 """
 
