@@ -4,7 +4,7 @@ Each body's rotation is held as ``[3, 3, N]`` and its position as ``[3, N]``: a 
 contiguous multiply-adds over the batch instead of numpy's per-matrix loop over ``[N, 3, 3]`` stacks, which is
 what the discriminator's reference batches (16,384 poses per D round under the authors' 32 steps) spent their
 time in. Equal to MuJoCo's ``mj_kinematics`` (to rounding) for a tree of hinges at body origins (``tests/unit/
-test_character.py`` holds it to MuJoCo; ``bench/throughput.py --fk`` times it against the stacked form).
+test_character.py`` holds it to MuJoCo; ``bench/reference_sampling.py`` times it against the stacked form).
 """
 
 from __future__ import annotations
