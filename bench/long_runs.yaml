@@ -3,9 +3,9 @@
 # Started with --deadline, a runner takes the first entry that fits before it, so a long entry waits for a session
 # with room and a short one fills what is left. A runner skips a suite another live runner has claimed
 # (RUNS/claims/), so an entry moved between cores is never run twice at once. Order (2026-12-24, ~1,250-1,600
-# samples/s per core on the dog with two runs on a Zen 5): the dog's gaits first (issue 32: trot and pace over 3
-# seeds, canter and spin once), then the 10M curves under the defaults (issue 30: walk and spinkick over 3 seeds,
-# backflip once; each needs most of a session on one core), fillers between.
+# samples/s per core with two runs on a Zen 5): core 0 the 10M curves under the defaults (issue 30: walk and
+# spinkick over 3 seeds, backflip once; each needs about 2 h of a session), core 1 the dog's remaining gaits (issue
+# 32: spin and canter once, the trot tracking ceiling), fillers after them.
 cores:
   0:
   - name: dog pace 5M under the defaults, seed 1
@@ -13,9 +13,6 @@ cores:
       --set, env.episode_steps_start=null, --set, env.episode_steps=300, --out, bench/results/dog-5M-candidate]
   - name: dog trot 5M under the defaults, seed 0
     args: [--samples, '5000000', --points, '5', --clips, trot, --seeds, '0', --config, deepmimic, --set, env.world_root=true,
-      --set, env.episode_steps_start=null, --set, env.episode_steps=300, --out, bench/results/dog-5M-candidate]
-  - name: dog canter 5M under the defaults, seed 0
-    args: [--samples, '5000000', --points, '5', --clips, canter, --seeds, '0', --config, deepmimic, --set, env.world_root=true,
       --set, env.episode_steps_start=null, --set, env.episode_steps=300, --out, bench/results/dog-5M-candidate]
   - name: walk 10M under the defaults, seed 0
     args: [--samples, '10000000', --points, '10', --clips, walk, --seeds, '0', --out, bench/results/defaults-10M]
@@ -27,14 +24,14 @@ cores:
     args: [--samples, '10000000', --points, '10', --clips, spinkick, --seeds, '1', --out, bench/results/defaults-10M]
   - name: walk 3M, BCE beside LSGAN, seed 0
     args: [--samples, '3000000', --points, '3', --clips, walk, --seeds, '0', --set, amp.loss=bce, --out, bench/results/bce-3M]
+  - name: tracking spinkick 5M (the ceiling; the first run stopped at 4M, 2026-12-21), the root in world axes
+    rate: 1400
+    args: [--samples, '5000000', --points, '5', --clips, spinkick, --seeds, '0', --set, task.name=track, --set, env.world_root=true,
+      --out, bench/results/track-5M-world-root]
   - name: tracking backflip 5M (the ceiling), the root in world axes as the authors' tracker
     # (rate: no D to train: its update and reference sampling, ~37 % of an AMP run's time, py-spy 2026-12-24; an estimate)
     rate: 1400
     args: [--samples, '5000000', --points, '5', --clips, backflip, --seeds, '0', --set, task.name=track, --set, env.world_root=true,
-      --out, bench/results/track-5M-world-root]
-  - name: tracking spinkick 5M (the ceiling; the first run stopped at 4M, 2026-12-21), the root in world axes
-    rate: 1400
-    args: [--samples, '5000000', --points, '5', --clips, spinkick, --seeds, '0', --set, task.name=track, --set, env.world_root=true,
       --out, bench/results/track-5M-world-root]
   1:
   - name: dog pace 5M under the defaults, seed 2
@@ -47,10 +44,15 @@ cores:
   - name: dog spin 5M under the candidate default with the root in the heading frame (the authors' spin), seed 0
     args: [--samples, '5000000', --points, '5', --clips, spin, --seeds, '0', --config, deepmimic, --set, env.world_root=false,
       --set, env.episode_steps_start=null, --set, env.episode_steps=300, --out, bench/results/dog-5M-candidate-spin-heading]
+  - name: dog canter 5M under the defaults, seed 0
+    args: [--samples, '5000000', --points, '5', --clips, canter, --seeds, '0', --config, deepmimic, --set, env.world_root=true,
+      --set, env.episode_steps_start=null, --set, env.episode_steps=300, --out, bench/results/dog-5M-candidate]
   - name: dog trot tracking ceiling 5M
     rate: 1400
     args: [--samples, '5000000', --points, '5', --clips, trot, --seeds, '0', --set, task.name=track, --set, env.world_root=true,
       --out, bench/results/dog-track-5M]
+  - name: walk 3M, BCE beside LSGAN, seed 0
+    args: [--samples, '3000000', --points, '3', --clips, walk, --seeds, '0', --set, amp.loss=bce, --out, bench/results/bce-3M]
   - name: walk 10M under the defaults, seed 2
     args: [--samples, '10000000', --points, '10', --clips, walk, --seeds, '2', --out, bench/results/defaults-10M]
   - name: spinkick 10M under the defaults, seed 2
