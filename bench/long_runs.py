@@ -4,6 +4,7 @@
     python bench/long_runs.py start [--core N] [--deadline 13:40 [--rate 900]]
                                                 # run each core's queue in the background (one process per core)
     python bench/long_runs.py stop [--core N]   # SIGTERM the queue runners (the suites stop cleanly, resumable)
+    python bench/long_runs.py stop --drain [--core N]   # let each runner finish its suite, then start no other
 
 The queue is ``bench/long_runs.yaml`` (committed): per core, a list of ``bench/learning_suite.py`` invocations,
 each with its ``--out`` under ``bench/results``. A runner works down its core's list in order: a suite whose
@@ -249,10 +250,11 @@ def run_core(core: int, queue_file: Path, code: Path, deadline: dt.datetime | No
     """Work down one core's queue (the runner process): each time, the first suite whose curves are short of
     their points and that fits before ``deadline``, the queue file read again (so it may be edited while it
     runs). SIGTERM reaches the suite and its trainer (one process group): the trainer finishes its iteration and
-    checkpoints."""
-    stopping, tried, said, queue, margin = [], set(), set(), None, FIT_MARGIN
+    checkpoints. SIGUSR1 (``stop --drain``) lets the suite under way finish and starts no other."""
+    stopping, draining, tried, said, queue, margin = [], [], set(), set(), None, FIT_MARGIN
     signal.signal(signal.SIGTERM, lambda *_: stopping.append(True))
-    while not stopping:
+    signal.signal(signal.SIGUSR1, lambda *_: draining.append(True))
+    while not stopping and not draining:
         queue = reread_queue(queue_file, queue)
         pending = [e for e in queue.get(core, []) if e["name"] not in tried and not complete(e)
                    and claimed_elsewhere(e, os.getpid()) is None]
@@ -279,7 +281,8 @@ def run_core(core: int, queue_file: Path, code: Path, deadline: dt.datetime | No
             rate, margin = gained / (time.monotonic() - t0), 1.0
         print(f"[{time.strftime('%F %T')}] {e['name']}: exit {proc.returncode}, {progress(e)[0]}/{want} points"
               + (f"; {rate:.0f} samples/s" if rate else ""), flush=True)
-    print(f"[{time.strftime('%F %T')}] core {core}: {'stopped' if stopping else 'queue done'}", flush=True)
+    end = "stopped" if stopping else "drained: no suite started after the one under way" if draining else "queue done"
+    print(f"[{time.strftime('%F %T')}] core {core}: {end}", flush=True)
     return 0
 
 
@@ -290,6 +293,8 @@ def main() -> int:
     ap.add_argument("--code", help="(internal) the frozen code folder")
     ap.add_argument("--queue", default=str(QUEUE))
     ap.add_argument("--deadline", help="start only suites expected to finish by then (HH:MM today, or ISO)")
+    ap.add_argument("--drain", action="store_true", help="stop: let each runner finish the suite under way, then "
+                    "start no other (a free core for a benchmark or CI without cutting a run short)")
     ap.add_argument("--rate", type=float, help="samples/s per core for --deadline's reckoning (default: measured "
                     "on each runner's last suite; nothing is skipped before the first)")
     a = ap.parse_args()
@@ -315,8 +320,8 @@ def main() -> int:
             if a.core is not None and int(core) != a.core:
                 continue
             try:
-                os.kill(pid, signal.SIGTERM)
-                print(f"stopping queue runner {pid}")
+                os.kill(pid, signal.SIGUSR1 if a.drain else signal.SIGTERM)
+                print(f"{'draining' if a.drain else 'stopping'} queue runner {pid}")
             except ProcessLookupError:
                 pass
         return 0

@@ -222,3 +222,55 @@ def test_a_suite_keeps_each_runs_untrained_evaluation_beside_its_curve(tmp_path,
     got = learning_suite._suite_clip("walk", 2, a, 0)
     assert got["untrained"] == ev
     assert json.loads((out / "walk-seed2.untrained.json").read_text()) == ev
+
+
+FAKE_SUITE = """
+import json, sys, time
+from pathlib import Path
+a = sys.argv[1:]
+samples, points, out = int(a[a.index("--samples") + 1]), int(a[a.index("--points") + 1]), Path(a[a.index("--out") + 1])
+Path(out, "started").write_text("")
+while not Path(out, "go").exists():
+    time.sleep(0.05)
+targets = [int(round(samples * (k + 1) / points)) for k in range(points)]
+Path(out, "walk-seed0.curve.json").write_text(json.dumps([{"target": t, "samples": t, "pose_error_m": 0.1} for t in targets]))
+"""
+
+
+def test_a_drained_runner_finishes_the_suite_under_way_and_starts_no_other(tmp_path):
+    """`stop --drain` (SIGUSR1): the suite running when it comes completes (its curve written), the next queued one
+    is never started, and the log says so."""
+    import os
+    import signal
+    import subprocess
+    import time
+
+    code = tmp_path / "code"
+    (code / "bench").mkdir(parents=True)
+    (code / "bench" / "learning_suite.py").write_text(FAKE_SUITE)
+    first, second = tmp_path / "first", tmp_path / "second"
+    for d in (first, second):
+        d.mkdir()
+    entry = "  - name: {}\n    args: [--samples, '1000', --points, '2', --clips, walk, --seeds, '0', --out, {}]\n"
+    queue = tmp_path / "queue.yaml"
+    queue.write_text("cores:\n  0:\n" + entry.format("first", first) + entry.format("second", second))
+    log = tmp_path / "log"
+    env = {**os.environ, "AMPRL_RUNS": str(tmp_path / "runs")}
+    with open(log, "w") as f:
+        p = subprocess.Popen([sys.executable, str(REPO / "bench" / "long_runs.py"), "_run", "--core", "0", "--code",
+                              str(code), "--queue", str(queue)], stdout=f, stderr=subprocess.STDOUT, env=env)
+    try:
+        for _ in range(600):
+            if (first / "started").exists():
+                break
+            time.sleep(0.05)
+        assert (first / "started").exists(), log.read_text()
+        p.send_signal(signal.SIGUSR1)
+        time.sleep(0.5)
+        (first / "go").write_text("")
+        assert p.wait(timeout=60) == 0
+    finally:
+        p.kill()
+    text = log.read_text()
+    assert (first / "walk-seed0.curve.json").exists() and "first: exit 0, 2/2 points" in text
+    assert not (second / "started").exists() and "drained" in text
