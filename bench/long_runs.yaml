@@ -24,13 +24,12 @@ cores:
     args: [--samples, '10000000', --points, '10', --clips, spinkick, --seeds, '1', --out, bench/results/defaults-10M]
   - name: walk 3M, BCE beside LSGAN, seed 0
     args: [--samples, '3000000', --points, '3', --clips, walk, --seeds, '0', --set, amp.loss=bce, --out, bench/results/bce-3M]
+  # (a tracking run trains D beside the tracker, its reward unused, as a diagnostic: under the defaults' 32 D steps it
+  # costs what an AMP run does; bench/phases.py with task.name=track, 2026-12-24)
   - name: tracking spinkick 5M (the ceiling; the first run stopped at 4M, 2026-12-21), the root in world axes
-    rate: 1400
     args: [--samples, '5000000', --points, '5', --clips, spinkick, --seeds, '0', --set, task.name=track, --set, env.world_root=true,
       --out, bench/results/track-5M-world-root]
   - name: tracking backflip 5M (the ceiling), the root in world axes as the authors' tracker
-    # (rate: no D to train: its update and reference sampling, ~37 % of an AMP run's time, py-spy 2026-12-24; an estimate)
-    rate: 1400
     args: [--samples, '5000000', --points, '5', --clips, backflip, --seeds, '0', --set, task.name=track, --set, env.world_root=true,
       --out, bench/results/track-5M-world-root]
   1:
@@ -48,7 +47,6 @@ cores:
     args: [--samples, '5000000', --points, '5', --clips, canter, --seeds, '0', --config, deepmimic, --set, env.world_root=true,
       --set, env.episode_steps_start=null, --set, env.episode_steps=300, --out, bench/results/dog-5M-candidate]
   - name: dog trot tracking ceiling 5M
-    rate: 1400
     args: [--samples, '5000000', --points, '5', --clips, trot, --seeds, '0', --set, task.name=track, --set, env.world_root=true,
       --out, bench/results/dog-track-5M]
   - name: walk 3M, BCE beside LSGAN, seed 0
