@@ -304,7 +304,9 @@ def test_an_actor_whose_tls_handshake_fails_exits_2_naming_the_replay(tmp_path, 
 def test_cluster_up_restarts_each_role_killed_in_turn_and_reaches_max_samples(tmp_path):
     run = tmp_path / "run"
     per_iteration = 8 * 32
-    iterations = 150  # enough that the four kills and their recoveries end well before max samples
+    # enough that the four kills and their recoveries end well before max samples: 150 was not on one loaded core
+    # (2026-12-24: the learner reached it while the discriminator recovered, before the actor's kill)
+    iterations = 300
     env = {**os.environ, "AMPRL_STATE_DIR": str(tmp_path / "state"), "PYTHONUNBUFFERED": "1"}
     sets = [a for s in [*TINY, "train.checkpoint_every=2", "cluster.restart_backoff_seconds=0.2", "cluster.replay_port=0",
                         "cluster.learner_port=0", "cluster.discriminator_port=0"] for a in ("--set", s)]
