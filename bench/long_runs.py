@@ -231,11 +231,21 @@ def release(files: list[Path]) -> None:
             f.unlink(missing_ok=True)
 
 
+def kind(entry: dict) -> str:
+    """What a suite's rate is measured for: ``dog`` (a dog clip's suite) or ``humanoid``. The dog's sample costs
+    more (2026-12-24, one runner: BCE walk 2,142 samples/s over its suite, the dog's pace 1,156–1,443)."""
+    return "dog" if set(suite_args(entry).clips) & set(learning_suite.DOG_CLIPS) else "humanoid"
+
+
 def next_suite(pending: list[dict], deadline: dt.datetime | None, rate: float | None, margin: float,
-               said: set) -> dict | None:
-    """The first pending suite expected to finish by the deadline; each one left for later is said once."""
+               said: set, measured: dict[str, float] | None = None) -> dict | None:
+    """The first pending suite expected to finish by the deadline; each one left for later is said once. A suite
+    is reckoned at the rate ``measured`` holds for its :func:`kind` (no margin: measured over whole suites), else at
+    ``rate`` × ``margin``."""
+    measured = measured or {}
     for e in pending:
-        ok, why = fits(e, deadline, rate, margin)
+        k = kind(e)
+        ok, why = fits(e, deadline, *((measured[k], 1.0) if k in measured else (rate, margin)))
         if ok:
             return e
         if e["name"] not in said:
@@ -251,14 +261,14 @@ def run_core(core: int, queue_file: Path, code: Path, deadline: dt.datetime | No
     their points and that fits before ``deadline``, the queue file read again (so it may be edited while it
     runs). SIGTERM reaches the suite and its trainer (one process group): the trainer finishes its iteration and
     checkpoints. SIGUSR1 (``stop --drain``) lets the suite under way finish and starts no other."""
-    stopping, draining, tried, said, queue, margin = [], [], set(), set(), None, FIT_MARGIN
+    stopping, draining, tried, said, queue, measured = [], [], set(), set(), None, {}
     signal.signal(signal.SIGTERM, lambda *_: stopping.append(True))
     signal.signal(signal.SIGUSR1, lambda *_: draining.append(True))
     while not stopping and not draining:
         queue = reread_queue(queue_file, queue)
         pending = [e for e in queue.get(core, []) if e["name"] not in tried and not complete(e)
                    and claimed_elsewhere(e, os.getpid()) is None]
-        e = next_suite(pending, deadline, rate, margin, said)
+        e = next_suite(pending, deadline, rate, FIT_MARGIN, said, measured)
         if e is None:
             break
         tried.add(e["name"])  # (a suite that stops short, e.g. on an error, is not started again by this runner)
@@ -278,9 +288,9 @@ def run_core(core: int, queue_file: Path, code: Path, deadline: dt.datetime | No
         release(claims)
         gained = before - samples_to_train(e)
         if gained > 0 and not stopping:  # (measured over the whole suite, its evaluations included: no margin)
-            rate, margin = gained / (time.monotonic() - t0), 1.0
+            measured[kind(e)] = gained / (time.monotonic() - t0)
         print(f"[{time.strftime('%F %T')}] {e['name']}: exit {proc.returncode}, {progress(e)[0]}/{want} points"
-              + (f"; {rate:.0f} samples/s" if rate else ""), flush=True)
+              + (f"; {measured[kind(e)]:.0f} samples/s ({kind(e)})" if kind(e) in measured else ""), flush=True)
     end = "stopped" if stopping else "drained: no suite started after the one under way" if draining else "queue done"
     print(f"[{time.strftime('%F %T')}] core {core}: {end}", flush=True)
     return 0

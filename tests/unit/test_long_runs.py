@@ -146,6 +146,24 @@ def test_with_a_deadline_a_suite_that_would_not_finish_is_left_and_the_next_that
     assert bench_queue.next_suite([big], far, 100.0, bench_queue.FIT_MARGIN, said) is None
 
 
+def test_a_rate_measured_on_the_humanoid_is_not_applied_to_the_dog(tmp_path, monkeypatch, capsys):
+    """A runner that measured 2,142 samples/s on a walk suite reckons a 5M dog suite at the dog's own rate (here
+    --rate 1,250 × 1.15: 77 min, left) and another walk suite at the measured one (no margin)."""
+    import datetime as dt
+
+    runs, out = tmp_path / "runs", tmp_path / "out"
+    monkeypatch.setattr(learning_suite, "samples_of", lambda run: 0)
+    dog = {"name": "dog", "args": ["--samples", "5000000", "--points", "5", "--clips", "pace", "--seeds", "0",
+                                   "--out", str(out), "--runs", str(runs)]}
+    walk = _entry("walk", out, 5_000_000, [1], runs)
+    assert bench_queue.kind(dog) == "dog" and bench_queue.kind(walk) == "humanoid"
+    in_48_min = dt.datetime.now() + dt.timedelta(minutes=48)  # the walk needs 39 min at 2,142/s, the dog 77 at 1,250
+    said = set()
+    got = bench_queue.next_suite([dog, walk], in_48_min, 1250.0, bench_queue.FIT_MARGIN, said, {"humanoid": 2142.0})
+    assert got is walk and "dog: left for later (needs ~77 min at 1250 samples/s" in capsys.readouterr().out
+    assert bench_queue.next_suite([dog], in_48_min, 1250.0, bench_queue.FIT_MARGIN, said, {"dog": 1800.0}) is dog
+
+
 def test_a_deadline_is_a_time_to_come_in_a_form_given(monkeypatch):
     import datetime as dt
 
