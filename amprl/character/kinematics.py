@@ -21,21 +21,9 @@ def _mul(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.einsum(f"{sa},{sb}->ikn", a, b)
 
 
-def _quat_matrix(q: np.ndarray) -> np.ndarray:
-    """Unit quaternions ``[4, N]`` (w, x, y, z) → ``[3, 3, N]``."""
-    w, x, y, z = q
-    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - w * z), 2 * (x * z + w * y)],
-                     [2 * (x * y + w * z), 1 - 2 * (x * x + z * z), 2 * (y * z - w * x)],
-                     [2 * (x * z - w * y), 2 * (y * z + w * x), 1 - 2 * (x * x + y * y)]])
-
-
-def _hinge(axis: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray:
-    """Rodrigues about a fixed unit ``axis`` from the cosine and sine ``[N]`` of the angle → ``[3, 3, N]``."""
-    x, y, z = axis
-    t = 1 - c
-    return np.array([[c + x * x * t, x * y * t - z * s, x * z * t + y * s],
-                     [y * x * t + z * s, c + y * y * t, y * z * t - x * s],
-                     [z * x * t - y * s, z * y * t + x * s, c + z * z * t]])
+def _last(m: np.ndarray) -> np.ndarray:
+    """``[N, 3, 3]`` → a ``[3, 3, N]`` view."""
+    return np.moveaxis(m, 0, -1)
 
 
 class KinematicTree:
@@ -62,16 +50,18 @@ class KinematicTree:
             joints[dof_body[dofs[0]]] = ("sph", np.asarray(dofs))
         for d in hinge_dofs:
             joints[dof_body[d]] = ("hinge", int(d))
-        body_rot = [_quat_matrix(np.asarray(q, dtype=np.float64)[:, None])[:, :, 0] for q in m.body_quat]
-        return cls(m.body_parentid.copy(), m.body_pos.copy(), body_rot, joints, m.jnt_axis[1:].astype(np.float64))
+        return cls(m.body_parentid.copy(), m.body_pos.copy(), rot.to_matrix(m.body_quat.copy()), joints,
+                   m.jnt_axis[1:].astype(np.float64))
 
-    def local(self, b: int, c: np.ndarray, s: np.ndarray) -> np.ndarray | None:
-        """Body ``b``'s rotation in its parent's frame ``[3, 3, n]`` or ``[3, 3]`` (None: identity)."""
+    def local(self, b: int, angles: np.ndarray, c: np.ndarray, s: np.ndarray) -> np.ndarray | None:
+        """Body ``b``'s rotation in its parent's frame ``[3, 3, n]`` or ``[3, 3]`` (None: identity), from the DoF
+        angles ``[D, n]`` and their cosines and sines."""
         j, r0 = self.joints[b], self.body_rot[b]
         if j is None:
             return r0
         kind, dofs = j
-        r = rot.euler_xyz_matrix_first(c[dofs], s[dofs]) if kind == "sph" else _hinge(self.dof_axis[dofs], c[dofs], s[dofs])
+        r = (rot.euler_xyz_matrix_first(c[dofs], s[dofs]) if kind == "sph"
+             else np.ascontiguousarray(_last(rot.axis_angle_to_matrix(self.dof_axis[dofs], angles[dofs]))))
         return r if r0 is None else _mul(r0, r)
 
     def solve(self, root_pos: np.ndarray, root_quat: np.ndarray, dof_pos: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -79,8 +69,6 @@ class KinematicTree:
         positions ``[nbody, 3, N]`` and rotations ``[nbody, 3, 3, N]`` (world body at index 0; parents come
         before their children, as MuJoCo orders bodies)."""
         n, nb = len(root_pos), len(self.parent)
-        q = np.asarray(root_quat, dtype=np.float64).T
-        q = q / np.sqrt((q * q).sum(axis=0))
         angles = np.asarray(dof_pos, dtype=np.float64).T  # [D, N]
         c, s = np.cos(angles), np.sin(angles)
         xpos = np.empty((nb, 3, n))
@@ -88,10 +76,10 @@ class KinematicTree:
         xpos[0] = 0.0
         xmat[0] = np.eye(3)[:, :, None]
         xpos[1] = np.asarray(root_pos, dtype=np.float64).T
-        xmat[1] = _quat_matrix(q)
+        xmat[1] = _last(rot.to_matrix(rot.normalize(np.asarray(root_quat, dtype=np.float64))))
         for b in range(2, nb):
             p = self.parent[b]
             xpos[b] = xpos[p] + np.einsum("ijn,j->in", xmat[p], self.body_pos[b])
-            loc = self.local(b, c, s)
+            loc = self.local(b, angles, c, s)
             xmat[b] = xmat[p] if loc is None else _mul(xmat[p], loc)
         return xpos, xmat
