@@ -61,7 +61,7 @@ def _sha256(path: Path) -> str:
     return hashlib.sha256(path.read_bytes()).hexdigest()
 
 
-def _stderr(line: str) -> None:
+def to_stderr(line: str) -> None:
     print(line, file=sys.stderr)
 
 
@@ -127,4 +127,4 @@ def resolve_named_clip(name: str) -> Path:
         raise DownloadError(f"unknown clip name '{name}'; known: {known}")
     rel, want = DEEPMIMIC_CLIPS[clip]
     path = cached_path(rel)
-    return path if path.exists() else fetch_file(rel, want, log=_stderr)
+    return path if path.exists() else fetch_file(rel, want, log=to_stderr)

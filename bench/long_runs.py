@@ -164,7 +164,7 @@ def fits(entry: dict, deadline: dt.datetime | None, rate: float | None, margin: 
          now: dt.datetime | None = None) -> tuple[bool, str]:
     """Whether a suite is expected to finish by ``deadline`` at ``rate`` samples/s (× ``margin`` for what is not
     training), and the reckoning in words."""
-    if "rate" in entry:  # (the entry's own expected rate, e.g. a tracking run, which has no D to train)
+    if "rate" in entry:  # (the entry's own expected rate, where it is known to differ from its kind's)
         rate, margin = float(entry["rate"]), FIT_MARGIN
     if deadline is None or not rate:
         return True, ""
@@ -305,8 +305,8 @@ def main() -> int:
     ap.add_argument("--deadline", help="start only suites expected to finish by then (HH:MM today, or ISO)")
     ap.add_argument("--drain", action="store_true", help="stop: let each runner finish the suite under way, then "
                     "start no other (a free core for a benchmark or CI without cutting a run short)")
-    ap.add_argument("--rate", type=float, help="samples/s per core for --deadline's reckoning (default: measured "
-                    "on each runner's last suite; nothing is skipped before the first)")
+    ap.add_argument("--rate", type=float, help="samples/s per core for --deadline's reckoning of a kind of suite "
+                    "(dog, humanoid) its runner has not measured yet (without it nothing is skipped until measured)")
     a = ap.parse_args()
     try:
         queue = load_queue(Path(a.queue))

@@ -25,7 +25,7 @@ def named_character_xml(name: str) -> Path:
     cached yet, said on stderr)."""
     from amprl.character.deepmimic_file import load_character_file
     from amprl.character.deepmimic_mjcf import write_character
-    from amprl.download import DEEPMIMIC_CHARACTERS, _stderr, cached_path, fetch_character
+    from amprl.download import DEEPMIMIC_CHARACTERS, to_stderr, cached_path, fetch_character
 
     stem = name[len(PREFIX):]
     if stem not in DEEPMIMIC_CHARACTERS:
@@ -35,6 +35,6 @@ def named_character_xml(name: str) -> Path:
     (char_rel, _), (ctrl_rel, _) = DEEPMIMIC_CHARACTERS[stem]
     char_file, ctrl_file = cached_path(char_rel), cached_path(ctrl_rel)
     if not (char_file.exists() and ctrl_file.exists()):
-        char_file, ctrl_file = fetch_character(stem, log=_stderr)
+        char_file, ctrl_file = fetch_character(stem, log=to_stderr)
     xml, _ = write_character(load_character_file(char_file, ctrl_file), char_file.parent / "converted" / f"{stem}.xml")
     return xml
