@@ -9,7 +9,9 @@ along the way and next to the untrained policy on the same clip.
   ``--resume --max-samples``), `amprl eval` after each piece (the pose-error-vs-samples curve), and
   the untrained policy (a run saved before its first iteration) evaluated the same way;
 * runs go in parallel, ``--jobs`` at a time, each pinned to one core with one torch thread
-  (the result does not depend on wall-clock speed: the budget is in samples);
+  (the result does not depend on wall-clock speed: the budget is in samples); ``--threads 2`` gives each run two
+  cores and two torch threads, without the overlap (the same algorithm as a one-core run, ~1.35× its samples/s
+  where D's steps dominate: docs/performance.md), for a run too long for one core in a session;
 * a stopped suite continues where it was (pieces already trained are not redone; a clip whose curve holds
   every point is not retrained, even when its run folder is gone);
 * ``--seeds``: each clip once per seed (``OUT/<clip>-seed<S>``), and the mean ± spread over seeds at
@@ -82,9 +84,18 @@ def character_of(clip: str, runs: Path) -> str:
     return str(out)
 
 
-def cli(args: list[str], core: int | None, log: Path) -> str:
-    env = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
-    pin = (lambda: os.sched_setaffinity(0, {core})) if core is not None else None
+Cores = int | tuple[int, ...] | None  # where a run's processes are pinned: one core, a group of them, or anywhere
+
+
+def cpu_set(core: Cores) -> set[int] | None:
+    return None if core is None else {core} if isinstance(core, int) else set(core)
+
+
+def cli(args: list[str], core: Cores, log: Path) -> str:
+    cpus = cpu_set(core)
+    threads = str(len(cpus) if cpus else 1)
+    env = {**os.environ, "OMP_NUM_THREADS": threads, "MKL_NUM_THREADS": threads}
+    pin = (lambda: os.sched_setaffinity(0, cpus)) if cpus else None
     with open(log, "a") as f:
         r = subprocess.run([*CLI, *args], env=env, preexec_fn=pin, stdout=subprocess.PIPE, stderr=f, text=True)
     if r.returncode != 0:
@@ -92,7 +103,7 @@ def cli(args: list[str], core: int | None, log: Path) -> str:
     return r.stdout
 
 
-def evaluate(run: Path, episodes: int, core: int | None, log: Path, steps: int | None = None) -> dict:
+def evaluate(run: Path, episodes: int, core: Cores, log: Path, steps: int | None = None) -> dict:
     """``steps``: the episodes' time limit (default: the run's)."""
     limit = ["--steps", str(steps)] if steps else []  # (0 / None: the run's own limit)
     return json.loads(cli(["eval", str(run), "--json", "--episodes", str(episodes), *limit], core, log))
@@ -128,11 +139,13 @@ def samples_of(run: Path) -> int:
     return int(load_checkpoint(run / "checkpoint.pt")["counters"]["samples"]) if (run / "checkpoint.pt").exists() else 0
 
 
-def train_in_pieces(run: Path, targets: list[int], first: list[str], episodes: int, core: int | None, log: Path,
+def train_in_pieces(run: Path, targets: list[int], first: list[str], episodes: int, core: Cores, log: Path,
                     curve_file: Path, report: bool = False, eval_steps: int | None = None) -> list[dict]:
     """Train ``run`` to each target in turn (the first piece with the ``amprl train`` arguments ``first``,
     the rest with ``--resume``), evaluating after each; the curve (one point per target) is kept in
-    ``curve_file`` after every point, and points already there are not redone. ``report``: train nothing."""
+    ``curve_file`` after every point, and points already there are not redone. ``report``: train nothing. A run
+    pinned to several cores trains with as many torch threads and without the overlap (so that it runs the same
+    algorithm as a one-core run; its resumed pieces keep the saved config)."""
     from amprl.provenance import run_hosts
 
     curve = json.loads(curve_file.read_text()) if curve_file.exists() else []
@@ -144,8 +157,9 @@ def train_in_pieces(run: Path, targets: list[int], first: list[str], episodes: i
         if (run / "checkpoint.pt").exists():
             cli(["train", "--resume", str(run), "--max-samples", str(target)], core, log)
         else:
-            cli(["train", *first, "--out", str(run), "--overwrite", "--max-samples", str(target),
-                 "--set", "train.torch_threads=1"], core, log)
+            threads = len(cpu_set(core) or {0})
+            cli(["train", *(["--set", "train.overlap=false"] if threads > 1 else []), *first, "--out", str(run),
+                 "--overwrite", "--max-samples", str(target), "--set", f"train.torch_threads={threads}"], core, log)
         ev = evaluate(run, episodes, core, log, eval_steps)
         samples = samples_of(run)
         ev["unseen_policy_accuracy"] = unseen_accuracy(training_rows(run, samples))
@@ -157,7 +171,7 @@ def train_in_pieces(run: Path, targets: list[int], first: list[str], episodes: i
 
 
 def suite_clip(clip: str, seed: int | None, a, cores: queue.Queue) -> dict:
-    core = cores.get()  # one free core for this clip's processes
+    core = cores.get()  # one free core (or --threads of them) for this clip's processes
     try:
         return _suite_clip(clip, seed, a, core)
     finally:
@@ -179,7 +193,7 @@ def unseen_accuracy(rows: list[dict]) -> float | None:
         "unseen_policy_accuracy" in r for r in rows) else None
 
 
-def _suite_clip(clip: str, seed: int | None, a, core: int) -> dict:
+def _suite_clip(clip: str, seed: int | None, a, core: Cores) -> dict:
     from amprl.cli.motions import inspect_report
 
     out = Path(a.out)
@@ -331,6 +345,8 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument("--jobs", type=int, default=min(2, os.cpu_count() or 1), help="clips trained at once (one core each)")
     ap.add_argument("--cores", type=int, nargs="+", help="the cores to run on (default: the first --jobs this "
                     "process may use); two suites at once take different cores")
+    ap.add_argument("--threads", type=int, default=1, help="cores (and torch threads) per run, --cores split into "
+                    "groups of this many; above 1 the trainer's overlap is off (the one-core runs' algorithm)")
     ap.add_argument("--seeds", type=int, nargs="+", help="train.seed of each run (runs OUT/<clip>-seed<S>; the table "
                     "adds the mean and spread over seeds at each point); default: the config's seed, in OUT/<clip>")
     ap.add_argument("--points", type=int, default=4, help="evaluations along the way (the curve)")
@@ -358,8 +374,12 @@ def main() -> int:
     allowed = sorted(os.sched_getaffinity(0))
     if a.cores and not set(a.cores) <= set(allowed):
         ap.error(f"--cores {a.cores}: this process may use only {allowed}")
-    for c in (a.cores or allowed)[: a.jobs]:
-        cores.put(c)
+    pool_cores = a.cores or allowed
+    if not 1 <= a.threads <= len(pool_cores):
+        ap.error(f"--threads {a.threads}: a run needs that many of the cores {pool_cores}")
+    for j in range(min(a.jobs, len(pool_cores) // a.threads)):  # (more jobs than groups: they take turns)
+        group = tuple(pool_cores[j * a.threads:(j + 1) * a.threads])
+        cores.put(group[0] if a.threads == 1 else group)
     with ThreadPoolExecutor(a.jobs) as pool:
         futures = [pool.submit(suite_clip, c, s, a, cores) for s in (a.seeds or [None]) for c in a.clips]
         results = [r for r in (f.result() for f in futures) if r is not None]

@@ -3,6 +3,8 @@
     python bench/long_runs.py status            # each queued suite: its curve points committed vs its targets
     python bench/long_runs.py start [--core N] [--deadline 13:40 [--rate 900]]
                                                 # run each core's queue in the background (one process per core)
+    python bench/long_runs.py start --core 0,1 --deadline 13:40 --rate 1200
+                                                # the queue of runs that take both cores (one process for both)
     python bench/long_runs.py stop [--core N]   # SIGTERM the queue runners (the suites stop cleanly, resumable)
     python bench/long_runs.py stop --drain [--core N]   # let each runner finish its suite, then start no other
 
@@ -15,6 +17,11 @@ fresh machine), a suite retrains from the start and rewrites its curve points as
 The code the runs use is frozen once per commit (``git archive`` into ``$AMPRL_STATE/code/<commit>``, stamped
 with a COMMIT file the suite's tables cite), so editing the work tree does not change a run under way. Logs go
 to ``$AMPRL_RUNS/long-runs-core<N>.log``. ``$AMPRL_STATE`` defaults to ``~/.local/state/amprl``.
+
+A queue keyed by a group of cores (``"0,1"``) holds runs that each take the whole group (``--threads``: as many
+torch threads, no overlap): for a run too long for one core in a session on a slow machine (a 10M humanoid run at
+~900 samples/s per core). Plain ``start`` starts the one-core queues only; a group's runner is started by name and
+is refused while a runner holds one of its cores, as a one-core runner is while a group's holds its core.
 
 Where the run folders do not outlive the machine (a session that ends at a known time), ``--deadline`` makes
 each runner start only a suite it expects to finish by then: the samples it still has to train (its budget per
@@ -52,19 +59,33 @@ class QueueError(ValueError):
     """The queue file cannot be used (unreadable YAML, a wrong shape, an entry without --out): one line saying so."""
 
 
-def load_queue(path: Path = QUEUE) -> dict[int, list[dict]]:
-    """``{core: [entry, ...]}``; an entry is ``{"name", "args"}`` with ``--out`` among its args."""
+def cores_of(key: str) -> list[int]:
+    """The cores a queue key names: ``"1"`` → [1], ``"0,1"`` → [0, 1]."""
+    try:
+        cores = [int(c) for c in str(key).split(",")]
+    except ValueError:
+        raise QueueError(f"{key!r} under 'cores' is not a core number or a group of them (e.g. 0,1)") from None
+    if len(set(cores)) != len(cores) or min(cores) < 0:
+        raise QueueError(f"{key!r} under 'cores': a group names distinct cores, each ≥ 0")
+    return cores
+
+
+def load_queue(path: Path = QUEUE) -> dict[str, list[dict]]:
+    """``{core or group: [entry, ...]}`` (keys as ``"0"``, ``"0,1"``); an entry is ``{"name", "args"}`` with
+    ``--out`` among its args."""
     try:
         data = yaml.safe_load(path.read_text()) or {}
     except (OSError, yaml.YAMLError) as err:
         raise QueueError(f"{path}: cannot read the queue: {' '.join(str(err).split())}") from None
-    out: dict[int, list[dict]] = {}
+    out: dict[str, list[dict]] = {}
     cores = data.get("cores") if isinstance(data, dict) else None
     if not isinstance(cores, dict):
         raise QueueError(f"{path}: the queue needs a 'cores' mapping of core number to a list of entries")
     for core, entries in cores.items():
-        if not isinstance(core, int):
-            raise QueueError(f"{path}: {core!r} under 'cores' is not a core number")
+        try:
+            core = ",".join(map(str, cores_of(core)))
+        except QueueError as err:
+            raise QueueError(f"{path}: {err}") from None
         for e in entries or []:
             if not isinstance(e, dict) or not isinstance(e.get("args"), list) or not e.get("name"):
                 raise QueueError(f"{path}: core {core}: an entry needs a 'name' and a list of 'args', got {e!r}")
@@ -76,7 +97,7 @@ def load_queue(path: Path = QUEUE) -> dict[int, list[dict]]:
     return out
 
 
-def reread_queue(path: Path, last: dict[int, list[dict]] | None) -> dict[int, list[dict]]:
+def reread_queue(path: Path, last: dict[str, list[dict]] | None) -> dict[str, list[dict]]:
     """The queue as a runner reads it between suites: a file that has become unusable (an edit half-made) is
     said in the log, and the runner goes on with the queue it read last rather than stopping its core."""
     try:
@@ -216,7 +237,7 @@ def claimed_elsewhere(entry: dict, me: int) -> int | None:
     return next((pid for f in claim_files(entry) if (pid := _live_claimant(f, me)) is not None), None)
 
 
-def claim(entry: dict, core: int) -> list[Path]:
+def claim(entry: dict, core: str) -> list[Path]:
     files = claim_files(entry)
     for f in files:
         f.parent.mkdir(parents=True, exist_ok=True)
@@ -255,7 +276,7 @@ def next_suite(pending: list[dict], deadline: dt.datetime | None, rate: float | 
     return None
 
 
-def run_core(core: int, queue_file: Path, code: Path, deadline: dt.datetime | None = None,
+def run_core(core: str, queue_file: Path, code: Path, deadline: dt.datetime | None = None,
              rate: float | None = None) -> int:
     """Work down one core's queue (the runner process): each time, the first suite whose curves are short of
     their points and that fits before ``deadline``, the queue file read again (so it may be edited while it
@@ -276,7 +297,9 @@ def run_core(core: int, queue_file: Path, code: Path, deadline: dt.datetime | No
         claims = claim(e, core)
         have, want = progress(e)
         args = [x if not x.startswith("bench/results") else str(REPO / x) for x in e["args"]]
-        cmd = [sys.executable, "bench/learning_suite.py", *args, "--jobs", "1", "--cores", str(core)]
+        group = [str(c) for c in cores_of(core)]
+        cmd = [sys.executable, "bench/learning_suite.py", *args, "--jobs", "1", "--cores", *group,
+               *(["--threads", str(len(group))] if len(group) > 1 else [])]
         print(f"[{time.strftime('%F %T')}] {e['name']}: {have}/{want} points; {' '.join(cmd)}", flush=True)
         proc = subprocess.Popen(cmd, cwd=code, env={**os.environ, "PYTHONPATH": str(code)}, start_new_session=True)
         while proc.poll() is None:
@@ -296,10 +319,25 @@ def run_core(core: int, queue_file: Path, code: Path, deadline: dt.datetime | No
     return 0
 
 
+def live_runners(pids: Path) -> dict[str, int]:
+    """The queue runners the pids file names that are still running (a pid since reused by another program does
+    not count: its command line must be this script's runner)."""
+    out = {}
+    for core, pid in (json.loads(pids.read_text()) if pids.exists() else {}).items():
+        try:
+            cmdline = Path(f"/proc/{pid}/cmdline").read_bytes().split(b"\0")
+        except OSError:
+            continue
+        if b"_run" in cmdline and any(x.endswith(b"long_runs.py") for x in cmdline):
+            out[core] = pid
+    return out
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("command", choices=["status", "start", "stop", "_run"])
-    ap.add_argument("--core", type=int, help="start or stop only this core's queue")
+    ap.add_argument("--core", help="start or stop only this core's queue, or a group's (0,1: the runs that take "
+                    "both cores); stop: every runner on one of these cores")
     ap.add_argument("--code", help="(internal) the frozen code folder")
     ap.add_argument("--queue", default=str(QUEUE))
     ap.add_argument("--deadline", help="start only suites expected to finish by then (HH:MM today, or ISO)")
@@ -310,6 +348,7 @@ def main() -> int:
     a = ap.parse_args()
     try:
         queue = load_queue(Path(a.queue))
+        key = ",".join(map(str, cores_of(a.core))) if a.core is not None else None
         deadline = parse_deadline(a.deadline) if a.deadline else None
         if a.rate is not None and a.rate <= 0:
             raise QueueError(f"--rate must be positive, got {a.rate}")
@@ -324,21 +363,29 @@ def main() -> int:
                       + "".join(f"\n          {run}: {n:,} samples trained" for run, n in trained(e)))
         return 0
     if a.command == "_run":
-        return run_core(a.core, Path(a.queue), Path(a.code), deadline, a.rate)
+        return run_core(key, Path(a.queue), Path(a.code), deadline, a.rate)
+    live = live_runners(pids)
     if a.command == "stop":
-        for core, pid in (json.loads(pids.read_text()) if pids.exists() else {}).items():
-            if a.core is not None and int(core) != a.core:
-                continue
-            try:
+        for core, pid in live.items():
+            if key is None or set(cores_of(core)) & set(cores_of(key)):
                 os.kill(pid, signal.SIGUSR1 if a.drain else signal.SIGTERM)
-                print(f"{'draining' if a.drain else 'stopping'} queue runner {pid}")
-            except ProcessLookupError:
-                pass
+                print(f"{'draining' if a.drain else 'stopping'} queue runner {pid} (core {core})")
         return 0
+    keys = [key] if key is not None else sorted(k for k in queue if len(cores_of(k)) == 1)
+    try:
+        for k in keys:
+            if k not in queue:
+                raise QueueError(f"--core {k}: {a.queue} has no queue for it (it has {', '.join(sorted(queue))})")
+            busy = {c: p for c, p in live.items() if set(cores_of(c)) & set(cores_of(k))}
+            if busy:
+                raise QueueError(f"core {k}: queue runner {', '.join(f'{p} (core {c})' for c, p in busy.items())} "
+                                 "is on it; stop it first (stop --drain lets its suite finish)")
+    except QueueError as err:
+        raise SystemExit(f"error: {err}") from None
     code = freeze()
     learning_suite.runs_root().mkdir(parents=True, exist_ok=True)
-    started = json.loads(pids.read_text()) if pids.exists() else {}
-    for core in [a.core] if a.core is not None else sorted(queue):
+    started = dict(live)
+    for core in keys:
         log = open(learning_suite.runs_root() / f"long-runs-core{core}.log", "a")
         extra = [*(["--deadline", deadline.isoformat()] if deadline else []),
                  *(["--rate", str(a.rate)] if a.rate else [])]

@@ -6,6 +6,10 @@
 # samples/s per core with two runs on a Zen 5): core 0 the 10M curves under the defaults (issue 30: walk and
 # spinkick over 3 seeds, backflip once; each needs about 2 h of a session), core 1 the dog's remaining gaits (issue
 # 32: spin and canter once, the trot tracking ceiling), fillers after them.
+# "0,1": the same 10M humanoid runs, each on both cores (two torch threads, no overlap: --threads 2), for a machine
+# whose one core cannot finish one in a session: on an AVX2 machine without bf16 (2026-12-24, AMD EPYC family 25) the
+# humanoid made ~930 samples/s per core (10M: ~3 h), and two threads give ~1.35× one (docs/performance.md: 10M in
+# ~2.3 h). Start it alone, with the two cores free: `start --core 0,1 --deadline HH:MM --rate 1200`.
 cores:
   0:
   - name: dog pace 5M under the defaults, seed 1
@@ -51,6 +55,21 @@ cores:
       --out, bench/results/dog-track-5M]
   - name: walk 3M, BCE beside LSGAN, seed 0
     args: [--samples, '3000000', --points, '3', --clips, walk, --seeds, '0', --set, amp.loss=bce, --out, bench/results/bce-3M]
+  - name: walk 10M under the defaults, seed 2
+    args: [--samples, '10000000', --points, '10', --clips, walk, --seeds, '2', --out, bench/results/defaults-10M]
+  - name: spinkick 10M under the defaults, seed 2
+    args: [--samples, '10000000', --points, '10', --clips, spinkick, --seeds, '2', --out, bench/results/defaults-10M]
+  - name: backflip 10M under the defaults, seed 0
+    args: [--samples, '10000000', --points, '10', --clips, backflip, --seeds, '0', --out, bench/results/defaults-10M]
+  "0,1":
+  - name: walk 10M under the defaults, seed 0
+    args: [--samples, '10000000', --points, '10', --clips, walk, --seeds, '0', --out, bench/results/defaults-10M]
+  - name: spinkick 10M under the defaults, seed 0
+    args: [--samples, '10000000', --points, '10', --clips, spinkick, --seeds, '0', --out, bench/results/defaults-10M]
+  - name: walk 10M under the defaults, seed 1
+    args: [--samples, '10000000', --points, '10', --clips, walk, --seeds, '1', --out, bench/results/defaults-10M]
+  - name: spinkick 10M under the defaults, seed 1
+    args: [--samples, '10000000', --points, '10', --clips, spinkick, --seeds, '1', --out, bench/results/defaults-10M]
   - name: walk 10M under the defaults, seed 2
     args: [--samples, '10000000', --points, '10', --clips, walk, --seeds, '2', --out, bench/results/defaults-10M]
   - name: spinkick 10M under the defaults, seed 2

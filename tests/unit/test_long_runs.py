@@ -39,7 +39,7 @@ def test_a_queue_file_broken_while_a_runner_works_is_said_once_and_the_last_good
     q = tmp_path / "q.yaml"
     q.write_text("cores:\n  0:\n    - name: a\n      args: [--clips, walk, --out, x]\n")
     good = bench_queue.reread_queue(q, None)
-    assert [e["name"] for e in good[0]] == ["a"]
+    assert [e["name"] for e in good["0"]] == ["a"]
     q.write_text("cores:\n  0:\n    - name: b (moved: to core 1)\n      args: [--out, y]\n")  # (an unquoted ': ')
     assert bench_queue.reread_queue(q, good) is good
     said = capsys.readouterr().out
@@ -59,7 +59,10 @@ def test_a_queue_file_broken_while_a_runner_works_is_said_once_and_the_last_good
 
 def test_the_committed_queue_loads_and_names_an_out_folder_per_entry():
     queue = bench_queue.load_queue()
-    assert set(queue) == {0, 1} and all(e["name"] for es in queue.values() for e in es)
+    assert set(queue) == {"0", "1", "0,1"} and all(e["name"] for es in queue.values() for e in es)
+    assert bench_queue.cores_of("0,1") == [0, 1]
+    with pytest.raises(bench_queue.QueueError, match="distinct cores"):
+        bench_queue.cores_of("1,1")
 
 
 def test_a_suite_another_live_runner_claims_is_skipped_and_a_dead_runners_claim_is_not(tmp_path, monkeypatch):
@@ -292,3 +295,74 @@ def test_a_drained_runner_finishes_the_suite_under_way_and_starts_no_other(tmp_p
     text = log.read_text()
     assert (first / "walk-seed0.curve.json").exists() and "first: exit 0, 2/2 points" in text
     assert not (second / "started").exists() and "drained" in text
+
+
+def test_a_run_on_a_group_of_cores_trains_with_as_many_threads_and_without_the_overlap(tmp_path, monkeypatch):
+    """--threads 2: the first piece says train.torch_threads=2 and train.overlap=false (the one-core runs'
+    algorithm: no one-update-old samples) before the suite's own --set, which may still override it; one core says
+    torch_threads=1 and leaves the overlap alone."""
+    calls = []
+    monkeypatch.setattr(learning_suite, "cli", lambda args, core, log: calls.append((args, core)))
+    monkeypatch.setattr(learning_suite, "evaluate", lambda *a, **k: {})
+    for core in [(0, 1), 1]:
+        learning_suite.train_in_pieces(tmp_path / f"run{core}", [10], ["--set", "x=1"], 32, core, tmp_path / "log",
+                                       tmp_path / f"c{core}.json")
+    (group, on_group), (single, on_one) = calls
+    assert on_group == (0, 1) and on_one == 1
+    assert group.index("train.overlap=false") < group.index("x=1") and "train.torch_threads=2" in group
+    assert "train.torch_threads=1" in single and not any("overlap" in x for x in single)
+    assert learning_suite.cpu_set((0, 1)) == {0, 1} and learning_suite.cpu_set(1) == {1}
+
+
+def test_a_suite_refuses_more_threads_per_run_than_it_has_cores(tmp_path, capsys):
+    import subprocess
+
+    import os
+
+    cores = sorted(os.sched_getaffinity(0))
+    r = subprocess.run([sys.executable, str(REPO / "bench" / "learning_suite.py"), "--threads", str(len(cores) + 1),
+                        "--cores", *map(str, cores), "--out", str(tmp_path)], capture_output=True, text=True)
+    assert r.returncode == 2 and f"--threads {len(cores) + 1}: a run needs that many of the cores {cores}" in r.stderr
+
+
+def test_a_group_runner_gives_its_suites_both_cores_and_no_runner_starts_on_a_core_it_holds(tmp_path):
+    """A queue keyed "0,1" runs each suite with --cores 0 1 --threads 2; while it runs, `start` of core 1's queue
+    or of the group again is refused in one line naming the runner, and `stop --core 1` stops it."""
+    import os
+    import subprocess
+    import time
+
+    code = tmp_path / "code"
+    (code / "bench").mkdir(parents=True)
+    (code / "bench" / "learning_suite.py").write_text(FAKE_SUITE)
+    out = tmp_path / "out"
+    out.mkdir()
+    queue = tmp_path / "queue.yaml"
+    entry = f"  - name: both\n    args: [--samples, '1000', --points, '1', --clips, walk, --seeds, '0', --out, {out}]\n"
+    queue.write_text("cores:\n  1:\n" + entry.replace("both", "one") + '  "0,1":\n' + entry)
+    runs = tmp_path / "runs"
+    runs.mkdir()
+    env = {**os.environ, "AMPRL_RUNS": str(runs), "AMPRL_STATE": str(tmp_path / "state")}
+    script = str(REPO / "bench" / "long_runs.py")
+    with open(tmp_path / "log", "w") as f:
+        p = subprocess.Popen([sys.executable, script, "_run", "--core", "0,1", "--code", str(code), "--queue",
+                              str(queue)], stdout=f, stderr=subprocess.STDOUT, env=env)
+    try:
+        (runs / "long_runs.pids.json").write_text(json.dumps({"0,1": p.pid}))
+        for _ in range(600):
+            if (out / "started").exists():
+                break
+            time.sleep(0.05)
+        assert (out / "started").exists(), (tmp_path / "log").read_text()
+        for core in ["1", "0,1"]:
+            r = subprocess.run([sys.executable, script, "start", "--core", core, "--queue", str(queue)],
+                               capture_output=True, text=True, env=env)
+            assert r.returncode == 1 and f"error: core {core}: queue runner {p.pid} (core 0,1) is on it" in r.stderr
+        r = subprocess.run([sys.executable, script, "stop", "--core", "1", "--queue", str(queue)], capture_output=True,
+                           text=True, env=env)
+        assert f"stopping queue runner {p.pid} (core 0,1)" in r.stdout
+        assert p.wait(timeout=60) == 0
+    finally:
+        p.kill()
+    log = (tmp_path / "log").read_text()
+    assert "--cores 0 1 --threads 2" in log and "core 0,1: stopped" in log, log
