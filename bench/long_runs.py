@@ -333,6 +333,31 @@ def live_runners(pids: Path) -> dict[str, int]:
     return out
 
 
+def free_to_start(key: str, queue: dict[str, list[dict]], live: dict[str, int], queue_file: str) -> None:
+    """Refuse (QueueError) a runner for ``key`` that the queue lacks, or one whose cores a live runner holds."""
+    if key not in queue:
+        raise QueueError(f"--core {key}: {queue_file} has no queue for it (it has {', '.join(sorted(queue))})")
+    busy = {c: p for c, p in live.items() if set(cores_of(c)) & set(cores_of(key))}
+    if busy:
+        raise QueueError(f"core {key}: queue runner {', '.join(f'{p} (core {c})' for c, p in busy.items())} "
+                         "is on it; stop it first (stop --drain lets its suite finish)")
+
+
+def start_runners(keys: list[str], queue_file: str, extra: list[str]) -> dict[str, int]:
+    """One background runner per queue key, on this commit's frozen code; ``{key: pid}``."""
+    code = freeze()
+    learning_suite.runs_root().mkdir(parents=True, exist_ok=True)
+    started = {}
+    for core in keys:
+        log = open(learning_suite.runs_root() / f"long-runs-core{core}.log", "a")
+        p = subprocess.Popen([sys.executable, __file__, "_run", "--core", core, "--code", str(code),
+                              "--queue", queue_file, *extra], stdout=log, stderr=subprocess.STDOUT,
+                             start_new_session=True)
+        started[core] = p.pid
+        print(f"core {core}: queue runner {p.pid}, code {code}, log {log.name}")
+    return started
+
+
 def main() -> int:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("command", choices=["status", "start", "stop", "_run"])
@@ -374,29 +399,12 @@ def main() -> int:
     keys = [key] if key is not None else sorted(k for k in queue if len(cores_of(k)) == 1)
     try:
         for k in keys:
-            if k not in queue:
-                raise QueueError(f"--core {k}: {a.queue} has no queue for it (it has {', '.join(sorted(queue))})")
-            busy = {c: p for c, p in live.items() if set(cores_of(c)) & set(cores_of(k))}
-            if busy:
-                raise QueueError(f"core {k}: queue runner {', '.join(f'{p} (core {c})' for c, p in busy.items())} "
-                                 "is on it; stop it first (stop --drain lets its suite finish)")
+            free_to_start(k, queue, live, a.queue)
     except QueueError as err:
         raise SystemExit(f"error: {err}") from None
-    code = freeze()
-    learning_suite.runs_root().mkdir(parents=True, exist_ok=True)
-    started = dict(live)
-    for core in keys:
-        log = open(learning_suite.runs_root() / f"long-runs-core{core}.log", "a")
-        extra = [*(["--deadline", deadline.isoformat()] if deadline else []),
-                 *(["--rate", str(a.rate)] if a.rate else [])]
-        p = subprocess.Popen([sys.executable, __file__, "_run", "--core", str(core), "--code", str(code),
-                              "--queue", a.queue, *extra], stdout=log, stderr=subprocess.STDOUT,
-                             start_new_session=True)
-        started[str(core)] = p.pid
-        print(f"core {core}: queue runner {p.pid}, code {code}, log {log.name}")
-    pids.write_text(json.dumps(started))
+    extra = [*(["--deadline", deadline.isoformat()] if deadline else []), *(["--rate", str(a.rate)] if a.rate else [])]
+    pids.write_text(json.dumps({**live, **start_runners(keys, a.queue, extra)}))
     return 0
-
 
 if __name__ == "__main__":
     raise SystemExit(main())
