@@ -36,6 +36,8 @@ cores:
   - name: tracking backflip 5M (the ceiling), the root in world axes as the authors' tracker
     args: [--samples, '5000000', --points, '5', --clips, backflip, --seeds, '0', --set, task.name=track, --set, env.world_root=true,
       --out, bench/results/track-5M-world-root]
+  - name: walk 3M, BCE beside LSGAN, seed 1 (a filler, ~1 h on one core)
+    args: [--samples, '3000000', --points, '3', --clips, walk, --seeds, '1', --set, amp.loss=bce, --out, bench/results/bce-3M]
   1:
   - name: dog pace 5M under the defaults, seed 2
     args: [--samples, '5000000', --points, '5', --clips, pace, --seeds, '2', --config, deepmimic, --set, env.world_root=true,
