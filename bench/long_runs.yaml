@@ -38,6 +38,11 @@ cores:
       --out, bench/results/track-5M-world-root]
   - name: walk 3M, BCE beside LSGAN, seed 1 (a filler, ~1 h on one core)
     args: [--samples, '3000000', --points, '3', --clips, walk, --seeds, '1', --set, amp.loss=bce, --out, bench/results/bce-3M]
+  # (a slow machine's share, e.g. an AMD EPYC family 23 at ~300 dog samples/s per core, 2026-12-24: the first 2M of
+  # the 5M curve, the same seed and flags, so its points are that curve's first two; a later 5M run replaces it)
+  - name: dog spin, the first 2M of the 5M curve (heading frame), seed 0
+    args: [--samples, '2000000', --points, '2', --clips, spin, --seeds, '0', --config, deepmimic, --set, env.world_root=false,
+      --set, env.episode_steps_start=null, --set, env.episode_steps=300, --out, bench/results/dog-5M-candidate-spin-heading]
   1:
   - name: dog pace 5M under the defaults, seed 2
     args: [--samples, '5000000', --points, '5', --clips, pace, --seeds, '2', --config, deepmimic, --set, env.world_root=true,
@@ -63,6 +68,10 @@ cores:
     args: [--samples, '10000000', --points, '10', --clips, spinkick, --seeds, '2', --out, bench/results/defaults-10M]
   - name: backflip 10M under the defaults, seed 0
     args: [--samples, '10000000', --points, '10', --clips, backflip, --seeds, '0', --out, bench/results/defaults-10M]
+  # (a slow machine's share: the first 2M of the canter 5M curve, the same seed and flags)
+  - name: dog canter, the first 2M of the 5M curve, seed 0
+    args: [--samples, '2000000', --points, '2', --clips, canter, --seeds, '0', --config, deepmimic, --set, env.world_root=true,
+      --set, env.episode_steps_start=null, --set, env.episode_steps=300, --out, bench/results/dog-5M-candidate]
   "0,1":
   - name: walk 10M under the defaults, seed 0
     args: [--samples, '10000000', --points, '10', --clips, walk, --seeds, '0', --out, bench/results/defaults-10M]
