@@ -49,6 +49,7 @@ REPO = Path(__file__).resolve().parents[1]
 QUEUE = REPO / "bench" / "long_runs.yaml"
 sys.path.append(str(REPO / "bench"))  # (after the packages: bench/cluster.py must not hide cluster/)
 import learning_suite  # noqa: E402
+import run_claims  # noqa: E402
 
 
 def state_root() -> Path:
@@ -215,41 +216,10 @@ def claim_files(entry: dict) -> list[Path]:
     return [learning_suite.runs_root() / "claims" / f"{Path(a.out).name}--{run}.json" for run in run_names(a)]
 
 
-def _live_claimant(f: Path, me: int) -> int | None:
-    try:
-        pid = int(json.loads(f.read_text())["pid"])
-    except (OSError, ValueError, KeyError):
-        return None
-    if pid == me:
-        return None
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return None  # (a runner that died, with the machine or a kill: its claim is stale)
-    except PermissionError:
-        pass
-    return pid
-
-
 def claimed_elsewhere(entry: dict, me: int) -> int | None:
     """The pid of another live runner working on one of ``entry``'s runs (a queue may list a run under both
     cores, or be edited so that one moves while the other core still runs it), else None."""
-    return next((pid for f in claim_files(entry) if (pid := _live_claimant(f, me)) is not None), None)
-
-
-def claim(entry: dict, core: str) -> list[Path]:
-    files = claim_files(entry)
-    for f in files:
-        f.parent.mkdir(parents=True, exist_ok=True)
-        f.write_text(json.dumps({"pid": os.getpid(), "core": core, "since": time.strftime("%F %T")}))
-    return files
-
-
-def release(files: list[Path]) -> None:
-    """Remove this runner's claims (not one another runner has written since)."""
-    for f in files:
-        if _live_claimant(f, os.getpid()) is None:
-            f.unlink(missing_ok=True)
+    return run_claims.claimed_elsewhere(claim_files(entry), me)
 
 
 def kind(entry: dict) -> str:
@@ -294,7 +264,7 @@ def run_core(core: str, queue_file: Path, code: Path, deadline: dt.datetime | No
             break
         tried.add(e["name"])  # (a suite that stops short, e.g. on an error, is not started again by this runner)
         before, t0 = samples_to_train(e), time.monotonic()
-        claims = claim(e, core)
+        claims = run_claims.claim(claim_files(e), core)
         have, want = progress(e)
         args = [x if not x.startswith("bench/results") else str(REPO / x) for x in e["args"]]
         group = [str(c) for c in cores_of(core)]
@@ -308,7 +278,7 @@ def run_core(core: str, queue_file: Path, code: Path, deadline: dt.datetime | No
                 proc.wait()
                 break
             time.sleep(2)
-        release(claims)
+        run_claims.release(claims)
         gained = before - samples_to_train(e)
         if gained > 0 and not stopping:  # (measured over the whole suite, its evaluations included: no margin)
             measured[kind(e)] = gained / (time.monotonic() - t0)

@@ -13,6 +13,7 @@ from tests.conftest import REPO
 sys.path.append(str(REPO / "bench"))  # (after the packages: bench/cluster.py must not hide cluster/)
 import learning_suite  # noqa: E402
 import long_runs as bench_queue  # noqa: E402
+import run_claims  # noqa: E402
 
 
 def _curve(path, targets):
@@ -86,15 +87,15 @@ def test_a_suite_another_live_runner_claims_is_skipped_and_a_dead_runners_claim_
         assert bench_queue.claimed_elsewhere(seed2, os.getpid()) == other.pid  # it shares a run: skipped
         assert bench_queue.claimed_elsewhere(other_seeds, os.getpid()) is None  # same --out, other runs: free
         assert bench_queue.claimed_elsewhere(entry, other.pid) is None  # its own claim
-        bench_queue.release(bench_queue.claim_files(entry))  # another runner's claims are not removed
+        run_claims.release(bench_queue.claim_files(entry))  # another runner's claims are not removed
         assert all(f.exists() for f in bench_queue.claim_files(entry))
     finally:
         other.kill()
         other.wait()
     assert bench_queue.claimed_elsewhere(entry, os.getpid()) is None  # the claimant is gone
-    mine = bench_queue.claim(seed2, core=1)
+    mine = run_claims.claim(bench_queue.claim_files(seed2), core="1")
     assert bench_queue.claimed_elsewhere(seed2, os.getpid()) is None and bench_queue.claimed_elsewhere(seed2, 1) == os.getpid()
-    bench_queue.release(mine)
+    run_claims.release(mine)
     assert not any(f.exists() for f in mine)
 
 
