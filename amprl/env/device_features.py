@@ -25,11 +25,14 @@ def rotate(q: torch.Tensor, v: torch.Tensor) -> torch.Tensor:
 
 
 def heading_cos_sin(q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-    """cos, sin of the yaw of the body's projected +x axis (0 for a body pointing straight up or down)."""
+    """cos, sin of the yaw of the body's projected +x axis (0 for a body pointing straight up or down).
+
+    "Straight up" is the host's test (projected length under 1e-9) widened to the dtype's rounding: in float32 the
+    projection of an upright axis comes out ~1e-7, not 0, and its sign would pick a heading of 0 or π at random."""
     w, x, y, z = q.unbind(-1)
     fx, fy = 1 - 2 * (y * y + z * z), 2 * (x * y + w * z)
     norm = torch.sqrt(fx * fx + fy * fy)
-    flat = norm < 1e-9
+    flat = norm < max(1e-9, 16 * torch.finfo(norm.dtype).eps)
     norm = torch.where(flat, torch.ones_like(norm), norm)
     return torch.where(flat, torch.ones_like(fx), fx / norm), torch.where(flat, torch.zeros_like(fy), fy / norm)
 

@@ -88,6 +88,13 @@ def test_a_body_pointing_straight_up_or_down_has_heading_zero_in_both():
     c, s = rot.heading_cos_sin(up)
     ct, st_ = tw.heading_cos_sin(t(up))
     assert np.allclose(c, 1) and np.allclose(s, 0) and np.allclose(ct.numpy(), 1) and np.allclose(st_.numpy(), 0)
+    # in float32 (the device loop's) too, where the upright axis projects to ~1e-7, not 0 (a heading of 0 or π by
+    # rounding's sign: found by the Φ twin test on the root quaternion (0, 1/√2, 0, 1/√2))
+    for q in (up, np.array([[0.0, 2**-0.5, 0.0, 2**-0.5]])):
+        q32 = torch.as_tensor(q, dtype=torch.float32)
+        for q32 in (q32, q32 / torch.linalg.vector_norm(q32, dim=-1, keepdim=True)):  # (as Φ's twin normalises it)
+            ct, st_ = tw.heading_cos_sin(q32)
+            assert np.allclose(ct.numpy(), 1) and np.allclose(st_.numpy(), 0), (q32, ct, st_)
 
 
 @settings(max_examples=60, deadline=None)
