@@ -84,11 +84,11 @@ def character_of(clip: str, runs: Path) -> str:
     return str(out)
 
 
-Cores = int | tuple[int, ...] | None  # where a run's processes are pinned: one core, a group of them, or anywhere
+Cores = tuple[int, ...] | None  # the cores a run's processes are pinned to (one or a group), or None: anywhere
 
 
 def cpu_set(core: Cores) -> set[int] | None:
-    return None if core is None else {core} if isinstance(core, int) else set(core)
+    return set(core) if core else None
 
 
 def cli(args: list[str], core: Cores, log: Path) -> str:
@@ -379,7 +379,7 @@ def main() -> int:
         ap.error(f"--threads {a.threads}: a run needs that many of the cores {pool_cores}")
     for j in range(min(a.jobs, len(pool_cores) // a.threads)):  # (more jobs than groups: they take turns)
         group = tuple(pool_cores[j * a.threads:(j + 1) * a.threads])
-        cores.put(group[0] if a.threads == 1 else group)
+        cores.put(group)
     with ThreadPoolExecutor(a.jobs) as pool:
         futures = [pool.submit(suite_clip, c, s, a, cores) for s in (a.seeds or [None]) for c in a.clips]
         results = [r for r in (f.result() for f in futures) if r is not None]

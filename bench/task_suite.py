@@ -39,7 +39,7 @@ from pathlib import Path
 import numpy as np
 
 sys.path.append(str(Path(__file__).resolve().parent))  # (after the packages: bench/cluster.py must not hide cluster/)
-from learning_suite import REPO, evaluate, fresh_run, samples_of, train_in_pieces  # noqa: E402
+from learning_suite import REPO, Cores, evaluate, fresh_run, samples_of, train_in_pieces  # noqa: E402
 
 FIXTURES = Path(os.environ.get("AMPRL_FIXTURES", REPO.parent / "shared" / "fixtures"))
 DM, MORE, POSELIB = "deepmimic/motions/humanoid3d_", "deepmimic/more_motions/humanoid3d_", "amp_humanoid/motions/amp_humanoid_"
@@ -111,7 +111,7 @@ def untrained_run(name: str, seed: int, a) -> Path:
                      [f"task.name={spec.task}", f"motion.clips={paths}", *spec.sets, *a.set, f"train.seed={seed}"])
 
 
-def _run_one(name: str, seed: int, a, core: int) -> dict | None:
+def _run_one(name: str, seed: int, a, core: Cores) -> dict | None:
     spec, out = RUNS[name], Path(a.out)
     tag = f"{name}-seed{seed}"
     log, run, curve_file = out / f"{tag}.log", out / tag, out / f"{tag}.curve.json"
@@ -243,7 +243,7 @@ def main() -> int:
         ap.error(f"--cores {a.cores}: this process may use only {allowed}")
     cores: queue.Queue = queue.Queue()
     for c in (a.cores or allowed)[: a.jobs]:
-        cores.put(c)
+        cores.put((c,))
     jobs = [(n, s) for n in a.runs for s in (a.seeds or RUNS[n].seeds)]
     with ThreadPoolExecutor(a.jobs) as pool:
         results = [r for r in pool.map(lambda j: run_one(*j, a, cores), jobs) if r is not None]

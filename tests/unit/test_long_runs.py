@@ -241,7 +241,7 @@ def test_a_suite_keeps_each_runs_untrained_evaluation_beside_its_curve(tmp_path,
     out.mkdir()
     a = learning_suite.build_parser().parse_args(["--samples", "10", "--clips", "walk", "--seeds", "2",
                                                   "--out", str(out), "--runs", str(tmp_path / "runs")])
-    got = learning_suite._suite_clip("walk", 2, a, 0)
+    got = learning_suite._suite_clip("walk", 2, a, (0,))
     assert got["untrained"] == ev
     assert json.loads((out / "walk-seed2.untrained.json").read_text()) == ev
 
@@ -305,14 +305,15 @@ def test_a_run_on_a_group_of_cores_trains_with_as_many_threads_and_without_the_o
     calls = []
     monkeypatch.setattr(learning_suite, "cli", lambda args, core, log: calls.append((args, core)))
     monkeypatch.setattr(learning_suite, "evaluate", lambda *a, **k: {})
-    for core in [(0, 1), 1]:
+    for core in [(0, 1), (1,)]:
         learning_suite.train_in_pieces(tmp_path / f"run{core}", [10], ["--set", "x=1"], 32, core, tmp_path / "log",
                                        tmp_path / f"c{core}.json")
     (group, on_group), (single, on_one) = calls
-    assert on_group == (0, 1) and on_one == 1
+    assert on_group == (0, 1) and on_one == (1,)
     assert group.index("train.overlap=false") < group.index("x=1") and "train.torch_threads=2" in group
     assert "train.torch_threads=1" in single and not any("overlap" in x for x in single)
-    assert learning_suite.cpu_set((0, 1)) == {0, 1} and learning_suite.cpu_set(1) == {1}
+    assert learning_suite.cpu_set((0, 1)) == {0, 1} and learning_suite.cpu_set((1,)) == {1}
+    assert learning_suite.cpu_set(None) is None
 
 
 def test_a_suite_refuses_more_threads_per_run_than_it_has_cores(tmp_path, capsys):
