@@ -7,7 +7,7 @@ numbers; this class holds them as tensors and does the same arithmetic in torch:
 one table (a clip's times shifted past the previous clip's, so that one ``searchsorted`` finds the frame
 pair of any clip), linear interpolation with slerp for the root rotation, wrap clips advanced by their
 cycle offset, forward kinematics one body at a time over the batch, the geoms' lowest points, and the
-reset-state rules of :meth:`amprl.env.env.CharacterEnv.reset_states_at`. Times and interpolation are
+reset-state rules of :func:`amprl.env.reset_states.reference_reset_states`. Times and interpolation are
 float64 (as on the host); states come out float32. ``tests/unit/test_device_motion_library.py`` holds
 each function to its host twin.
 """
@@ -19,7 +19,7 @@ import numpy as np
 import torch
 
 from amprl.env.device_features import DeviceFeatures, axis_angle_matrix, euler_xyz_matrix, quat_matrix, slerp
-from amprl.env.env import RESET_MAX_PENETRATION
+from amprl.env.reset_states import RESET_MAX_PENETRATION
 
 class DeviceMotionLibrary:
     def __init__(self, lib, env, device: torch.device):

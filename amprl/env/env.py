@@ -28,13 +28,12 @@ from amprl.character import Character, load_character
 from amprl.config import EnvConfig, TaskConfig
 from amprl.env.falls import fall_rules
 from amprl.env.observations import body_linear_velocity, body_obs_dim, policy_body_obs
+from amprl.env.reset_states import reference_reset_states
 from amprl.errors import AmprlError, ConfigError
 from amprl.features import amp_feature_dim, amp_features
 from amprl.motion.library import MotionLibrary
-from amprl.state import KinematicState, kinematic_state, state_from_qpos_qvel
+from amprl.state import KinematicState, kinematic_state
 from amprl.tasks import make_task
-
-RESET_MAX_PENETRATION = 0.01  # m: a reference pose deeper in the floor than this is lifted out
 
 
 class CharacterEnv:
@@ -194,32 +193,10 @@ class CharacterEnv:
         self._pool_next = 0
 
     def reset_states_at(self, mids: np.ndarray, times: np.ndarray):
-        """Reset states at ``times`` of clips ``mids``: (qpos, qvel, Φ history ``[k, H, Φ]``), vectorised.
-
-        Joint angles outside the character's ranges (acrobatic clips break hip limits by up to 65°) are
-        clamped into them, and hinge rates are clamped to ``reset_max_dof_vel`` (near gimbal lock an
-        Euler-hinge chain has rates of 80+ rad/s that blew up the solver in 1 of ~5k resets); and the root
-        is lifted when the pose is deeper than ``RESET_MAX_PENETRATION`` in the floor (a lift changes
-        only Φ's root-height slot, which is corrected). :mod:`amprl.env.device_loop` does the same on
-        the device (``DeviceMotionLibrary.reset_states_at``)."""
-        lib, H, dt, k = self.motion_lib, self.cfg.num_amp_obs_steps, self.dt, len(mids)
-        qpos, qvel = lib.qpos_qvel(mids, times)
-        hist = lib.amp_obs(mids, times - (H - 1) * dt, H, dt).reshape(k, H, self.amp_dim)
-        c = self.character
-        dofs = qpos[:, 7 : 7 + c.num_dof]
-        clamped = np.clip(dofs, c.dof_low, c.dof_high)
-        vel = qvel[:, 6 : 6 + c.num_dof]
-        vmax = self.cfg.reset_max_dof_vel
-        outside = np.any(clamped != dofs, axis=1) | np.any(np.abs(vel) > vmax, axis=1)
-        qpos[:, 7 : 7 + c.num_dof] = clamped
-        qvel[:, 6 : 6 + c.num_dof] = np.clip(vel, -vmax, vmax)
-        low = c.geoms_lowest_z(qpos).min(axis=1)
-        lift = np.where(low < -RESET_MAX_PENETRATION, -low, 0.0)
-        qpos[:, 2] += lift
-        hist[:, :, 0] += lift[:, None].astype(np.float32)
-        if outside.any():  # the current state changed: its Φ comes from the clamped pose
-            hist[outside, -1] = amp_features(c, state_from_qpos_qvel(c, qpos[outside], qvel[outside]), self.world_root)
-        return qpos, qvel, hist
+        """Reset states at ``times`` of clips ``mids``: (qpos, qvel, Φ history ``[k, H, Φ]``), made safe to start
+        from (:func:`amprl.env.reset_states.reference_reset_states`)."""
+        return reference_reset_states(self.character, self.motion_lib, mids, times, self.cfg.num_amp_obs_steps, self.dt,
+                                      self.cfg.reset_max_dof_vel, self.world_root)
 
     def _take_reset_states(self, n: int):
         parts = []
