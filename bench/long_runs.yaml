@@ -20,6 +20,10 @@ cores:
       --set, env.episode_steps_start=null, --set, env.episode_steps=300, --out, bench/results/dog-5M-candidate]
   - name: walk 10M under the defaults, seed 0
     args: [--samples, '10000000', --points, '10', --clips, walk, --seeds, '0', --out, bench/results/defaults-10M]
+  # (moved from core 1, 2026-12-24: on a Zen 5 the 10M walk left an hour of core 0, enough for a 5M dog run)
+  - name: dog canter 5M under the defaults, seed 0
+    args: [--samples, '5000000', --points, '5', --clips, canter, --seeds, '0', --config, deepmimic, --set, env.world_root=true,
+      --set, env.episode_steps_start=null, --set, env.episode_steps=300, --out, bench/results/dog-5M-candidate]
   - name: walk 10M under the defaults, seed 1
     args: [--samples, '10000000', --points, '10', --clips, walk, --seeds, '1', --out, bench/results/defaults-10M]
   - name: spinkick 10M under the defaults, seed 0
@@ -54,9 +58,6 @@ cores:
   - name: dog spin 5M under the candidate default with the root in the heading frame (the authors' spin), seed 0
     args: [--samples, '5000000', --points, '5', --clips, spin, --seeds, '0', --config, deepmimic, --set, env.world_root=false,
       --set, env.episode_steps_start=null, --set, env.episode_steps=300, --out, bench/results/dog-5M-candidate-spin-heading]
-  - name: dog canter 5M under the defaults, seed 0
-    args: [--samples, '5000000', --points, '5', --clips, canter, --seeds, '0', --config, deepmimic, --set, env.world_root=true,
-      --set, env.episode_steps_start=null, --set, env.episode_steps=300, --out, bench/results/dog-5M-candidate]
   - name: dog trot tracking ceiling 5M
     args: [--samples, '5000000', --points, '5', --clips, trot, --seeds, '0', --set, task.name=track, --set, env.world_root=true,
       --out, bench/results/dog-track-5M]
