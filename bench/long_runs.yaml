@@ -47,6 +47,13 @@ cores:
   - name: dog spin, the first 2M of the 5M curve (heading frame), seed 0
     args: [--samples, '2000000', --points, '2', --clips, spin, --seeds, '0', --config, deepmimic, --set, env.world_root=false,
       --set, env.episode_steps_start=null, --set, env.episode_steps=300, --out, bench/results/dog-5M-candidate-spin-heading]
+  # (a Zen 1's share, 2026-12-25: the first 4M of the backflip tracking ceiling. D is only a diagnostic in a tracking
+  # run (its reward unused, style termination off), so it takes 8 steps, not 32: ~505 samples/s per core there
+  # against ~550 with no D at all, two runs at once; the later 5M run replaces these points)
+  - name: tracking backflip, the first 4M of the 5M ceiling (D 8 steps, a diagnostic), the root in world axes
+    rate: 505
+    args: [--samples, '4000000', --points, '4', --clips, backflip, --seeds, '0', --set, task.name=track, --set, env.world_root=true,
+      --set, amp.updates_per_iteration=8, --out, bench/results/track-5M-world-root]
   1:
   - name: dog pace 5M under the defaults, seed 2
     args: [--samples, '5000000', --points, '5', --clips, pace, --seeds, '2', --config, deepmimic, --set, env.world_root=true,
@@ -73,6 +80,12 @@ cores:
   - name: dog canter, the first 2M of the 5M curve, seed 0
     args: [--samples, '2000000', --points, '2', --clips, canter, --seeds, '0', --config, deepmimic, --set, env.world_root=true,
       --set, env.episode_steps_start=null, --set, env.episode_steps=300, --out, bench/results/dog-5M-candidate]
+  # (a Zen 1's share, 2026-12-25: the first 2M of the dog's trot tracking ceiling, D 8 steps as a diagnostic: ~300
+  # samples/s there, two runs at once)
+  - name: dog trot tracking ceiling, the first 2M of the 5M curve (D 8 steps, a diagnostic)
+    rate: 300
+    args: [--samples, '2000000', --points, '2', --clips, trot, --seeds, '0', --set, task.name=track, --set, env.world_root=true,
+      --set, amp.updates_per_iteration=8, --out, bench/results/dog-track-5M]
   "0,1":
   - name: walk 10M under the defaults, seed 0
     args: [--samples, '10000000', --points, '10', --clips, walk, --seeds, '0', --out, bench/results/defaults-10M]
