@@ -21,13 +21,12 @@ from amprl.checkpoint import load_checkpoint
 from amprl.config import Config
 from amprl.env.env import CharacterEnv
 from amprl.env.observations import body_obs_dim
-from amprl.errors import AmprlError
 from amprl.features import amp_feature_dim
 from amprl.motion.library import MotionLibrary
 from amprl.motion.sources import load_specs
 from amprl.nn.models import Discriminator, GaussianPolicy, ValueNet
 from amprl.nn.normalizer import RunningNorm
-from amprl.run_folder import CHECKPOINT, CONFIG
+from amprl.run_folder import CHECKPOINT, run_config_path
 from amprl.tasks import make_task
 
 
@@ -126,9 +125,7 @@ class TrainedRun:
 
 def load_run_config(run_dir: str | Path) -> tuple[Config, dict]:
     run_dir = Path(run_dir)
-    if not (run_dir / CONFIG).exists():
-        raise AmprlError(f"{run_dir}: not a run folder (no {CONFIG})")
-    cfg = Config.load_run(run_dir / CONFIG)
+    cfg = Config.load_run(run_config_path(run_dir))
     if cfg.retired:
         logging.getLogger("amprl").warning(
             "%s trained with %s, an option this amprl no longer has (docs/changelog.md): its env is built as amprl "

@@ -43,8 +43,13 @@ RUN_FILES = (CONFIG, CHECKPOINT, CHECKPOINT + ".tmp", METRICS, SUPERSEDED, HISTO
              DISC_CHECKPOINT + ".tmp")
 
 
-def is_run_folder(path: Path) -> bool:
-    return (path / CONFIG).exists()
+def run_config_path(run_dir: str | Path) -> Path:
+    """``run_dir``'s config.yaml, or the one-line error that ``run_dir`` is not a run folder (no torch imported:
+    the commands that open a run say so before their seconds of imports)."""
+    path = Path(run_dir) / CONFIG
+    if not path.exists():
+        raise AmprlError(f"{run_dir}: not a run folder (no {CONFIG})")
+    return path
 
 
 def check_new_run_folder(run_dir: Path, overwrite: bool) -> None:

@@ -27,7 +27,7 @@ from amprl.config_resume import resume_changes
 from amprl.errors import AmprlError
 from amprl.provenance import host_facts
 from amprl.run_folder import (CHECKPOINT, CONFIG, RunLock, append_history, check_new_run_folder, clear_run_files,
-                              is_run_folder, reconcile_metrics, write_text_atomic)
+                              reconcile_metrics, run_config_path, write_text_atomic)
 
 # how to continue a run written by each driver (a checkpoint without "driver" is the embedded trainer's)
 CONTINUE_WITH = {"embedded": "amprl train --resume {run}", "cluster": "amprl cluster up --resume --out {run}"}
@@ -108,8 +108,7 @@ def resume_run(run_dir: str | Path, cfg: Config, build: Callable[[dict], Any], d
     set); allowed changes are written to ``config.yaml`` and recorded in ``history.jsonl``; metrics rows past
     the checkpoint are superseded; the resume event records the machine, as :func:`start_run`'s does."""
     run_dir = Path(run_dir)
-    if not is_run_folder(run_dir):
-        raise AmprlError(f"{run_dir}: not a run folder (no {CONFIG})")
+    run_config_path(run_dir)
     checkpoint_state(run_dir, cfg, driver)  # a mistake in the request is reported even while the folder is held
     with RunLock(run_dir):
         state, changes = checkpoint_state(run_dir, cfg, driver)  # again under the lock: it may have moved on

@@ -29,9 +29,8 @@ from amprl.checkpoint import save_checkpoint, to_numpy_tree
 from amprl.config import Config
 from amprl.env.curriculum import apply_time_limit
 from amprl.env.device_loop import make_device_loop
-from amprl.errors import AmprlError
 from amprl.nn.precision import describe_precision
-from amprl.run_folder import CHECKPOINT, CONFIG, is_run_folder
+from amprl.run_folder import CHECKPOINT, run_config_path
 from amprl.run_open import resume_run, start_run
 
 log = logging.getLogger("amprl")
@@ -270,9 +269,7 @@ def resumed_run(run_dir: Path, overrides: list[str] | None = None, device: str =
     the checkpoint was trained with must be in :data:`amprl.config_resume.RESUME_MAY_CHANGE` (else a
     one-line error, nothing written); :func:`amprl.run_open.resume_run` has the rest."""
     run_dir = Path(run_dir)
-    if not is_run_folder(run_dir):
-        raise AmprlError(f"{run_dir}: not a run folder (no {CONFIG})")
-    cfg = Config.load_run(run_dir / CONFIG, overrides)
+    cfg = Config.load_run(run_config_path(run_dir), overrides)
 
     def build(state: dict) -> Trainer:
         trainer = Trainer(cfg, run_dir, device)

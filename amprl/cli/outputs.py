@@ -30,11 +30,13 @@ def plot_formats() -> tuple[str, ...]:
 
 def check_device(device: str) -> None:
     """``--device`` of the learner, the discriminator and ``amprl train``: cpu, cuda or cuda:N, and usable."""
-    import torch
-
     if device not in ("cpu", "cuda") and not device.startswith("cuda:"):
         raise AmprlError(f"--device must be cpu or cuda, got '{device}'")
-    if device.startswith("cuda") and not torch.cuda.is_available():
+    if device == "cpu":
+        return  # (torch not imported: a mistake in the flags after this one is still said in about a second)
+    import torch
+
+    if not torch.cuda.is_available():
         raise AmprlError("--device cuda: no CUDA device is available to this torch build")
 
 

@@ -9,6 +9,7 @@ import typer
 
 from amprl.cli.outputs import FORCE_HELP, check_output_file, plot_formats
 from amprl.errors import AmprlError
+from amprl.run_folder import run_config_path
 
 
 def eval_cmd(
@@ -23,14 +24,15 @@ def eval_cmd(
                                 "window of every episode, falls included (60 = 2 s)."),
 ):
     """Deterministic rollouts: episode length, fall rate, task return, style reward, DTW pose error."""
-    from amprl.eval import evaluate
-
+    run_config_path(run)
     if episodes < 1:
         raise AmprlError(f"--episodes must be >= 1, got {episodes}")
     if steps is not None and steps < 1:
         raise AmprlError(f"--steps must be >= 1, got {steps}")
     if horizon < 1:
         raise AmprlError(f"--horizon must be >= 1, got {horizon}")
+    from amprl.eval import evaluate  # (torch, MuJoCo: seconds; the mistakes above are said before)
+
     res = evaluate(run, episodes=episodes, max_steps=steps, seed=seed, horizon=horizon)
     if as_json:
         print(json.dumps(res))
@@ -53,14 +55,14 @@ def render_cmd(
 ):
     """Film the trained character with a tracking camera (offscreen, MUJOCO_GL=egl); the task's goal is
     drawn (heading: an arrow, location: a disc; strike, dribble and obstacles show their objects)."""
-    from amprl.render_run import render_run
-
+    run_config_path(run)
     check_output_file(out, "-o", (".mp4",), force)
     if still is not None:
         check_output_file(still, "--still", (".png",), force)
     for name, v in (("--steps", steps), ("--width", width), ("--height", height)):
         if v < 1:
             raise AmprlError(f"{name} must be >= 1, got {v}")
+    from amprl.render_run import render_run
 
     render_run(run, out, steps=steps, ghost=ghost, width=width, height=height, seed=seed, still=still,
                still_step=still_step)
@@ -85,9 +87,9 @@ def export_cmd(
     force: bool = typer.Option(False, "--force", help=FORCE_HELP),
 ):
     """Export the policy to ONNX and check it against torch with onnxruntime."""
-    from amprl.export import check_onnx, export_onnx
-
+    run_config_path(run)
     check_output_file(onnx, "--onnx", (".onnx",), force)
+    from amprl.export import check_onnx, export_onnx
 
     path, obs_dim, action_dim = export_onnx(run, onnx)
     err = check_onnx(run, path)

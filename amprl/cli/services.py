@@ -15,6 +15,7 @@ import typer
 
 from amprl.cli.outputs import check_device, run_flag_overrides
 from amprl.errors import AmprlError
+from amprl.run_folder import run_config_path
 from amprl.recipes import recipe_names
 
 RECIPES = ", ".join(recipe_names())  # (listed in --help)
@@ -182,9 +183,7 @@ def learner_cmd(
     if resume is not None:
         if out or config:
             raise AmprlError("--resume continues a run with its saved config; only --set and --max-samples go with it")
-        if not (resume / "config.yaml").exists():
-            raise AmprlError(f"{resume}: not a run folder (no config.yaml)")
-        cfg, run_dir = Config.load_run(resume / "config.yaml", sets), resume
+        cfg, run_dir = Config.load_run(run_config_path(resume), sets), resume
     else:
         if out is None:
             raise AmprlError("--out (the run folder) is required unless --resume is given")
@@ -263,7 +262,6 @@ def cluster_up(
     import time as _time
 
     from amprl.config import Config
-    from cluster.launcher import Cluster
 
     check_device(device)
     if resume and (motion or task or config or seed is not None):
@@ -275,12 +273,9 @@ def cluster_up(
             raise AmprlError(f"--actors must be >= 1, got {actors}")
         sets.append(f"cluster.actors={actors}")
     run_dir = out or Path("runs") / f"cluster-{_time.strftime('%Y%m%d-%H%M%S')}"
-    if resume:
-        if not (run_dir / "config.yaml").exists():
-            raise AmprlError(f"--resume: {run_dir} is not a run folder (no config.yaml)")
-        cfg = Config.load_run(run_dir / "config.yaml", sets)
-    else:
-        cfg = Config.load(config, sets)
+    cfg = Config.load_run(run_config_path(run_dir), sets) if resume else Config.load(config, sets)
+    from cluster.launcher import Cluster  # (torch: seconds; the mistakes above are said before)
+
     spawner = None
     if ray_address:
         from cluster.ray_launcher import RaySpawner

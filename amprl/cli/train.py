@@ -31,26 +31,28 @@ def train(
                                "updates: cpu or cuda (the env and its policy copy stay on the host)."),
 ):
     """Train a character with AMP in one process (no servers): rollouts → style reward → PPO + D."""
+    from amprl.cli.outputs import check_device, run_flag_overrides
     from amprl.cli.progress import TrainProgress
     from amprl.config import Config
-    from amprl.run_folder import MetricsLogger
+    from amprl.run_folder import MetricsLogger, check_new_run_folder, run_config_path
     from amprl.run_loop import run_training
-    from amprl.train import new_run, resumed_run
-
-    from amprl.cli.outputs import check_device, run_flag_overrides
 
     logging.basicConfig(level=logging.INFO, format="%(levelname)s %(message)s")
+    logging.getLogger("OpenGL").setLevel(logging.WARNING)  # (mujoco imports PyOpenGL, which says INFO lines)
     check_device(device)
     sets = run_flag_overrides(overrides, motion, task, seed, max_samples)
     if resume is not None:
         if motion or task or config or out or overwrite or seed is not None:
             raise AmprlError("--resume continues a run with its saved config; only --set and --max-samples may go with it")
-        opened = resumed_run(resume, sets, device)
         run_dir = resume
+        run_config_path(run_dir)
     else:
         cfg = Config.load(config, sets)
         run_dir = out or Path("runs") / f"{cfg.task.name}-{time.strftime('%Y%m%d-%H%M%S')}"
-        opened = new_run(cfg, run_dir, overwrite=overwrite, device=device)
+        check_new_run_folder(run_dir, overwrite)  # (start_run checks again; here it comes before torch is imported)
+    from amprl.train import new_run, resumed_run  # (torch, MuJoCo: seconds; the mistakes above are said before)
+
+    opened = resumed_run(resume, sets, device) if resume is not None else new_run(cfg, run_dir, overwrite, device)
     with contextlib.ExitStack() as stack:
         got = stack.enter_context(opened)
         trainer, changes = got if isinstance(got, tuple) else (got, {})

@@ -73,7 +73,8 @@ def tree_digest(folder: Path) -> dict[str, str]:
 
 
 @pytest.fixture(scope="module")
-def results(tmp_path_factory):
+def cli_tmp(tmp_path_factory) -> Path:
+    """A folder with a trained run (``run``) and the files the cases name."""
     tmp = tmp_path_factory.mktemp("cli-errors")
     run = tmp / "run"
     subprocess.run([sys.executable, "-m", "amprl.cli.main", "train", "--out", str(run), "--max-samples", "512", *SMALL],
@@ -88,6 +89,12 @@ def results(tmp_path_factory):
     (started / "metrics.jsonl").write_text('{"iteration": 1, "samples": 256}\n')
     (tmp / "started-empty").mkdir()
     (tmp / "started-empty" / "config.yaml").write_text((run / "config.yaml").read_text())
+    return tmp
+
+
+@pytest.fixture(scope="module")
+def results(cli_tmp):
+    tmp, run, started = cli_tmp, cli_tmp / "run", cli_tmp / "started"
     before = {"run": tree_digest(run), "started": tree_digest(started), "tmp": sorted(p.name for p in tmp.iterdir())}
 
     def call(case):
@@ -129,3 +136,34 @@ def test_a_bug_gives_exit_1_a_traceback_and_a_line_saying_so(tmp_path):
     assert r.returncode == 1
     assert "Traceback" in r.stderr and "ZeroDivisionError" in r.stderr
     assert r.stderr.strip().splitlines()[-1].startswith("internal error: this is a bug in amprl")
+
+
+# mistakes a command can see in its flags or folders are said before it imports torch and MuJoCo (seconds on a
+# loaded core): the CLI answers them in about a second
+BEFORE_TORCH = ["set-unknown-key", "set-out-of-range", "config-missing", "out-is-a-file", "out-holds-a-run",
+                "max-samples-zero", "resume-not-a-run", "cluster-max-samples-zero", "eval-not-a-run",
+                "eval-steps-zero", "render-wrong-extension", "export-wrong-extension"]
+PROBE = ("import atexit, sys\n"
+         "atexit.register(lambda: print('torch imported' if 'torch' in sys.modules else 'torch not imported'))\n"
+         "from amprl.cli.main import main\n"
+         "main(sys.argv[1:])\n")
+
+
+@pytest.fixture(scope="module")
+def probes(cli_tmp):
+    tmp, cases = cli_tmp, {c[0]: c for c in CASES}
+
+    def call(case_id):
+        argv = [a.format(run=tmp / "run", tmp=tmp) for a in cases[case_id][1].split(" ")]
+        return subprocess.run([sys.executable, "-c", PROBE, *argv], cwd=REPO, capture_output=True, text=True,
+                              timeout=120)
+
+    with ThreadPoolExecutor(max_workers=4) as pool:
+        return dict(zip(BEFORE_TORCH, pool.map(call, BEFORE_TORCH)))
+
+
+@pytest.mark.parametrize("case_id", BEFORE_TORCH)
+def test_mistake_is_said_before_torch_is_imported(probes, case_id):
+    r = probes[case_id]
+    assert r.returncode == 2 and r.stderr.startswith("error: "), (r.returncode, r.stderr)
+    assert r.stdout.strip() == "torch not imported", (r.stdout, r.stderr)
