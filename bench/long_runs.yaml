@@ -20,14 +20,11 @@ cores:
       --set, env.episode_steps_start=null, --set, env.episode_steps=300, --out, bench/results/dog-5M-candidate]
   - name: walk 10M under the defaults, seed 0
     args: [--samples, '10000000', --points, '10', --clips, walk, --seeds, '0', --out, bench/results/defaults-10M]
-  # (moved from core 1, 2026-12-24: on a Zen 5 the 10M walk left an hour of core 0, enough for a 5M dog run)
-  - name: dog canter 5M under the defaults, seed 0
-    args: [--samples, '5000000', --points, '5', --clips, canter, --seeds, '0', --config, deepmimic, --set, env.world_root=true,
-      --set, env.episode_steps_start=null, --set, env.episode_steps=300, --out, bench/results/dog-5M-candidate]
-  - name: walk 10M under the defaults, seed 1
-    args: [--samples, '10000000', --points, '10', --clips, walk, --seeds, '1', --out, bench/results/defaults-10M]
+  # (2026-12-25: spinkick's first 10M curve ahead of a second walk seed; the canter moved to core 1)
   - name: spinkick 10M under the defaults, seed 0
     args: [--samples, '10000000', --points, '10', --clips, spinkick, --seeds, '0', --out, bench/results/defaults-10M]
+  - name: walk 10M under the defaults, seed 1
+    args: [--samples, '10000000', --points, '10', --clips, walk, --seeds, '1', --out, bench/results/defaults-10M]
   - name: spinkick 10M under the defaults, seed 1
     args: [--samples, '10000000', --points, '10', --clips, spinkick, --seeds, '1', --out, bench/results/defaults-10M]
   - name: walk 3M, BCE beside LSGAN, seed 0
@@ -37,9 +34,9 @@ cores:
   - name: tracking spinkick 5M (the ceiling; the first run stopped at 4M, 2026-12-21), the root in world axes
     args: [--samples, '5000000', --points, '5', --clips, spinkick, --seeds, '0', --set, task.name=track, --set, env.world_root=true,
       --out, bench/results/track-5M-world-root]
-  - name: tracking backflip 5M (the ceiling), the root in world axes as the authors' tracker
+  - name: tracking backflip 5M (the ceiling; D 8 steps, as its first 2M), the root in world axes as the authors' tracker
     args: [--samples, '5000000', --points, '5', --clips, backflip, --seeds, '0', --set, task.name=track, --set, env.world_root=true,
-      --out, bench/results/track-5M-world-root]
+      --set, amp.updates_per_iteration=8, --out, bench/results/track-5M-world-root]
   - name: walk 3M, BCE beside LSGAN, seed 1 (a filler, ~1 h on one core)
     args: [--samples, '3000000', --points, '3', --clips, walk, --seeds, '1', --set, amp.loss=bce, --out, bench/results/bce-3M]
   # (a slow machine's share, e.g. an AMD EPYC family 23 at ~300 dog samples/s per core, 2026-12-24: the first 2M of
@@ -65,9 +62,14 @@ cores:
   - name: dog spin 5M under the candidate default with the root in the heading frame (the authors' spin), seed 0
     args: [--samples, '5000000', --points, '5', --clips, spin, --seeds, '0', --config, deepmimic, --set, env.world_root=false,
       --set, env.episode_steps_start=null, --set, env.episode_steps=300, --out, bench/results/dog-5M-candidate-spin-heading]
-  - name: dog trot tracking ceiling 5M
+  # (D 8 steps, as the first 2M share's: D is only a diagnostic in a tracking run, so its 1M point is this curve's)
+  - name: dog trot tracking ceiling 5M (D 8 steps, a diagnostic)
     args: [--samples, '5000000', --points, '5', --clips, trot, --seeds, '0', --set, task.name=track, --set, env.world_root=true,
-      --out, bench/results/dog-track-5M]
+      --set, amp.updates_per_iteration=8, --out, bench/results/dog-track-5M]
+  # (moved from core 0, 2026-12-25)
+  - name: dog canter 5M under the defaults, seed 0
+    args: [--samples, '5000000', --points, '5', --clips, canter, --seeds, '0', --config, deepmimic, --set, env.world_root=true,
+      --set, env.episode_steps_start=null, --set, env.episode_steps=300, --out, bench/results/dog-5M-candidate]
   - name: walk 3M, BCE beside LSGAN, seed 0
     args: [--samples, '3000000', --points, '3', --clips, walk, --seeds, '0', --set, amp.loss=bce, --out, bench/results/bce-3M]
   - name: walk 10M under the defaults, seed 2
