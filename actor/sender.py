@@ -87,8 +87,10 @@ class Sender:
         while not self.stopped:
             alive = threading.Event()
             alive.set()
+            chan = None
             try:
-                stub = pb_grpc.ReplayStub(channel(self.cfg.cluster, self.address))
+                chan = channel(self.cfg.cluster, self.address)
+                stub = pb_grpc.ReplayStub(chan)
                 with self.cond:  # (re)send everything unacknowledged, in order, with the same seq_no
                     self.resent += len(self.unacked) - len(self.outbox)  # those already sent once
                     self.outbox = collections.deque(self.unacked.values())
@@ -119,10 +121,14 @@ class Sender:
                               self.actor_id, self.errors)
             finally:
                 alive.clear()
+                if chan is not None:
+                    chan.close()  # one channel per stream: a reconnect does not leave the old one open
             if self.stopped:
                 break
             self.reconnects += 1
-            time.sleep(backoff)
+            with self.cond:  # the backoff, cut short by stop()
+                if self.cond.wait_for(lambda: self.stopped, backoff):
+                    break
             backoff = min(backoff * 2, 5.0)
 
     def _reject(self, seq: int | None, details: str) -> None:
