@@ -1,10 +1,13 @@
 # Two commands do all the set-up on a fresh machine:
 #   make train   — venv + install (torch pinned to the CPU build) + `amprl train` on the default clip
 #   make test    — the same bootstrap plus the `warp` extra, then the linter (ruff) and the whole test suite
-# ARGS="..." passes flags to `amprl train`; PYTEST_ARGS="..." to pytest.
+# ARGS="..." passes flags to `amprl train`; PYTEST_ARGS="..." to pytest; TEST_JOBS=N runs the test files on N
+# pytest-xdist workers (a file's tests stay on one worker, so a module's fixture is built once; default 2, one per
+# core of the 2-core box: TESTING.md), TEST_JOBS=0 in this one process.
 
 PYTHON ?= python3
 VENV   ?= .venv
+TEST_JOBS ?= 2
 BIN    := $(VENV)/bin
 STAMP  := $(VENV)/.amprl-installed
 WARP   := $(VENV)/.amprl-warp-installed
@@ -30,7 +33,7 @@ train: $(STAMP)
 
 test: $(WARP)
 	$(BIN)/ruff check .
-	$(BIN)/python -m pytest -q $(PYTEST_ARGS)
+	$(BIN)/python -m pytest -q -n $(TEST_JOBS) --dist loadfile $(PYTEST_ARGS)
 
 proto: $(STAMP)   # regenerate amprl/v1/*_pb2*.py from proto/amprl/v1/*.proto (a test fails when they are stale)
 	$(BIN)/python proto/generate.py

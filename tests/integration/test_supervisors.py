@@ -301,17 +301,17 @@ def test_an_actor_whose_tls_handshake_fails_exits_2_naming_the_replay(tmp_path, 
 
 
 # ---------------------------------------------------------------------------------------- cluster up supervises
-def test_cluster_up_restarts_each_role_killed_in_turn_and_reaches_max_samples(tmp_path):
+def test_cluster_up_restarts_each_role_killed_in_turn_and_trains_on_with_every_iteration_once(tmp_path):
     run = tmp_path / "run"
     per_iteration = 8 * 32
-    # enough that the four kills and their recoveries end well before max samples: 150 was not on one loaded core
-    # (2026-12-24: the learner reached it while the discriminator recovered, before the actor's kill)
-    iterations = 300
+    # no sample cap for the kills to race: 150 iterations, then 300, were reached before the last kill on a loaded core
+    # (2026-12-24; 2026-12-25, two test workers on one core); after the last recovery, Ctrl-C ends the cluster
+    cap = 100_000
     env = {**os.environ, "AMPRL_STATE_DIR": str(tmp_path / "state"), "PYTHONUNBUFFERED": "1"}
     sets = [a for s in [*TINY, "train.checkpoint_every=2", "cluster.restart_backoff_seconds=0.2", "cluster.replay_port=0",
                         "cluster.learner_port=0", "cluster.discriminator_port=0"] for a in ("--set", s)]
     up = subprocess.Popen([sys.executable, "-m", "amprl.cli.main", "cluster", "up", "--actors", "2", "--max-samples",
-                           str(iterations * per_iteration), "--out", str(run), *sets], cwd=REPO, env=env,
+                           str(cap * per_iteration), "--out", str(run), *sets], cwd=REPO, env=env,
                           stdout=open(tmp_path / "up.log", "w"), stderr=subprocess.STDOUT)
     killed, recovery = [], {}
     try:
@@ -344,17 +344,20 @@ def test_cluster_up_restarts_each_role_killed_in_turn_and_reaches_max_samples(tm
                      None, tmp_path / "up.log")
             if up.poll() is not None:
                 break
-        code = up.wait(timeout=240)
+        if up.poll() is None:
+            up.send_signal(signal.SIGINT)  # Ctrl-C: the learner finishes its iteration and checkpoints
+        code = up.wait(timeout=120)
     finally:
         if up.poll() is None:
-            up.send_signal(signal.SIGINT)
+            up.kill()
             up.wait(timeout=60)
     log = (tmp_path / "up.log").read_text()
     print("kill -9 to the next trained iteration, s:", {k: round(v, 1) for k, v in recovery.items()})
     assert code == 0 and killed == ["learner", "replay", "discriminator", "actor"], log[-3000:]
     r = [json.loads(x) for x in (run / "metrics.jsonl").read_text().splitlines()]
-    assert [m["iteration"] for m in r] == list(range(1, iterations + 1)), log[-3000:]
-    assert r[-1]["samples"] == iterations * per_iteration
+    assert [m["iteration"] for m in r] == list(range(1, len(r) + 1)) and len(r) < cap, log[-3000:]
+    assert r[-1]["samples"] == len(r) * per_iteration
+    assert "cluster stopped (learner exit code 0)" in log, log[-3000:]
     counts = {k.split("-")[0]: v["count"] for k, v in st["restarts"].items()}
     assert counts == {"learner": 1, "replay": 1, "discriminator": 1, "actor": 1}, st["restarts"]
     for role in ("learner", "replay", "discriminator", "actor"):
