@@ -348,8 +348,8 @@ def test_cluster_up_restarts_each_role_killed_in_turn_and_trains_on_with_every_i
             up.send_signal(signal.SIGINT)  # Ctrl-C: the learner finishes its iteration and checkpoints
         code = up.wait(timeout=120)
     finally:
-        if up.poll() is None:
-            up.kill()
+        if up.poll() is None:  # (a failure on the way: Ctrl-C, so that cluster up stops the roles it started)
+            up.send_signal(signal.SIGINT)
             up.wait(timeout=60)
     log = (tmp_path / "up.log").read_text()
     print("kill -9 to the next trained iteration, s:", {k: round(v, 1) for k, v in recovery.items()})
